@@ -354,3 +354,18 @@ def test_write_recording_rejects_bad_input(mission, tmp_path: Path) -> None:
         write_recording(tmp_path / "x.rrd", {"not": "a trace"}, {})  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="result"):
         write_recording(tmp_path / "x.rrd", trace, {"bad": object()})
+
+
+def test_events_without_a_step_get_the_physics_step_of_their_time(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    buf = _buffer(n=2)
+    for k in range(11):  # 100 Hz samples of a 500 Hz loop: step = 5 k
+        buf.append(0.01 * k, 5 * k, **_sample(rng, 2))
+    buf.add_event(EventRecord(0.052, 1, "failure", "collision with d00"))  # no step given
+    buf.add_event(EventRecord(0.03, None, "info", "explicit", step=14))
+    path = write_recording(tmp_path / "ev.rrd", buf.finish(), {"success": False})
+    steps, times, texts = _temporal(path, "/events", "TextLog:text")
+    _, _, levels = _temporal(path, "/events", "TextLog:level")
+    assert list(steps) == [14, 26]
+    np.testing.assert_allclose(times, [0.03, 0.052], atol=1e-9)
+    assert texts[1] == ["[failure] d01: collision with d00"] and levels[1] == ["ERROR"]
