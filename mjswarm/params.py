@@ -68,9 +68,6 @@ class PlannerParams:
         return {"m": int(self.m), "T": float(self.T), "delta_opt": float(self.delta_opt)}
 
 
-DEFAULT_PARAMS = PlannerParams(m=4, T=1.5, delta_opt=0.1)  # hand-tuned baseline
-
-
 def check_params(m: Any, T: Any, delta_opt: Any, where: str) -> None:
     """Raise ConfigError naming ``where`` if (m, T, δ_opt) is outside the tuning domain."""
     if isinstance(m, bool) or not isinstance(m, int) or not M_RANGE[0] <= m <= M_RANGE[1]:
@@ -80,6 +77,9 @@ def check_params(m: Any, T: Any, delta_opt: Any, where: str) -> None:
         ok = isinstance(value, int | float) and not isinstance(value, bool)
         if not ok or not math.isfinite(value) or not lo <= value <= hi:
             raise ConfigError(f"{where}.{name}: expected a number in [{lo}, {hi}], got {value!r}")
+
+
+DEFAULT_PARAMS = PlannerParams(m=4, T=1.5, delta_opt=0.1)  # hand-tuned baseline
 
 
 def params_from_mapping(raw: Any, where: str) -> PlannerParams:
