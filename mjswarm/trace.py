@@ -8,6 +8,15 @@ doubling, so it costs microseconds inside the loop.
 
 Conventions: positions in m in the world frame (z up), quaternions in MuJoCo order (w, x, y, z),
 thrust in N per rotor, times in s of simulated time.
+
+Use in the loop::
+
+    buf = TraceBuffer(name, starts, goals, tasks, path_crossings(starts, goals), d_min, size)
+    ...                                   # every physics step:
+    if buf.due(t):
+        buf.append(t, step, pos, quat, vel, thrust, ref_pos, min_separation)
+    buf.add_plan(PlanRecord(...)); buf.add_event(EventRecord(t, i, "arrival", "...", step))
+    write_recording(path, buf.finish(), result.to_dict())
 """
 
 from __future__ import annotations
@@ -41,7 +50,7 @@ class EventKind(StrEnum):
     INFO = "info"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # eq=False: holds an array; compare fields explicitly
 class PlanRecord:
     """One replan of one drone, as published (or discarded) at its commit time."""
 
@@ -86,7 +95,7 @@ class EventRecord:
             raise ValueError(f"EventRecord.drone: expected an index >= 0 or None, got {self.drone}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # eq=False: holds arrays; compare fields explicitly
 class MissionTrace:
     """Everything recorded of one mission: the scene, K pose samples of N drones, plans, events."""
 
