@@ -114,7 +114,11 @@ def recording_blueprint(trace: MissionTrace) -> rrb.Blueprint:
         rrb.TimeSeriesView(origin="plots/separation", name="separation vs d_min (m)"),
         rrb.TimeSeriesView(origin="plots/distance_to_goal", name="distance to goal (m)"),
         rrb.Tabs(
-            rrb.TimeSeriesView(origin="plots/planner/iterations", name="CCP iterations"),
+            rrb.TimeSeriesView(
+                origin="plots/planner",
+                contents=["$origin/iterations/**", "$origin/accepted/**"],
+                name="CCP iterations (run, accepted)",
+            ),
             rrb.TimeSeriesView(origin="plots/planner/cpu_time_ms", name="CPU time per replan (ms)"),
             rrb.TimeSeriesView(origin="plots/planner/rejected_total", name="rejected plans"),
             rrb.TimeSeriesView(origin="plots/speed", name="speed (m/s)"),
@@ -362,14 +366,14 @@ def _send_plans(rec: rr.RecordingStream, trace: MissionTrace) -> None:
         d = drone_entity(i)
         color = colors[i : i + 1]
         times = _event_times(trace, np.array([p.time for p in mine]), [p.step for p in mine])
-        for group, values in (
-            ("iterations", [p.iterations for p in mine]),
-            ("accepted", [p.accepted for p in mine]),
-            ("cpu_time_ms", [1e3 * p.cpu_time for p in mine]),
+        for group, values, name, marker in (
+            ("iterations", [p.iterations for p in mine], f"{d} run", "circle"),
+            ("accepted", [p.accepted for p in mine], f"{d} accepted", "cross"),
+            ("cpu_time_ms", [1e3 * p.cpu_time for p in mine], d, "circle"),
         ):
             rec.log(
                 f"plots/planner/{group}/{d}",
-                rr.SeriesPoints(names=d, colors=color, marker_sizes=3.0),
+                rr.SeriesPoints(names=name, colors=color, markers=marker, marker_sizes=3.0),
                 static=True,
             )
             rec.send_columns(
