@@ -1,0 +1,234 @@
+"""Bernstein polynomial algebra on numpy arrays (no CasADi): the numerics under trajectories.
+
+A segment of degree n on [t_l, t_l + h] is ``p(t) = Σ_k B_k^n(u) P_k`` with ``u = (t − t_l)/h``.
+Every function is pure; the constant matrices are cached per degree.
+Control points are stored with the point index on axis −2: ``(..., n+1, d)``.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from itertools import combinations
+from math import comb, factorial
+
+import numpy as np
+
+
+def _check_degree(n: int, name: str = "n") -> None:
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:
+        raise ValueError(f"{name}: expected an integer >= 0, got {n!r}")
+
+
+def basis(n: int, u: np.ndarray | float) -> np.ndarray:
+    """Bernstein basis B_k^n(u), shape (K, n+1) for u (K,) in [0, 1] (a scalar gives (n+1,))."""
+    _check_degree(n)
+    uu = np.asarray(u, dtype=float)
+    flat = np.atleast_1d(uu)[:, None]
+    k = np.arange(n + 1)
+    coef = np.array([comb(n, i) for i in range(n + 1)], dtype=float)
+    out = coef * flat**k * (1.0 - flat) ** (n - k)
+    return out[0] if uu.ndim == 0 else out
+
+
+@cache
+def difference_matrix(n: int, r: int) -> np.ndarray:
+    """Forward-difference operator Δ^r as an (n+1−r, n+1) matrix (no n!/(n−r)! or h factors)."""
+    _check_degree(n)
+    if not 0 <= r <= n:
+        raise ValueError(f"r: expected 0 <= r <= n={n}, got {r}")
+    d = np.eye(n + 1)
+    for _ in range(r):
+        d = d[1:] - d[:-1]
+    d.setflags(write=False)
+    return d
+
+
+def derivative_matrix(n: int, r: int, h: float = 1.0) -> np.ndarray:
+    """M_r = n!/(n−r)! · h^(−r) · Δ^r, (n+1−r, n+1): control points of the r-th derivative."""
+    if not (np.isfinite(h) and h > 0):
+        raise ValueError(f"h: expected a finite duration > 0 s, got {h!r}")
+    return factorial(n) / factorial(n - r) * h ** (-r) * difference_matrix(n, r)
+
+
+def derivative_ctrl(ctrl: np.ndarray, r: int, h: float | np.ndarray = 1.0) -> np.ndarray:
+    """Control points of the r-th time derivative of segment(s) ``ctrl`` (..., n+1, d).
+
+    Args:
+        ctrl: (..., n+1, d) control points (m).
+        r: derivative order.
+        h: segment duration(s) (s), scalar or broadcastable to ctrl.shape[:-2].
+
+    Returns:
+        (..., n+1−r, d) control points (m/s^r).
+    """
+    ctrl = np.asarray(ctrl, dtype=float)
+    n = ctrl.shape[-2] - 1
+    dm = difference_matrix(n, r)
+    scale = factorial(n) / factorial(n - r) * np.asarray(h, dtype=float) ** (-r)
+    return np.einsum("ij,...jd->...id", dm, ctrl) * np.asarray(scale)[..., None, None]
+
+
+@cache
+def gram_matrix(n: int) -> np.ndarray:
+    """G[a, b] = ∫_0^1 B_a^n B_b^n du = C(n,a) C(n,b) / ((2n+1) C(2n, a+b)), (n+1, n+1)."""
+    _check_degree(n)
+    g = np.array(
+        [
+            [comb(n, a) * comb(n, b) / ((2 * n + 1) * comb(2 * n, a + b)) for b in range(n + 1)]
+            for a in range(n + 1)
+        ]
+    )
+    g.setflags(write=False)
+    return g
+
+
+def energy_matrix(n: int, r: int, h: float = 1.0) -> np.ndarray:
+    """H_r = h · M_rᵀ G M_r, (n+1, n+1): ∫‖p^(r)‖² dt over one segment = Σ_axes Pᵀ H_r P.
+
+    Scales as h^(1−2r) (h^(−7) for snap): callers optimising over it should normalise.
+    """
+    m = derivative_matrix(n, r, h)
+    return h * m.T @ gram_matrix(n - r) @ m
+
+
+@cache
+def _restriction_tables(n: int) -> tuple[np.ndarray, ...]:
+    k, i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), np.arange(n + 1), indexing="ij")
+    e1 = n - k - j  # power of (1 − u0)
+    e2 = i - j  # power of u1
+    e3 = k - i + j  # power of (1 − u1)
+    valid = (e1 >= 0) & (e2 >= 0) & (e3 >= 0)
+    coef = np.zeros((n + 1,) * 3)
+    for kk, ii, jj in zip(k[valid], i[valid], j[valid], strict=True):
+        coef[kk, ii, jj] = comb(n - kk, jj) * comb(kk, ii - jj)
+    clip = np.clip
+    return coef, j, clip(e1, 0, n), clip(e2, 0, n), clip(e3, 0, n)
+
+
+def restriction_matrices(n: int, u0: np.ndarray, u1: np.ndarray) -> np.ndarray:
+    """Matrices R (B, n+1, n+1) with ``R @ P`` = control points of the segment on [u0, u1].
+
+    Exact blossom form: row k is the blossom at (u0 × (n−k), u1 × k); for 0 <= u0 <= u1 <= 1 the
+    entries are non-negative and rows sum to 1 (convex combinations: the sub-hull lies in the hull).
+
+    Args:
+        n: degree.
+        u0: (B,) start of the sub-interval, in segment units [0, 1].
+        u1: (B,) end of the sub-interval, in segment units [0, 1].
+    """
+    _check_degree(n)
+    u0 = np.atleast_1d(np.asarray(u0, dtype=float))
+    u1 = np.atleast_1d(np.asarray(u1, dtype=float))
+    if u0.shape != u1.shape or u0.ndim != 1:
+        raise ValueError(f"u0, u1: expected equal (B,) shapes, got {u0.shape} and {u1.shape}")
+    coef, j, e1, e2, e3 = _restriction_tables(n)
+    p = np.arange(n + 1)
+    pu0 = u0[:, None] ** p
+    qu0 = (1.0 - u0[:, None]) ** p
+    pu1 = u1[:, None] ** p
+    qu1 = (1.0 - u1[:, None]) ** p
+    terms = coef * pu0[:, j] * qu0[:, e1] * pu1[:, e2] * qu1[:, e3]
+    return terms.sum(axis=-1)
+
+
+def restriction_matrix(n: int, u0: float, u1: float) -> np.ndarray:
+    """Single (n+1, n+1) restriction matrix for [u0, u1] (see :func:`restriction_matrices`)."""
+    return restriction_matrices(n, np.array([u0]), np.array([u1]))[0]
+
+
+def restrict(ctrl: np.ndarray, u0: float, u1: float) -> np.ndarray:
+    """Control points (n+1, d) of segment ``ctrl`` (n+1, d) restricted to [u0, u1] ⊂ [0, 1]."""
+    ctrl = np.asarray(ctrl, dtype=float)
+    return restriction_matrix(ctrl.shape[-2] - 1, u0, u1) @ ctrl
+
+
+@cache
+def elevation_matrix(n: int, k: int = 1) -> np.ndarray:
+    """E (n+k+1, n+1) with ``E @ P`` = the same polynomial as degree n+k control points."""
+    _check_degree(n)
+    _check_degree(k, "k")
+    e = np.eye(n + 1)
+    for d in range(n, n + k):
+        step = np.zeros((d + 2, d + 1))
+        for i in range(d + 2):
+            a = i / (d + 1)
+            if i <= d:
+                step[i, i] += 1.0 - a
+            if i >= 1:
+                step[i, i - 1] += a
+        e = step @ e
+    e.setflags(write=False)
+    return e
+
+
+def evaluate(ctrl: np.ndarray, u: np.ndarray | float) -> np.ndarray:
+    """Evaluate a segment ``ctrl`` (n+1, d) at u (K,) in [0, 1]: (K, d) (scalar u gives (d,))."""
+    ctrl = np.asarray(ctrl, dtype=float)
+    return basis(ctrl.shape[-2] - 1, u) @ ctrl
+
+
+@cache
+def _hull_subsets(npts: int) -> tuple[np.ndarray, np.ndarray]:
+    edges = np.array(list(combinations(range(npts), 2)), dtype=int).reshape(-1, 2)
+    tris = np.array(list(combinations(range(npts), 3)), dtype=int).reshape(-1, 3)
+    return edges, tris
+
+
+def hull_closest_points(points: np.ndarray) -> np.ndarray:
+    """Closest point to the origin of the convex hull of each point set, exactly.
+
+    The closest point of a 3-D polytope lies in the relative interior of a vertex, edge or triangle
+    of its points, where it is the affine closest point; so the answer is the shortest valid
+    candidate over all vertices, clipped edges and triangles with non-negative barycentrics. If the
+    origin lies inside a hull, that hull's answer is the zero vector.
+
+    Args:
+        points: (B, K, d) point sets (m), d <= 3 (K <= 10 keeps this cheap).
+
+    Returns:
+        (B, d) closest points (m).
+    """
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 3 or pts.shape[1] < 1 or not 1 <= pts.shape[2] <= 3:
+        raise ValueError(f"points: expected shape (B, K, d<=3), got {pts.shape}")
+    b, k, d = pts.shape
+    edges, tris = _hull_subsets(k)
+    cands = [pts]
+    if len(edges):
+        p0, p1 = pts[:, edges[:, 0]], pts[:, edges[:, 1]]
+        e = p1 - p0
+        ee = np.einsum("bqd,bqd->bq", e, e)
+        t = np.clip(-np.einsum("bqd,bqd->bq", p0, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+        cands.append(p0 + t[..., None] * e)
+    if len(tris) and d == 3:
+        a = pts[:, tris[:, 0]]
+        e1 = pts[:, tris[:, 1]] - a
+        e2 = pts[:, tris[:, 2]] - a
+        g11 = np.einsum("bqd,bqd->bq", e1, e1)
+        g12 = np.einsum("bqd,bqd->bq", e1, e2)
+        g22 = np.einsum("bqd,bqd->bq", e2, e2)
+        r1 = -np.einsum("bqd,bqd->bq", a, e1)
+        r2 = -np.einsum("bqd,bqd->bq", a, e2)
+        det = g11 * g22 - g12 * g12
+        ok = det > 1e-12 * np.maximum(g11 * g22, 1e-300)
+        sdet = np.where(ok, det, 1.0)
+        s = (g22 * r1 - g12 * r2) / sdet
+        w = (g11 * r2 - g12 * r1) / sdet
+        ok &= (s >= 0) & (w >= 0) & (s + w <= 1)
+        tri_pts = a + s[..., None] * e1 + w[..., None] * e2
+        tri_pts[~ok] = np.inf
+        cands.append(tri_pts)
+    allc = np.concatenate(cands, axis=1)
+    norms = np.einsum("bqd,bqd->bq", allc, allc)
+    best = allc[np.arange(b), np.argmin(norms, axis=1)]
+    # Origin inside the hull: the best boundary candidate does not separate the hull from 0.
+    bb = np.einsum("bd,bd->b", best, best)
+    support = np.einsum("bkd,bd->bk", pts, best).min(axis=1)
+    inside = support < bb - 1e-9 * np.maximum(bb, 1e-12) - 1e-15
+    best[inside] = 0.0
+    return best
+
+
+def hull_closest_point(points: np.ndarray) -> np.ndarray:
+    """Closest point (d,) to the origin of the convex hull of ``points`` (K, d)."""
+    return hull_closest_points(np.asarray(points, dtype=float)[None])[0]

@@ -1,0 +1,218 @@
+"""Trajectory: an absolute-time piecewise Bernstein curve of degree 7 that hovers outside its knots.
+
+Before its first knot a trajectory sits at its first point, after its last knot at its final point,
+with zero derivatives (a plan ends at rest, so the extension is dynamically feasible).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjswarm import bernstein
+
+DEGREE = 7
+KNOT_TOL = 1e-9  # s, knots closer than this are the same knot
+
+
+class Trajectory:
+    """Piecewise Bernstein curve in absolute time; hovers at its ends outside [t_start, t_end].
+
+    Attributes:
+        knots: (m+1,) s, strictly increasing.
+        ctrl: (m, DEGREE+1, 3) m, control points of each segment.
+    """
+
+    __slots__ = ("knots", "ctrl", "_deriv")
+
+    def __init__(self, knots: np.ndarray, ctrl: np.ndarray) -> None:
+        """Validate and store ``knots`` (m+1,) s and ``ctrl`` (m, DEGREE+1, 3) m (read-only)."""
+        k = np.array(knots, dtype=float)
+        c = np.array(ctrl, dtype=float)
+        if k.ndim != 1 or k.size < 2:
+            raise ValueError(f"knots: expected a (m+1,) array with m >= 1, got shape {k.shape}")
+        if not np.all(np.isfinite(k)):
+            raise ValueError("knots: expected finite times (s)")
+        if np.any(np.diff(k) <= 0):
+            raise ValueError("knots: expected strictly increasing times (s)")
+        if c.shape != (k.size - 1, DEGREE + 1, 3):
+            raise ValueError(f"ctrl: expected shape ({k.size - 1}, {DEGREE + 1}, 3), got {c.shape}")
+        if not np.all(np.isfinite(c)):
+            raise ValueError("ctrl: expected finite control points (m)")
+        k.setflags(write=False)
+        c.setflags(write=False)
+        self.knots = k
+        self.ctrl = c
+        self._deriv: list[np.ndarray] | None = None
+
+    # ----------------------------------------------------------------- construction
+    @staticmethod
+    def hover(position: np.ndarray, t0: float, duration: float = 1.0) -> Trajectory:
+        """One constant segment at ``position`` (3,) m on [t0, t0 + duration] s."""
+        p = np.asarray(position, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"position: expected a finite (3,) array (m), got {position!r}")
+        if not (np.isfinite(t0) and np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration: expected a finite duration > 0 s, got {duration!r}")
+        return Trajectory(np.array([t0, t0 + duration]), np.broadcast_to(p, (1, DEGREE + 1, 3)))
+
+    # ----------------------------------------------------------------- properties
+    @property
+    def t_start(self) -> float:
+        """First knot (s)."""
+        return float(self.knots[0])
+
+    @property
+    def t_end(self) -> float:
+        """Last knot (s); after it the trajectory hovers at :attr:`final_position`."""
+        return float(self.knots[-1])
+
+    @property
+    def final_position(self) -> np.ndarray:
+        """(3,) m, where the trajectory hovers after its last knot."""
+        return self.ctrl[-1, -1].copy()
+
+    @property
+    def initial_position(self) -> np.ndarray:
+        """(3,) m, where the trajectory hovers before its first knot."""
+        return self.ctrl[0, 0].copy()
+
+    @property
+    def n_segments(self) -> int:
+        """Number of polynomial segments m."""
+        return int(self.ctrl.shape[0])
+
+    @property
+    def durations(self) -> np.ndarray:
+        """(m,) s, segment durations."""
+        return np.diff(self.knots)
+
+    def __repr__(self) -> str:
+        return f"Trajectory(m={self.n_segments}, t=[{self.t_start:.4f}, {self.t_end:.4f}] s)"
+
+    # ----------------------------------------------------------------- evaluation
+    def _derivs(self) -> list[np.ndarray]:
+        if self._deriv is None:
+            h = self.durations
+            self._deriv = [bernstein.derivative_ctrl(self.ctrl, r, h) for r in range(DEGREE + 1)]
+        return self._deriv
+
+    def sample(self, t: np.ndarray | float, order: int = 4) -> np.ndarray:
+        """Position and derivatives up to ``order`` at times ``t``, vectorised.
+
+        Args:
+            t: (K,) s, any times (outside the knots the trajectory hovers).
+            order: highest derivative (4 = snap), 0..7.
+
+        Returns:
+            (order+1, K, 3): position (m), velocity (m/s), acceleration (m/s²), jerk (m/s³),
+            snap (m/s⁴) ...; a scalar ``t`` gives (order+1, 3).
+        """
+        if isinstance(order, bool) or not isinstance(order, int) or not 0 <= order <= DEGREE:
+            raise ValueError(f"order: expected an integer in 0..{DEGREE}, got {order!r}")
+        tt = np.asarray(t, dtype=float)
+        ts = np.atleast_1d(tt).ravel()
+        if not np.all(np.isfinite(ts)):
+            raise ValueError("t: expected finite times (s)")
+        seg = np.clip(np.searchsorted(self.knots, ts, side="right") - 1, 0, self.n_segments - 1)
+        h = self.durations[seg]
+        u = (ts - self.knots[seg]) / h
+        outside = (u < 0.0) | (u > 1.0)
+        u = np.clip(u, 0.0, 1.0)
+        der = self._derivs()
+        out = np.empty((order + 1, ts.size, 3))
+        for r in range(order + 1):
+            b = bernstein.basis(DEGREE - r, u)  # (K, n+1-r)
+            out[r] = np.einsum("kj,kjd->kd", b, der[r][seg])
+            if r > 0:
+                out[r][outside] = 0.0
+        return out[:, 0] if tt.ndim == 0 else out
+
+    # ----------------------------------------------------------------- editing
+    def _pieces(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:
+        """Knots and control points of this curve (with hover extension) on [t0, t1]."""
+        inner = self.knots[(self.knots > t0 + KNOT_TOL) & (self.knots < t1 - KNOT_TOL)]
+        knots = np.concatenate(([t0], inner, [t1]))
+        return knots, self.pieces_on(knots)
+
+    def pieces_on(self, breaks: np.ndarray) -> np.ndarray:
+        """Control points (Q, DEGREE+1, 3) m of this curve on each interval of ``breaks`` (Q+1,) s.
+
+        Each interval must lie within one segment or within the hover extension (split at the
+        knots first); hover parts are constant segments. Exact: segments that coincide with an
+        interval are copied, others restricted by the constant matrices of :mod:`bernstein`.
+        """
+        br = np.asarray(breaks, dtype=float)
+        a, b = br[:-1], br[1:]
+        mid = 0.5 * (a + b)
+        seg = np.clip(np.searchsorted(self.knots, mid, side="right") - 1, 0, self.n_segments - 1)
+        h = self.durations[seg]
+        u0 = np.clip((a - self.knots[seg]) / h, 0.0, 1.0)
+        u1 = np.clip((b - self.knots[seg]) / h, 0.0, 1.0)
+        out = np.empty((a.size, DEGREE + 1, 3))
+        full = (u0 <= KNOT_TOL / h) & (u1 >= 1.0 - KNOT_TOL / h)
+        out[full] = self.ctrl[seg[full]]
+        part = ~full
+        if np.any(part):
+            rm = bernstein.restriction_matrices(DEGREE, u0[part], u1[part])
+            out[part] = np.einsum("bij,bjd->bid", rm, self.ctrl[seg[part]])
+        before = b <= self.t_start + KNOT_TOL
+        after = a >= self.t_end - KNOT_TOL
+        out[before] = self.ctrl[0, 0]
+        out[after] = self.ctrl[-1, -1]
+        return out
+
+    def restrict(self, t0: float, t1: float) -> Trajectory:
+        """This curve on [t0, t1] s (hover extension included), exactly; knots inside are kept."""
+        if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0 + KNOT_TOL):
+            raise ValueError(f"t0, t1: expected finite times with t1 > t0, got {t0!r}, {t1!r}")
+        knots, ctrl = self._pieces(float(t0), float(t1))
+        return Trajectory(knots, ctrl)
+
+    def splice(self, new: Trajectory, t_s: float) -> Trajectory:
+        """This curve on [t_start, t_s] followed by ``new`` (which starts at t_s); exact.
+
+        If t_s is after t_end, the hover gap [t_end, t_s] becomes a constant segment; if t_s is at
+        or before t_start, the result is ``new``.
+        """
+        if not isinstance(new, Trajectory):
+            raise ValueError(f"new: expected a Trajectory, got {type(new).__name__}")
+        if not np.isfinite(t_s) or abs(new.t_start - t_s) > 1e-6:
+            raise ValueError(f"new: expected to start at t_s={t_s!r}, starts at {new.t_start!r}")
+        if t_s <= self.t_start + KNOT_TOL:
+            return new
+        old_knots, old_ctrl = self._pieces(self.t_start, float(t_s))
+        knots = np.concatenate((old_knots[:-1], [new.t_start], new.knots[1:]))
+        return Trajectory(knots, np.concatenate((old_ctrl, new.ctrl)))
+
+    def drop_before(self, t: float) -> Trajectory:
+        """Forget whole segments that end before ``t`` s (keeps at least the last segment)."""
+        keep = int(np.searchsorted(self.knots[1:], float(t) - KNOT_TOL, side="left"))
+        keep = min(keep, self.n_segments - 1)
+        if keep == 0:
+            return self
+        return Trajectory(self.knots[keep:], self.ctrl[keep:])
+
+    def continuity_gap(self) -> float:
+        """Largest position jump between consecutive segments (m); 0 for a continuous curve."""
+        if self.n_segments < 2:
+            return 0.0
+        return float(np.max(np.linalg.norm(self.ctrl[1:, 0] - self.ctrl[:-1, -1], axis=-1)))
+
+
+def common_intervals(
+    a: Trajectory, b: Trajectory, t0: float, t1: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Common refinement of two curves on [t0, t1]: intervals where both are single polynomials.
+
+    Returns:
+        breaks (Q+1,) s, control points of ``a`` (Q, DEGREE+1, 3) m and of ``b`` (Q, DEGREE+1, 3)
+        m on each interval (hover extensions included).
+    """
+    if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0 + KNOT_TOL):
+        raise ValueError(f"t0, t1: expected finite times with t1 > t0, got {t0!r}, {t1!r}")
+    ks = np.concatenate((a.knots, b.knots))
+    inner = np.unique(ks[(ks > t0 + KNOT_TOL) & (ks < t1 - KNOT_TOL)])
+    if inner.size > 1:
+        inner = inner[np.concatenate(([True], np.diff(inner) > KNOT_TOL))]
+    breaks = np.concatenate(([t0], inner, [t1]))
+    return breaks, a.pieces_on(breaks), b.pieces_on(breaks)
