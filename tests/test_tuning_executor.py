@@ -1,0 +1,56 @@
+import pytest
+
+from tuning.executor import InProcessExecutor, LocalExecutor
+from tuning.objective import EvalSpec
+
+
+def specs(objective, n=4, wall_limit=None):
+    return [
+        EvalSpec(
+            index=i,
+            params={"m": 2 + i, "T": 0.5 + 0.2 * i, "delta_opt": 0.05},
+            task=i % 3,
+            seed=i,
+            objective=objective,
+            wall_limit=wall_limit,
+        )
+        for i in range(n)
+    ]
+
+
+@pytest.fixture(scope="module")
+def pool():
+    ex = LocalExecutor(workers=2)
+    yield ex
+    ex.close()
+
+
+def test_local_pool_gives_the_in_process_answers(pool):
+    seen = []
+    local = pool.run(specs("synthetic"), seen.append)
+    inproc = InProcessExecutor().run(specs("synthetic"))
+    assert [r.result for r in local] == [r.result for r in inproc]
+    assert sorted(r.index for r in seen) == [0, 1, 2, 3]
+
+
+@pytest.mark.parametrize("kind", ["inprocess", "local"])
+def test_crash_is_a_failure_and_the_batch_goes_on(kind, pool):
+    ex = pool if kind == "local" else InProcessExecutor()
+    records = ex.run(specs("tuning.synthetic:crash"))
+    assert [r.status for r in records] == ["ok", "crashed", "ok", "ok"]
+    assert "synthetic crash" in records[1].reason
+
+
+@pytest.mark.parametrize("kind", ["inprocess", "local"])
+def test_hang_hits_the_time_limit(kind, pool):
+    ex = pool if kind == "local" else InProcessExecutor()
+    records = ex.run(specs("tuning.synthetic:hang", wall_limit=1.0))
+    assert [r.status for r in records] == ["ok", "hung", "ok", "ok"]
+    assert "time limit" in records[1].reason
+
+
+def test_worker_death_is_a_failure_and_the_pool_recovers(pool):
+    records = pool.run(specs("tuning.synthetic:die"))
+    assert [r.status for r in records] == ["ok", "crashed", "ok", "ok"]
+    assert "worker died" in records[1].reason
+    assert all(r.status == "ok" for r in pool.run(specs("synthetic")))

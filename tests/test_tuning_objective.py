@@ -1,0 +1,39 @@
+import pytest
+
+from tuning.objective import EvalSpec, penalty_from, resolve, reward, run_spec
+from tuning.synthetic import true_time
+
+THETA = {"m": 3, "T": 1.0, "delta_opt": 0.1}
+
+
+def spec(objective, task=0, index=0):
+    return EvalSpec(index=index, params=THETA, task=task, seed=1, objective=objective)
+
+
+def test_synthetic_success_reward_is_minus_mission_time():
+    rec = run_spec(spec("synthetic", task=2))
+    assert rec.status == "ok"
+    assert rec.mission_time == pytest.approx(true_time(spec("synthetic").planner_params, 2))
+    assert reward(rec, penalty=-99.0) == -rec.mission_time
+
+
+def test_failures_get_the_penalty():
+    failed = run_spec(spec("tuning.synthetic:always_fail"))
+    crashed = run_spec(spec("tuning.synthetic:crash", task=1))
+    assert failed.status == "failed" and failed.reason == "collision"
+    assert crashed.status == "crashed" and "synthetic crash" in crashed.reason
+    assert reward(failed, -42.0) == -42.0 and reward(crashed, -42.0) == -42.0
+
+
+def test_penalty_is_slightly_worse_than_the_worst_success():
+    pen = penalty_from([-10.0, -12.0, -20.0])
+    assert -21.0 <= pen < -20.0
+    assert penalty_from([-5.0]) < -5.0
+    assert penalty_from([]) is None
+
+
+def test_unknown_objective_names_the_argument():
+    with pytest.raises(ValueError, match="objective"):
+        resolve("nonsense")
+    with pytest.raises(ValueError, match="objective"):
+        resolve("tuning.synthetic:missing")

@@ -1,0 +1,267 @@
+"""Where evaluations run: in this process, a local pool of worker processes, or a Ray cluster.
+
+Every executor has the same contract (:class:`Executor`): ``run(specs, on_done)`` evaluates a batch
+of :class:`~tuning.objective.EvalSpec`, calls ``on_done(record)`` as soon as each one finishes (the
+campaign stores it immediately) and returns the records in spec order. A spec that raises, kills its
+worker or exceeds its wall-clock limit comes back as a ``crashed`` / ``hung`` record; the executor
+keeps going. Records depend only on the specs, so all executors give the same answers for the same
+deterministic objective.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Sequence
+from multiprocessing.connection import Connection, wait
+from typing import Any, Protocol
+
+from tuning.objective import EvalRecord, EvalSpec, failure_record, run_spec
+
+OnDone = Callable[[EvalRecord], None]
+EXECUTORS = ("inprocess", "local", "ray")
+
+
+class Executor(Protocol):
+    """Runs batches of evaluations; see the module docstring for the contract."""
+
+    workers: int
+
+    def run(self, specs: Sequence[EvalSpec], on_done: OnDone | None = None) -> list[EvalRecord]:
+        """Evaluate ``specs``; records in spec order."""
+        ...
+
+    def close(self) -> None:
+        """Release workers."""
+        ...
+
+
+class _Timeout(BaseException):  # not caught by run_spec
+    pass
+
+
+class InProcessExecutor:
+    """Runs evaluations one after another in this process (limit via SIGALRM on the main thread)."""
+
+    def __init__(self, workers: int = 1) -> None:
+        self.workers = max(1, int(workers))
+
+    def run(self, specs: Sequence[EvalSpec], on_done: OnDone | None = None) -> list[EvalRecord]:
+        """Evaluate ``specs`` sequentially."""
+        records = []
+        for spec in specs:
+            record = self._run_one(spec)
+            if on_done is not None:
+                on_done(record)
+            records.append(record)
+        return records
+
+    def _run_one(self, spec: EvalSpec) -> EvalRecord:
+        use_alarm = (
+            spec.wall_limit is not None and threading.current_thread() is threading.main_thread()
+        )
+        if not use_alarm:
+            return run_spec(spec)
+
+        def on_alarm(signum: int, frame: Any) -> None:
+            raise _Timeout
+
+        start = time.perf_counter()
+        previous = signal.signal(signal.SIGALRM, on_alarm)
+        try:
+            signal.setitimer(signal.ITIMER_REAL, float(spec.wall_limit))
+            return run_spec(spec)
+        except _Timeout:
+            wall = time.perf_counter() - start
+            return failure_record(spec, "hung", f"time limit {spec.wall_limit:g} s", wall)
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0.0)
+            signal.signal(signal.SIGALRM, previous)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+def _worker_main(conn: Connection) -> None:
+    """Loop of a pool worker: receive a spec, send back its record; None stops."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    while True:
+        try:
+            spec = conn.recv()
+        except EOFError:
+            return
+        if spec is None:
+            return
+        conn.send(run_spec(spec))
+
+
+class _Worker:
+    def __init__(self, ctx: Any) -> None:
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        self.proc.start()
+        child.close()
+        self.spec: EvalSpec | None = None
+        self.started = 0.0
+
+    def kill(self) -> None:
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join(timeout=5.0)
+        self.conn.close()
+
+
+class LocalExecutor:
+    """A pool of ``workers`` persistent spawned processes; a hung or dead worker is replaced."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self._ctx = mp.get_context("spawn")  # no fork of a process holding torch threads
+        self._pool: list[_Worker] = []
+
+    def _ensure(self) -> None:
+        self._pool = [w if w.proc.is_alive() else self._replace(w) for w in self._pool]
+        while len(self._pool) < self.workers:
+            self._pool.append(_Worker(self._ctx))
+
+    def _replace(self, worker: _Worker) -> _Worker:
+        worker.kill()
+        return _Worker(self._ctx)
+
+    def run(self, specs: Sequence[EvalSpec], on_done: OnDone | None = None) -> list[EvalRecord]:
+        """Evaluate ``specs`` on the pool, at most ``workers`` at a time."""
+        self._ensure()
+        queue = list(specs)
+        done: dict[int, EvalRecord] = {}
+        order = [s.index for s in specs]
+
+        def finish(record: EvalRecord) -> None:
+            done[record.index] = record
+            if on_done is not None:
+                on_done(record)
+
+        while queue or any(w.spec is not None for w in self._pool):
+            for worker in self._pool:
+                if worker.spec is None and queue:
+                    worker.spec, worker.started = queue.pop(0), time.perf_counter()
+                    worker.conn.send(worker.spec)
+            busy = [w for w in self._pool if w.spec is not None]
+            now = time.perf_counter()
+            deadlines = [
+                w.started + w.spec.wall_limit - now for w in busy if w.spec.wall_limit is not None
+            ]
+            timeout = max(0.0, min(deadlines)) if deadlines else None
+            ready = wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout)
+            now = time.perf_counter()
+            for i, worker in enumerate(self._pool):
+                spec = worker.spec
+                if spec is None:
+                    continue
+                wall = now - worker.started
+                if worker.conn in ready:
+                    try:
+                        record = worker.conn.recv()
+                    except (EOFError, OSError):
+                        record = None
+                    if record is not None:
+                        worker.spec = None
+                        finish(record)
+                        continue
+                if worker.conn in ready or worker.proc.sentinel in ready:
+                    worker.proc.join(timeout=5.0)
+                    code = worker.proc.exitcode
+                    finish(failure_record(spec, "crashed", f"worker died (exit code {code})", wall))
+                    self._pool[i] = self._replace(worker)
+                elif spec.wall_limit is not None and wall >= spec.wall_limit:
+                    reason = f"time limit {spec.wall_limit:g} s"
+                    finish(failure_record(spec, "hung", reason, wall))
+                    self._pool[i] = self._replace(worker)
+        return [done[i] for i in order]
+
+    def close(self) -> None:
+        """Stop all workers."""
+        for worker in self._pool:
+            try:
+                worker.conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+            worker.proc.join(timeout=2.0)
+            worker.kill()
+        self._pool = []
+
+
+class RayExecutor:
+    """Evaluations as Ray tasks on a cluster (``address``) or a local ``workers``-CPU instance."""
+
+    def __init__(self, workers: int | None = None, address: str | None = None) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise ValueError("executor: ray is not installed (pip install mjswarm[ray])") from None
+        self._ray = ray
+        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self._owns = not ray.is_initialized()
+        if self._owns:
+            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+            if address:
+                ray.init(address=address, **kwargs)
+            else:
+                ray.init(num_cpus=self.workers, **kwargs)
+        self._remote = ray.remote(num_cpus=1, max_retries=0)(run_spec)
+
+    def run(self, specs: Sequence[EvalSpec], on_done: OnDone | None = None) -> list[EvalRecord]:
+        """Evaluate ``specs`` as Ray tasks, at most ``workers`` in flight."""
+        ray = self._ray
+        queue = list(specs)
+        flight: dict[Any, tuple[EvalSpec, float]] = {}
+        done: dict[int, EvalRecord] = {}
+
+        def finish(record: EvalRecord) -> None:
+            done[record.index] = record
+            if on_done is not None:
+                on_done(record)
+
+        while queue or flight:
+            while queue and len(flight) < self.workers:
+                spec = queue.pop(0)
+                flight[self._remote.remote(spec)] = (spec, time.perf_counter())
+            now = time.perf_counter()
+            limits = [
+                s.wall_limit - (now - t0) for s, t0 in flight.values() if s.wall_limit is not None
+            ]
+            timeout = max(0.0, min(limits)) if limits else None
+            ready, _ = ray.wait(list(flight), num_returns=1, timeout=timeout)
+            now = time.perf_counter()
+            for ref in ready:
+                spec, t0 = flight.pop(ref)
+                try:
+                    finish(ray.get(ref))
+                except Exception as err:  # noqa: BLE001 - worker death, task error
+                    reason = f"worker died ({type(err).__name__})"
+                    finish(failure_record(spec, "crashed", reason, now - t0))
+            for ref, (spec, t0) in list(flight.items()):
+                if spec.wall_limit is not None and now - t0 >= spec.wall_limit:
+                    ray.cancel(ref, force=True)
+                    flight.pop(ref)
+                    reason = f"time limit {spec.wall_limit:g} s"
+                    finish(failure_record(spec, "hung", reason, now - t0))
+        return [done[s.index] for s in specs]
+
+    def close(self) -> None:
+        """Shut down the Ray instance if this executor started it."""
+        if self._owns and self._ray.is_initialized():
+            self._ray.shutdown()
+
+
+def make_executor(kind: str, workers: int | None = None, address: str | None = None) -> Executor:
+    """Executor by name: ``inprocess``, ``local`` or ``ray``."""
+    if kind == "inprocess":
+        return InProcessExecutor(workers or 1)
+    if kind == "local":
+        return LocalExecutor(workers)
+    if kind == "ray":
+        return RayExecutor(workers, address)
+    raise ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {kind!r}")

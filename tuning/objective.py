@@ -1,0 +1,172 @@
+"""Objective: one evaluation (θ, task, seed) → one mission → a record, and its reward (DESIGN §9).
+
+An evaluation is a picklable :class:`EvalSpec`; running it anywhere (this process, a pool worker,
+a Ray task) gives an :class:`EvalRecord` with status ``ok`` / ``failed`` (the mission failed) /
+``crashed`` (exception or worker death) / ``hung`` (wall-clock limit). The reward is −mission time
+(s) on success and the failure penalty otherwise (paper §4.3): the penalty is not part of the record
+because it is a property of the study (fixed by the initial design unless given).
+
+Objectives are named: ``mission`` (real MuJoCo missions of base task ``task``, imported lazily so
+that tuning imports without MuJoCo), ``synthetic`` and friends (:mod:`tuning.synthetic`), or any
+``module:function`` with the signature ``fn(params, task, seed, record_path) -> dict``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mjswarm.params import PlannerParams
+
+STATUSES = ("ok", "failed", "crashed", "hung")  # final statuses of an evaluation
+
+OBJECTIVES: dict[str, str] = {
+    "mission": "tuning.objective:evaluate_mission",
+    "synthetic": "tuning.synthetic:evaluate",
+    "synthetic-noisy": "tuning.synthetic:evaluate_noisy",
+    "synthetic-fail": "tuning.synthetic:evaluate_with_failures",
+}
+
+
+@dataclass(frozen=True)
+class EvalSpec:
+    """What to evaluate: θ on base task ``task`` with ``seed``; picklable, runs anywhere."""
+
+    index: int  # evaluation number within the study
+    params: dict[str, float]  # θ as {m, T, delta_opt}
+    task: int  # base task
+    seed: int  # mission seed
+    objective: str = "mission"  # objective name or module:function
+    record_path: str | None = None  # .rrd path or None
+    wall_limit: float | None = None  # s, per-evaluation wall-clock limit
+
+    @property
+    def planner_params(self) -> PlannerParams:
+        """θ as validated PlannerParams."""
+        return PlannerParams(
+            m=int(self.params["m"]), T=self.params["T"], delta_opt=self.params["delta_opt"]
+        )
+
+
+@dataclass(frozen=True)
+class EvalRecord:
+    """Outcome of one evaluation; ``result`` is the mission result dict (None if it crashed)."""
+
+    index: int
+    status: str  # one of STATUSES
+    reason: str | None  # failure reason (mission's, "error: ...", "worker died", "time limit")
+    result: dict[str, Any] | None = field(default=None)
+    cpu_s: float = 0.0  # s, CPU time of the evaluation in its worker
+    wall_s: float = 0.0  # s, wall time of the evaluation
+
+    @property
+    def success(self) -> bool:
+        """True if the mission completed."""
+        return self.status == "ok"
+
+    @property
+    def mission_time(self) -> float | None:
+        """Mission time (s) of a successful evaluation."""
+        if not self.success or self.result is None:
+            return None
+        return float(self.result["mission_time"])
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable dict."""
+        return asdict(self)
+
+
+def resolve(objective: str) -> Callable[..., Any]:
+    """The evaluation function named by ``objective`` (a registered name or module:function)."""
+    target = OBJECTIVES.get(objective, objective)
+    module_name, sep, func_name = target.partition(":")
+    if not sep or not module_name or not func_name:
+        names = ", ".join(OBJECTIVES)
+        raise ValueError(
+            f"objective: expected one of {names} or module:function, got {objective!r}"
+        )
+    try:
+        func = getattr(importlib.import_module(module_name), func_name)
+    except (ImportError, AttributeError) as err:
+        raise ValueError(f"objective: cannot import {target!r} ({err})") from None
+    if not callable(func):
+        raise ValueError(f"objective: {target!r} is not callable")
+    return func
+
+
+def evaluate_mission(
+    params: PlannerParams,
+    task: int,
+    seed: int,
+    record_path: str | Path | None,
+    wall_limit: float | None = None,
+) -> dict[str, Any]:
+    """One real mission of base task ``task`` with every drone at θ (MissionResult dict)."""
+    from mjswarm.mission import run_mission  # lazy: tuning imports without MuJoCo
+    from mjswarm.scenario import base_task
+
+    result = run_mission(
+        base_task(task), params, seed, record_path=record_path, wall_limit=wall_limit
+    )
+    return result.to_dict()
+
+
+def run_spec(spec: EvalSpec) -> EvalRecord:
+    """Run one evaluation in this process; exceptions become ``crashed`` records, never raise."""
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    try:
+        func = resolve(spec.objective)
+        args = (spec.planner_params, spec.task, spec.seed, spec.record_path)
+        if OBJECTIVES.get(spec.objective, spec.objective) == OBJECTIVES["mission"]:
+            raw = func(*args, wall_limit=spec.wall_limit)
+        else:
+            raw = func(*args)
+        result = dict(raw.to_dict() if hasattr(raw, "to_dict") else raw)
+        success = bool(result["success"])
+        if success:
+            t_m = result.get("mission_time")
+            if t_m is None or not math.isfinite(float(t_m)):
+                raise ValueError(f"successful result without a finite mission_time: {t_m!r}")
+        status, reason = ("ok", None) if success else ("failed", str(result.get("reason")))
+    except Exception as err:  # noqa: BLE001 - any evaluation error is a recorded failure
+        last = traceback.format_exception_only(type(err), err)[-1].strip()
+        status, reason, result = "crashed", f"error: {last}", None
+    return EvalRecord(
+        index=spec.index,
+        status=status,
+        reason=reason,
+        result=result,
+        cpu_s=time.process_time() - cpu0,
+        wall_s=time.perf_counter() - wall0,
+    )
+
+
+def failure_record(spec: EvalSpec, status: str, reason: str, wall_s: float) -> EvalRecord:
+    """Record of an evaluation that did not return (worker death, time limit)."""
+    if status not in STATUSES[2:]:
+        raise ValueError(f"status: expected crashed or hung, got {status!r}")
+    return EvalRecord(index=spec.index, status=status, reason=reason, wall_s=wall_s)
+
+
+def penalty_from(success_rewards: Sequence[float]) -> float | None:
+    """Failure penalty slightly worse than the worst success (paper §4.3); None without successes.
+
+    penalty = worst − 0.1·(best − worst), or worst − 0.1·|worst| (at least 0.1 below) if all equal.
+    """
+    if not success_rewards:
+        return None
+    worst, best = min(success_rewards), max(success_rewards)
+    margin = 0.1 * (best - worst) if best > worst else max(0.1 * abs(worst), 0.1)
+    return float(worst - margin)
+
+
+def reward(record: EvalRecord, penalty: float | None) -> float | None:
+    """−mission time (s) on success; ``penalty`` on any failure (None while it is undefined)."""
+    t_m = record.mission_time
+    return -t_m if t_m is not None else penalty

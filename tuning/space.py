@@ -1,0 +1,88 @@
+"""Parameter space θ = (m, T, δ_opt): encoding to [0, 1]³ and the initial design (DESIGN §9).
+
+The domain comes from :mod:`mjswarm.params` (M_RANGE, T_RANGE, DELTA_RANGE). Encoded coordinates are
+``x = (x_m, x_T, x_δ)`` with ``x_m = (m − m_lo)/(m_hi − m_lo)`` on the grid of integer m and the two
+continuous parameters mapped linearly. The task index is a separate integer feature, never encoded.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import qmc
+
+from mjswarm.params import DELTA_RANGE, M_RANGE, T_RANGE, PlannerParams
+
+M_VALUES: tuple[int, ...] = tuple(range(M_RANGE[0], M_RANGE[1] + 1))  # admissible m
+DIM = 3  # encoded dimensions (m, T, δ_opt)
+
+
+def encode_m(m: int) -> float:
+    """Encoded coordinate of segment count ``m`` in [0, 1]."""
+    if m not in M_VALUES:
+        raise ValueError(f"m: expected one of {M_VALUES}, got {m!r}")
+    return (m - M_RANGE[0]) / (M_RANGE[1] - M_RANGE[0])
+
+
+M_ENCODED: tuple[float, ...] = tuple(encode_m(m) for m in M_VALUES)  # grid of x_m
+
+
+def encode(params: PlannerParams) -> np.ndarray:
+    """θ → x ∈ [0, 1]³ (shape (3,))."""
+    return np.array(
+        [
+            encode_m(params.m),
+            (params.T - T_RANGE[0]) / (T_RANGE[1] - T_RANGE[0]),
+            (params.delta_opt - DELTA_RANGE[0]) / (DELTA_RANGE[1] - DELTA_RANGE[0]),
+        ]
+    )
+
+
+def decode(x: np.ndarray) -> PlannerParams:
+    """Decode x ∈ [0, 1]³ (3,) to θ; m rounded to the nearest admissible value, x clipped."""
+    x = np.asarray(x, dtype=float)
+    if x.shape != (DIM,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"x: expected 3 finite coordinates, got {x!r}")
+    x = np.clip(x, 0.0, 1.0)
+    m = int(round(M_RANGE[0] + x[0] * (M_RANGE[1] - M_RANGE[0])))
+    t_val = T_RANGE[0] + x[1] * (T_RANGE[1] - T_RANGE[0])
+    d_val = DELTA_RANGE[0] + x[2] * (DELTA_RANGE[1] - DELTA_RANGE[0])
+    return PlannerParams(
+        m=m,
+        T=float(min(max(t_val, T_RANGE[0]), T_RANGE[1])),
+        delta_opt=float(min(max(d_val, DELTA_RANGE[0]), DELTA_RANGE[1])),
+    )
+
+
+def initial_design(tasks: list[int], per_task: int, seed: int) -> list[tuple[PlannerParams, int]]:
+    """Latin-hypercube initial design: ``per_task`` points per task, in task-cyclic order.
+
+    T and δ_opt come from one scipy LHS per task; m cycles through M_VALUES within each task (a
+    counter shared with the task cycle would confound them: a task would only ever see one m).
+    The order interleaves tasks (t0, t1, …, t0, t1, …) so that an interrupted design stays balanced.
+
+    Args:
+        tasks: base-task indices to cover.
+        per_task: points per task (≥ 1).
+        seed: seed of the Latin hypercubes.
+
+    Returns:
+        List of (θ, task) of length ``len(tasks) * per_task``.
+    """
+    if per_task < 1:
+        raise ValueError(f"per_task: expected ≥ 1, got {per_task}")
+    if not tasks:
+        raise ValueError("tasks: expected at least one task")
+    columns: dict[int, list[PlannerParams]] = {}
+    for k, task in enumerate(tasks):
+        sampler = qmc.LatinHypercube(d=2, seed=np.random.default_rng([seed, k, 7919]))
+        unit = sampler.random(per_task)  # (per_task, 2) in [0, 1)
+        columns[task] = [
+            decode(np.array([M_ENCODED[i % len(M_VALUES)], unit[i, 0], unit[i, 1]]))
+            for i in range(per_task)
+        ]
+    return [(columns[task][i], task) for i in range(per_task) for task in tasks]
+
+
+def random_params(rng: np.random.Generator) -> PlannerParams:
+    """One θ drawn uniformly over the domain (m uniform over M_VALUES)."""
+    return decode(np.array([rng.choice(M_ENCODED), rng.random(), rng.random()]))

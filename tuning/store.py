@@ -1,0 +1,269 @@
+"""SQLite study storage (stdlib ``sqlite3``, WAL): settings, every evaluation, every decision round.
+
+One file holds any number of studies. A study is identified by its name and fixed by its settings;
+reopening it with different settings raises ConfigError naming the differences. A *round* is one
+decision of the optimiser (round 0 = initial design): its evaluations are inserted as ``running`` in
+the same transaction as the round (with the optimiser CPU time and the GP hyperparameters it used),
+before any of them runs, and each evaluation is updated as soon as it finishes. A campaign that died
+therefore resumes exactly: finished evaluations are kept, ``running`` ones are run again, and the
+next decision sees the same data and warm-start hyperparameters as it would have without the crash.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import subprocess
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from mjswarm.errors import ConfigError
+from tuning.objective import EvalRecord, EvalSpec
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS studies (
+    name TEXT PRIMARY KEY, approach TEXT NOT NULL, settings TEXT NOT NULL,
+    code_version TEXT, created REAL);
+CREATE TABLE IF NOT EXISTS rounds (
+    study TEXT NOT NULL, round INTEGER NOT NULL, n_obs INTEGER NOT NULL, refit INTEGER NOT NULL,
+    optimiser_cpu_s REAL NOT NULL, model_state BLOB, created REAL,
+    PRIMARY KEY (study, round));
+CREATE TABLE IF NOT EXISTS evaluations (
+    study TEXT NOT NULL, idx INTEGER NOT NULL, round INTEGER NOT NULL,
+    m INTEGER NOT NULL, T REAL NOT NULL, delta_opt REAL NOT NULL, task INTEGER NOT NULL,
+    seed INTEGER NOT NULL, objective TEXT NOT NULL, status TEXT NOT NULL, reason TEXT,
+    result TEXT, reward REAL, cpu_s REAL, wall_s REAL, record_path TEXT, wall_limit REAL,
+    code_version TEXT, created REAL, finished REAL,
+    PRIMARY KEY (study, idx));
+"""
+
+
+@cache
+def code_version() -> str:
+    """Git commit of the code (``+dirty`` if modified), or the package version."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        sha = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--", "tuning", "mjswarm"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+        return sha + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return version("mjswarm")
+        except PackageNotFoundError:
+            return "unknown"
+
+
+@dataclass(frozen=True)
+class StoredEval:
+    """One evaluation as stored: its spec, its round and (once finished) its record."""
+
+    spec: EvalSpec
+    round: int
+    status: str  # running | ok | failed | crashed | hung
+    record: EvalRecord | None  # None while running
+    reward: float | None  # reward with the penalty known when it finished
+
+
+class Study:
+    """A named study in an SQLite file; see the module docstring.
+
+    Args:
+        path: SQLite file (created with its folder if missing).
+        name: study name.
+        approach: "average" or "single".
+        settings: JSON-serialisable settings that fix the study (compared on reopening).
+    """
+
+    def __init__(self, path: str | Path, name: str, approach: str, settings: dict[str, Any]):
+        if not name or not isinstance(name, str):
+            raise ConfigError(f"study: expected a non-empty name, got {name!r}")
+        self.path, self.name, self.approach = Path(path), name, approach
+        self.settings = json.loads(json.dumps(settings))
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self.db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+            self.db.execute("PRAGMA journal_mode=WAL")
+            self.db.execute("PRAGMA synchronous=NORMAL")
+            self.db.executescript(_SCHEMA)
+        except sqlite3.DatabaseError as err:
+            raise ConfigError(f"storage {self.path}: not a usable SQLite file ({err})") from None
+        row = self.db.execute(
+            "SELECT approach, settings FROM studies WHERE name = ?", (name,)
+        ).fetchone()
+        if row is None:
+            self.db.execute(
+                "INSERT INTO studies VALUES (?, ?, ?, ?, ?)",
+                (
+                    name,
+                    approach,
+                    json.dumps(self.settings, sort_keys=True),
+                    code_version(),
+                    time.time(),
+                ),
+            )
+            self.created = True
+        else:
+            self.created = False
+            old = {"approach": row[0], **json.loads(row[1])}
+            new = {"approach": approach, **self.settings}
+            diff = sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
+            if diff:
+                parts = ", ".join(f"{k}: stored {old.get(k)!r}, given {new.get(k)!r}" for k in diff)
+                raise ConfigError(
+                    f"study {name!r} in {self.path} exists with different settings ({parts}); "
+                    "use another --study name or the stored settings"
+                )
+
+    def close(self) -> None:
+        """Close the connection."""
+        self.db.close()
+
+    def add_round(
+        self,
+        round_index: int,
+        specs: Sequence[EvalSpec],
+        n_obs: int,
+        refit: bool,
+        optimiser_cpu_s: float,
+        model_state: bytes | None,
+    ) -> None:
+        """Store one decision and its evaluations (as ``running``) atomically."""
+        now, version = time.time(), code_version()
+        with self.db:
+            self.db.execute("BEGIN IMMEDIATE")
+            self.db.execute(
+                "INSERT INTO rounds VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (self.name, round_index, n_obs, int(refit), optimiser_cpu_s, model_state, now),
+            )
+            self.db.executemany(
+                "INSERT INTO evaluations (study, idx, round, m, T, delta_opt, task, seed, "
+                "objective, status, record_path, wall_limit, code_version, created) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'running', ?, ?, ?, ?)",
+                [
+                    (
+                        self.name,
+                        s.index,
+                        round_index,
+                        int(s.params["m"]),
+                        s.params["T"],
+                        s.params["delta_opt"],
+                        s.task,
+                        s.seed,
+                        s.objective,
+                        s.record_path,
+                        s.wall_limit,
+                        version,
+                        now,
+                    )
+                    for s in specs
+                ],
+            )
+
+    def finish(self, record: EvalRecord, reward: float | None) -> None:
+        """Store the outcome of a finished evaluation."""
+        with self.db:
+            cur = self.db.execute(
+                "UPDATE evaluations SET status = ?, reason = ?, result = ?, reward = ?, "
+                "cpu_s = ?, wall_s = ?, finished = ? WHERE study = ? AND idx = ?",
+                (
+                    record.status,
+                    record.reason,
+                    None if record.result is None else json.dumps(record.result),
+                    reward,
+                    record.cpu_s,
+                    record.wall_s,
+                    time.time(),
+                    self.name,
+                    record.index,
+                ),
+            )
+        if cur.rowcount != 1:
+            raise RuntimeError(f"evaluation {record.index} of study {self.name!r} is not stored")
+
+    def evaluations(self) -> list[StoredEval]:
+        """All evaluations of the study in index order."""
+        rows = self.db.execute(
+            "SELECT idx, round, m, T, delta_opt, task, seed, objective, status, reason, result, "
+            "reward, cpu_s, wall_s, record_path, wall_limit FROM evaluations WHERE study = ? "
+            "ORDER BY idx",
+            (self.name,),
+        ).fetchall()
+        out = []
+        for (
+            idx,
+            rnd,
+            m,
+            t_h,
+            delta,
+            task,
+            seed,
+            objective,
+            status,
+            reason,
+            result,
+            reward,
+            cpu_s,
+            wall_s,
+            record_path,
+            wall_limit,
+        ) in rows:
+            spec = EvalSpec(
+                index=idx,
+                params={"m": int(m), "T": t_h, "delta_opt": delta},
+                task=task,
+                seed=seed,
+                objective=objective,
+                record_path=record_path,
+                wall_limit=wall_limit,
+            )
+            record = None
+            if status != "running":
+                record = EvalRecord(
+                    index=idx,
+                    status=status,
+                    reason=reason,
+                    result=None if result is None else json.loads(result),
+                    cpu_s=cpu_s or 0.0,
+                    wall_s=wall_s or 0.0,
+                )
+            out.append(
+                StoredEval(spec=spec, round=rnd, status=status, record=record, reward=reward)
+            )
+        return out
+
+    def rounds(self) -> list[dict[str, Any]]:
+        """All decision rounds in order: round, n_obs, refit, optimiser_cpu_s (no model state)."""
+        rows = self.db.execute(
+            "SELECT round, n_obs, refit, optimiser_cpu_s FROM rounds WHERE study = ? "
+            "ORDER BY round",
+            (self.name,),
+        ).fetchall()
+        return [
+            dict(zip(("round", "n_obs", "refit", "optimiser_cpu_s"), r, strict=True)) for r in rows
+        ]
+
+    def model_state(self, round_index: int) -> bytes | None:
+        """GP hyperparameters stored with round ``round_index`` (None if none)."""
+        row = self.db.execute(
+            "SELECT model_state FROM rounds WHERE study = ? AND round = ?",
+            (self.name, round_index),
+        ).fetchone()
+        return None if row is None else row[0]
