@@ -1,0 +1,176 @@
+"""The flight API: a swarm of N drones stepped at 500 Hz under the SE(3) controller.
+
+``Swarm(starts)`` composes and compiles the scene, then each ``step(ref)`` runs the vectorised
+controller on the current state and advances the physics by exactly one ``mujoco.mj_step``
+(2 ms, RK4). State is read through zero-copy views of ``data.qpos``/``data.qvel``. Later parts
+(the mission loop, recording) use ``state()``, ``contacts()``, ``last_thrusts`` and
+``warnings()``; ``model`` and ``data`` are the raw MuJoCo objects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from mjswarm.control import Gains, Reference, SE3Controller
+from mjswarm.scene import DRONE_PREFIX, FLOOR_NAME, build_scene, check_starts, compile_scene
+from mjswarm.vehicle import VehicleParams, default_vehicle
+
+_BAD_STATE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADCTRL,
+)
+
+
+@dataclass(frozen=True)
+class SwarmState:
+    """Snapshot of all drones' states (copies, safe to keep)."""
+
+    pos: np.ndarray  # (N, 3) m world
+    vel: np.ndarray  # (N, 3) m/s world
+    quat: np.ndarray  # (N, 4) w, x, y, z (MuJoCo order), body → world
+    omega: np.ndarray  # (N, 3) rad/s body frame
+
+
+class Swarm:
+    """N drones in one MuJoCo model, flown by one vectorised SE(3) controller.
+
+    Args:
+        starts: (N, 3) m start positions; the drones start at rest and level.
+        vehicle: parameters; default the bundled cf2.
+        gains: controller gains; default the DESIGN §3 starting gains.
+        motor_lag: first-order rotor lag (τ = vehicle.motor_tau); rotors start at hover thrust.
+        feedforward: feed Ωd and Ω̇d forward from the reference jerk and snap.
+        yaws: (N,) rad start headings; default 0.
+    """
+
+    def __init__(
+        self,
+        starts: np.ndarray,
+        vehicle: VehicleParams | None = None,
+        gains: Gains | None = None,
+        motor_lag: bool = False,
+        feedforward: bool = True,
+        yaws: np.ndarray | None = None,
+    ) -> None:
+        pos, yaw = check_starts(starts, yaws)
+        self.vehicle = default_vehicle() if vehicle is None else vehicle
+        self.n: int = pos.shape[0]
+        self.mjcf_root = build_scene(pos, yaw, self.vehicle, motor_lag=motor_lag)
+        self.model: mujoco.MjModel = compile_scene(self.mjcf_root)
+        self.data: mujoco.MjData = mujoco.MjData(self.model)
+        self.dt: float = float(self.model.opt.timestep)
+        self.steps: int = 0
+        self.motor_lag = bool(motor_lag)
+        self.controller = SE3Controller(self.n, self.vehicle, gains, feedforward)
+        self._index_model()
+        n = self.n
+        qpos = self.data.qpos.reshape(n, 7)
+        qvel = self.data.qvel.reshape(n, 6)
+        self._pos, self._quat = qpos[:, 0:3], qpos[:, 3:7]
+        self._vel, self._omega = qvel[:, 0:3], qvel[:, 3:6]
+        self._ctrl = self.data.ctrl.reshape(n, 4)
+        self._thrusts = np.full((n, 4), self.vehicle.hover_thrust)
+        self._ctrl[:] = self._thrusts
+        if self.motor_lag:
+            self.data.act[:] = self.vehicle.hover_thrust
+        mujoco.mj_forward(self.model, self.data)
+
+    def _index_model(self) -> None:
+        """Check the qpos/qvel/ctrl layout is drone-major and map geoms to drones."""
+        m, n = self.model, self.n
+        if m.nq != 7 * n or m.nv != 6 * n or m.nu != 4 * n:
+            raise RuntimeError(f"scene layout: unexpected nq={m.nq}, nv={m.nv}, nu={m.nu}")
+        root_to_drone = np.full(m.nbody, -1, dtype=np.int64)
+        for i in range(n):
+            body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{DRONE_PREFIX}{i}/")
+            jnt = m.body_jntadr[body]
+            if body < 0 or m.jnt_qposadr[jnt] != 7 * i or m.jnt_dofadr[jnt] != 6 * i:
+                raise RuntimeError(f"scene layout: drone {i} state is not at its drone-major slot")
+            root_to_drone[body] = i
+        for a in range(m.nu):
+            want = f"{DRONE_PREFIX}{a // 4}/m{a % 4 + 1}"
+            if m.actuator(a).name != want:
+                raise RuntimeError(
+                    f"scene layout: actuator {a} is {m.actuator(a).name}, not {want}"
+                )
+        self._geom_drone = root_to_drone[m.body_rootid[m.geom_bodyid]]  # (ngeom,), -1 = world
+        self._floor_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_NAME)
+
+    @property
+    def time(self) -> float:
+        """Simulation time, s."""
+        return float(self.data.time)
+
+    @property
+    def last_thrusts(self) -> np.ndarray:
+        """Rotor thrusts commanded by the last step (N, 4) N, M1..M4 (hover before any step)."""
+        return self._thrusts.copy()
+
+    def state(self) -> SwarmState:
+        """Copy of the current state of all drones."""
+        return SwarmState(
+            pos=self._pos.copy(),
+            vel=self._vel.copy(),
+            quat=self._quat.copy(),
+            omega=self._omega.copy(),
+        )
+
+    def step(self, ref: Reference) -> np.ndarray:
+        """Run the controller on the current state, then one physics step (``dt``).
+
+        Args:
+            ref: desired flat outputs for all N drones at the current time.
+
+        Returns:
+            (N, 4) N rotor thrusts commanded for this step.
+        """
+        if not isinstance(ref, Reference):
+            raise ValueError(f"ref: expected a Reference, got {type(ref).__name__}")
+        thrusts = self.controller(self._pos, self._vel, self._quat, self._omega, ref)
+        self._ctrl[:] = thrusts
+        self._thrusts = thrusts
+        mujoco.mj_step(self.model, self.data)
+        self.steps += 1
+        return thrusts
+
+    def contacts(self) -> tuple[list[tuple[int, int]], list[int]]:
+        """Contacts found in the last step's collision pass.
+
+        Returns:
+            (sorted drone pairs (i, j) with i < j in contact, sorted drones touching the floor).
+        """
+        ncon = self.data.ncon
+        if ncon == 0:
+            return [], []
+        geoms = self.data.contact.geom[:ncon]
+        drones = self._geom_drone[geoms]  # (ncon, 2), -1 for world geoms
+        pairs: set[tuple[int, int]] = set()
+        floor: set[int] = set()
+        for (g1, g2), (d1, d2) in zip(geoms.tolist(), drones.tolist(), strict=True):
+            if d1 >= 0 and d2 >= 0 and d1 != d2:
+                pairs.add((min(d1, d2), max(d1, d2)))
+            elif d1 >= 0 and g2 == self._floor_geom:
+                floor.add(d1)
+            elif d2 >= 0 and g1 == self._floor_geom:
+                floor.add(d2)
+        return sorted(pairs), sorted(floor)
+
+    def warnings(self) -> bool:
+        """True if MuJoCo flagged an unstable or non-finite state since the start."""
+        if any(self.data.warning[w].number > 0 for w in _BAD_STATE_WARNINGS):
+            return True
+        return not (np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all())
+
+    def warning_messages(self) -> list[str]:
+        """Names and counts of the MuJoCo warnings raised so far (for failure reasons)."""
+        out = []
+        for w in range(mujoco.mjtWarning.mjNWARNING):
+            count = self.data.warning[w].number
+            if count:
+                out.append(f"{mujoco.mjtWarning(w).name} x{count}")
+        return out
