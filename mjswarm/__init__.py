@@ -1,0 +1,7 @@
+"""mjswarm: MuJoCo physics-in-the-loop testbed for decentralized multi-drone trajectory generation."""
+
+import os
+
+# The testbed never renders through dm_control (recordings go to Rerun); without this, importing
+# dm_control.mjcf probes GLFW and warns on headless machines. A user's own MUJOCO_GL wins.
+os.environ.setdefault("MUJOCO_GL", "disable")

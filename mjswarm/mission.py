@@ -1,0 +1,476 @@
+"""One mission: lockstep MuJoCo physics, SE(3) control, decentralized ATOMICA replanning, commits.
+
+The loop (DESIGN §6), at 500 Hz of sim time:
+
+1. publish the plans whose compute latency has elapsed (the commit check of the decentralized
+   protocol: a plan that conflicts with a commit published after its snapshot is discarded);
+2. start the replans that are due (each drone on its own knot grid, planning from the state of its
+   *committed* trajectory at the plan start t_s = first own knot ≥ t + δ_opt);
+3. control every drone on its commit, step the physics once;
+4. watch for contact, crash, arrival, deadlock, timeout and the wall-clock limit.
+
+Sim time stops while a planner computes (lockstep); the cost of computing is paid in sim time as
+the latency δ_opt between the start of a replan and its publication.
+
+``run_mission`` never raises for a failed flight: a failure is a :class:`MissionResult`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjswarm import atomica, separation
+from mjswarm.control import Reference
+from mjswarm.params import ParamSet, PlannerParams
+from mjswarm.record import write_recording
+from mjswarm.scenario import Protocol, Scenario, path_crossings
+from mjswarm.sim import Swarm
+from mjswarm.trace import EventKind, EventRecord, PlanRecord, TraceBuffer
+from mjswarm.trajectory import Trajectory
+
+ARRIVAL_RADIUS = 0.1  # m, distance to goal that counts as arrived
+ARRIVAL_SPEED = 0.1  # m/s, speed below which an arrival counts
+DEADLOCK_WINDOW = 5.0  # s, a window with no progress by any drone still en route is a deadlock
+DEADLOCK_PROGRESS = 0.05  # m, progress that counts (decrease of the best distance to goal)
+PROGRESS_PERIOD = 0.25  # s, how often the progress history is sampled
+TRACKING_ALARM = 0.3  # m, tracking error counted as a resync event
+MAX_TILT_COS = 0.0  # cos of the tilt beyond which the drone has crashed (90°)
+REFERENCE_BLOCK = 50  # physics steps of reference sampled at once per drone
+PLAN_POINTS = 24  # samples of each plan kept for the recording
+WALL_CHECK_STEPS = 250  # physics steps between wall-clock checks
+
+
+@dataclass(frozen=True)
+class DroneStats:
+    """Per-drone outcome and planner statistics."""
+
+    task: int  # base task the drone was assigned to
+    params: dict[str, float]  # θ flown (m, T s, delta_opt s)
+    arrival_time: float | None  # s, None if it never arrived
+    replans: int  # replans started
+    rejected_plans: int  # plans discarded by the commit check
+    ccp_iterations: int  # CCP iterations run
+    accepted_iterations: int  # CCP iterations accepted
+    starvation: int  # replans that accepted no iteration
+    resyncs: int  # tracking-error alarms (> TRACKING_ALARM)
+    cpu_time: float  # s, planner CPU time
+
+
+@dataclass(frozen=True)
+class MissionResult:
+    """Outcome of one mission; serialises to JSON with :meth:`to_dict`."""
+
+    scenario: str
+    n_drones: int
+    seed: int
+    success: bool
+    reason: str | None  # collision | crash | deadlock | timeout | wall_limit | error
+    detail: str  # one line on what happened
+    mission_time: float | None  # s, arrival of the last drone (None unless success)
+    arrival_times: tuple[float | None, ...]  # s per drone
+    min_separation: float  # m, smallest centre distance flown (inf for one drone)
+    sim_time: float  # s, sim time at the end
+    wall_time: float  # s
+    cpu_time: float  # s, planner CPU time of all drones
+    replans: int
+    rejected_plans: int
+    ccp_iterations: int
+    accepted_iterations: int
+    starvation: int
+    resyncs: int
+    invariant_violations: int  # commit pairs found closer than d_min (checked if asked)
+    drones: tuple[DroneStats, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable dict (inf separation becomes None)."""
+        out = asdict(self)
+        if not math.isfinite(self.min_separation):
+            out["min_separation"] = None
+        out["arrival_times"] = list(self.arrival_times)
+        out["drones"] = [asdict(d) for d in self.drones]
+        return out
+
+
+@dataclass
+class _Pending:
+    """A plan computed and waiting for its publication time."""
+
+    publish: float  # s, sim time of publication (start of replan + δ_opt)
+    t_s: float  # s, start of the new plan on the own knot grid
+    commit: Trajectory  # old commit up to t_s spliced with the new plan
+    changed: bool  # False if the plan is the guess (nothing accepted): commit unchanged
+    snapshot: np.ndarray  # (N,) int, commit versions seen when planning
+    result: atomica.PlanResult
+
+
+@dataclass
+class _Drone:
+    """Mutable per-drone state of a mission in progress."""
+
+    params: PlannerParams
+    goal: np.ndarray  # (3,) m
+    commit: Trajectory
+    next_plan: float = 0.0  # s, sim time of the next replan
+    pending: _Pending | None = None
+    arrival: float | None = None
+    replans: int = 0
+    rejected: int = 0
+    iterations: int = 0
+    accepted: int = 0
+    starvation: int = 0
+    resyncs: int = 0
+    cpu: float = 0.0
+    alarm: bool = False  # tracking error currently above TRACKING_ALARM
+
+
+def run_mission(
+    scenario: Scenario,
+    params: ParamSet | PlannerParams | None = None,
+    seed: int | None = None,
+    *,
+    record_path: str | Path | None = None,
+    wall_limit: float | None = None,
+    check_invariant: bool = False,
+) -> MissionResult:
+    """Fly one mission and return its outcome; never raises for a failed flight.
+
+    Args:
+        scenario: what to fly (starts, goals, limits, options).
+        params: θ for every drone or per base task; overrides the scenario's (None: scenario's).
+        seed: overrides ``scenario.sim.seed`` (start jitter); None keeps it.
+        record_path: write a Rerun recording there (None: no recording).
+        wall_limit: s of wall clock; overrides ``scenario.sim.wall_limit``.
+        check_invariant: check after every commit that all pairs of commits keep d_min for all t
+            (sampled every 5 ms); violations are counted in the result.
+
+    Raises:
+        ConfigError: bad input (e.g. a per-task parameter set without a drone's task).
+    """
+    if seed is not None:
+        scenario = scenario.with_options(seed=int(seed))
+    drone_params = scenario.resolve_params(params)
+    mission = _Mission(scenario, drone_params, record_path, wall_limit, check_invariant)
+    try:
+        return mission.run()
+    except Exception as err:  # noqa: BLE001 - a solver/physics exception is a failed flight
+        return mission.result("error", f"{type(err).__name__}: {err}")
+
+
+class _Mission:
+    """A mission in progress: the swarm, each drone's commit and planner state, the monitors."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        drone_params: list[PlannerParams],
+        record_path: str | Path | None,
+        wall_limit: float | None,
+        check_invariant: bool,
+    ) -> None:
+        self.sc = scenario
+        self.limits = scenario.limits
+        self.n = scenario.n_drones
+        self.tasks = scenario.tasks()
+        starts = scenario.initial_positions()
+        self.swarm = Swarm(starts, motor_lag=scenario.sim.motor_lag)
+        self.dt = self.swarm.dt
+        self.drones = [
+            _Drone(p, scenario.goals[i].copy(), Trajectory.hover(starts[i], 0.0, p.T))
+            for i, p in enumerate(drone_params)
+        ]
+        self.versions = np.zeros(self.n, dtype=int)
+        self.timeout = scenario.timeout()
+        self.wall_limit = scenario.sim.wall_limit if wall_limit is None else float(wall_limit)
+        self.check_invariant = check_invariant
+        self.invariant_violations = 0
+        self.collision_size = 2.0 * float(self.swarm.vehicle.collision_half_size[0])
+        self.min_sep = math.inf
+        self.best_dist = np.linalg.norm(starts - scenario.goals, axis=1)
+        self.progress: list[tuple[float, np.ndarray]] = []
+        self.record_path = Path(record_path) if record_path is not None else None
+        self.trace: TraceBuffer | None = None
+        if self.record_path is not None:
+            self.trace = TraceBuffer(
+                scenario.name,
+                starts,
+                scenario.goals,
+                self.tasks,
+                path_crossings(scenario.starts, scenario.goals),
+                self.limits.d_min,
+                self.collision_size,
+                scenario.recording.rate_hz,
+            )
+        self.ref = np.zeros((5, self.n, 3))
+        self.ref_block = np.zeros((5, self.n, REFERENCE_BLOCK, 3))
+        self.ref_origin = np.full(self.n, -(10**9), dtype=int)  # step at block index 0
+        self.wall_start = time.monotonic()
+        self.t = 0.0
+
+    # ------------------------------------------------------------------ main loop
+    def run(self) -> MissionResult:
+        """Step until every drone arrived or a failure ends the mission."""
+        iu = np.triu_indices(self.n, 1)
+        yaw = np.zeros(self.n)
+        step = 0
+        while True:
+            self.t = step * self.dt
+            self._events()
+            self._reference(step)
+            ref = Reference(*self.ref, yaw)
+            thrusts = self.swarm.step(ref)
+            step += 1
+            self.t = step * self.dt
+            state = self.swarm.state()
+            seps = np.linalg.norm(state.pos[iu[0]] - state.pos[iu[1]], axis=-1)
+            sep_now = float(seps.min()) if seps.size else math.inf
+            self.min_sep = min(self.min_sep, sep_now)
+            if self.trace is not None and self.trace.due(self.t):
+                self.trace.append(
+                    self.t, step, state.pos, state.quat, state.vel, thrusts, self.ref[0], sep_now
+                )
+            failure = self._failure(state, sep_now)
+            if failure is not None:
+                return self.result(*failure)
+            self._arrivals(state)
+            if all(d.arrival is not None for d in self.drones):
+                return self.result(None, "all drones reached their goals")
+            self._tracking(state)
+            if self._deadlocked():
+                return self.result("deadlock", f"no progress in {DEADLOCK_WINDOW:g} s")
+            if self.t >= self.timeout:
+                return self.result("timeout", f"not all drones arrived by {self.timeout:.1f} s")
+            if step % WALL_CHECK_STEPS == 0 and self._wall_exceeded():
+                return self.result("wall_limit", f"wall clock exceeded {self.wall_limit:g} s")
+
+    # ------------------------------------------------------------------ planning
+    def _events(self) -> None:
+        """Publish due plans (in drone order), then start due replans (in drone order)."""
+        eps = 0.5 * self.dt
+        for i, d in enumerate(self.drones):
+            if d.pending is not None and d.pending.publish <= self.t + eps:
+                self._publish(i)
+        for i, d in enumerate(self.drones):
+            if d.pending is None and d.arrival is None and d.next_plan <= self.t + eps:
+                self._replan(i)
+                if self._wall_exceeded():
+                    return
+
+    def _replan(self, i: int) -> None:
+        """Plan drone i from its commit at its next knot ≥ t + δ_opt; publish after δ_opt."""
+        d = self.drones[i]
+        p = d.params
+        t_s = math.ceil((self.t + p.delta_opt) / p.h - 1e-9) * p.h
+        sequential = self.sc.sim.protocol == Protocol.SEQUENTIAL
+        neighbours = [
+            (o.pending.commit if sequential and o.pending is not None else o.commit)
+            for j, o in enumerate(self.drones)
+            if j != i
+        ]
+        res = atomica.plan(
+            d.commit,
+            t_s,
+            d.goal,
+            neighbours,
+            p,
+            self.limits,
+            compute_scale=self.sc.sim.compute_scale,
+            max_iterations=self.sc.sim.deterministic_iterations,
+        )
+        d.replans += 1
+        d.iterations += res.iterations_run
+        d.accepted += res.iterations_accepted
+        d.cpu += res.cpu_time
+        changed = res.iterations_accepted > 0
+        if not changed:
+            d.starvation += 1
+        commit = d.commit.splice(res.trajectory, t_s) if changed else d.commit
+        d.pending = _Pending(self.t + p.delta_opt, t_s, commit, changed, self.versions.copy(), res)
+
+    def _publish(self, i: int) -> None:
+        """Commit drone i's pending plan unless it conflicts with a newer commit of another."""
+        d = self.drones[i]
+        pend = d.pending
+        assert pend is not None
+        d.pending = None
+        rejected = False
+        if pend.changed and self.sc.sim.protocol == Protocol.DECENTRALIZED:
+            newer = np.flatnonzero(self.versions != pend.snapshot)
+            rejected = any(
+                not separation.hull_separated(
+                    pend.commit, self.drones[j].commit, pend.t_s, self.limits.d_min
+                )
+                for j in newer
+                if j != i
+            )
+        self._record_plan(i, pend, rejected)
+        if rejected:
+            d.rejected += 1
+            d.next_plan = self.t
+            self._event(i, EventKind.REJECTED_PLAN, "plan conflicts with a newer commit")
+            return
+        d.next_plan = pend.t_s
+        if pend.changed:
+            d.commit = pend.commit.drop_before(self.t - 1.0)
+            self.versions[i] += 1
+            self.ref_origin[i] = -(10**9)
+            if self.check_invariant:
+                self._check_invariant(i)
+
+    def _check_invariant(self, i: int) -> None:
+        """Count commit pairs (i, j) closer than d_min at any sampled t ≥ now."""
+        tol = 1e-6
+        for j, o in enumerate(self.drones):
+            if j != i:
+                sep = separation.sampled_separation(self.drones[i].commit, o.commit, self.t)
+                if sep < self.limits.d_min - tol:
+                    self.invariant_violations += 1
+
+    # ------------------------------------------------------------------ reference
+    def _reference(self, step: int) -> None:
+        """Fill self.ref (5, N, 3) with each commit's position..snap at this step."""
+        idx = step - self.ref_origin
+        stale = np.flatnonzero((idx < 0) | (idx >= REFERENCE_BLOCK))
+        if stale.size:
+            times = (step + np.arange(REFERENCE_BLOCK)) * self.dt
+            for i in stale:
+                self.ref_block[:, i] = self.drones[i].commit.sample(times, 4)
+            self.ref_origin[stale] = step
+            idx = step - self.ref_origin
+        self.ref[:] = self.ref_block[:, np.arange(self.n), idx]
+
+    # ------------------------------------------------------------------ monitors
+    def _failure(self, state: Any, sep_now: float) -> tuple[str, str] | None:
+        """(reason, detail) if the swarm collided or crashed, else None."""
+        if not (np.all(np.isfinite(state.pos)) and np.all(np.isfinite(state.quat))):
+            return "crash", "non-finite state"
+        if self.swarm.warnings():
+            return "crash", "MuJoCo reported a simulation instability"
+        pairs, floor = self.swarm.contacts()
+        if pairs:
+            i, j = pairs[0]
+            return "collision", f"drones {i} and {j} touched at t={self.t:.2f} s"
+        if sep_now < self.collision_size:
+            return "collision", f"separation {sep_now:.3f} m below the vehicle size"
+        if floor:
+            return "crash", f"drone {floor[0]} hit the floor at t={self.t:.2f} s"
+        q = state.quat
+        cos_tilt = 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)
+        if np.any(cos_tilt < MAX_TILT_COS):
+            return "crash", f"drone {int(np.argmin(cos_tilt))} tilted beyond 90°"
+        return None
+
+    def _arrivals(self, state: Any) -> None:
+        """Mark drones within ARRIVAL_RADIUS of their goal and slower than ARRIVAL_SPEED."""
+        goals = self.sc.goals
+        dist = np.linalg.norm(state.pos - goals, axis=1)
+        self.best_dist = np.minimum(self.best_dist, dist)
+        speed = np.linalg.norm(state.vel, axis=1)
+        for i in np.flatnonzero((dist < ARRIVAL_RADIUS) & (speed < ARRIVAL_SPEED)):
+            d = self.drones[i]
+            if d.arrival is None:
+                d.arrival = self.t
+                self._event(int(i), EventKind.ARRIVAL, f"reached its goal at {self.t:.2f} s")
+
+    def _tracking(self, state: Any) -> None:
+        """Count excursions of the tracking error beyond TRACKING_ALARM."""
+        err = np.linalg.norm(state.pos - self.ref[0], axis=1)
+        for i, d in enumerate(self.drones):
+            high = bool(err[i] > TRACKING_ALARM)
+            if high and not d.alarm:
+                d.resyncs += 1
+                self._event(i, EventKind.RESYNC, f"tracking error {err[i]:.2f} m")
+            d.alarm = high
+
+    def _deadlocked(self) -> bool:
+        """True if no drone still en route gained DEADLOCK_PROGRESS within DEADLOCK_WINDOW."""
+        if self.progress and self.t - self.progress[-1][0] < PROGRESS_PERIOD - 1e-9:
+            return False
+        self.progress.append((self.t, self.best_dist.copy()))
+        while self.progress and self.t - self.progress[0][0] > DEADLOCK_WINDOW + 1e-9:
+            self.progress.pop(0)
+        t_old, old = self.progress[0]
+        if self.t - t_old < DEADLOCK_WINDOW - PROGRESS_PERIOD:
+            return False
+        en_route = np.array([d.arrival is None for d in self.drones])
+        gained = old - self.best_dist
+        return bool(np.all(gained[en_route] < DEADLOCK_PROGRESS))
+
+    def _wall_exceeded(self) -> bool:
+        return time.monotonic() - self.wall_start > self.wall_limit
+
+    # ------------------------------------------------------------------ output
+    def _event(self, drone: int | None, kind: EventKind, text: str) -> None:
+        if self.trace is not None:
+            self.trace.add_event(EventRecord(self.t, drone, kind.value, text))
+
+    def _record_plan(self, i: int, pend: _Pending, rejected: bool) -> None:
+        if self.trace is None:
+            return
+        res = pend.result
+        t = np.linspace(pend.t_s, pend.t_s + self.drones[i].params.T, PLAN_POINTS)
+        self.trace.add_plan(
+            PlanRecord(
+                time=self.t,
+                drone=i,
+                points=res.trajectory.sample(t, 0)[0],
+                iterations=res.iterations_run,
+                accepted=res.iterations_accepted,
+                cpu_time=res.cpu_time,
+                rejected=rejected,
+                status=res.status,
+            )
+        )
+
+    def result(self, reason: str | None, detail: str) -> MissionResult:
+        """Build the MissionResult (success iff reason is None); write the recording if asked."""
+        ds = self.drones
+        arrivals = tuple(d.arrival for d in ds)
+        success = reason is None
+        stats = tuple(
+            DroneStats(
+                task=int(self.tasks[i]),
+                params=d.params.as_dict(),
+                arrival_time=d.arrival,
+                replans=d.replans,
+                rejected_plans=d.rejected,
+                ccp_iterations=d.iterations,
+                accepted_iterations=d.accepted,
+                starvation=d.starvation,
+                resyncs=d.resyncs,
+                cpu_time=d.cpu,
+            )
+            for i, d in enumerate(ds)
+        )
+        res = MissionResult(
+            scenario=self.sc.name,
+            n_drones=self.n,
+            seed=self.sc.sim.seed,
+            success=success,
+            reason=reason,
+            detail=detail,
+            mission_time=max(a for a in arrivals if a is not None) if success else None,
+            arrival_times=arrivals,
+            min_separation=self.min_sep,
+            sim_time=self.t,
+            wall_time=time.monotonic() - self.wall_start,
+            cpu_time=sum(d.cpu for d in ds),
+            replans=sum(d.replans for d in ds),
+            rejected_plans=sum(d.rejected for d in ds),
+            ccp_iterations=sum(d.iterations for d in ds),
+            accepted_iterations=sum(d.accepted for d in ds),
+            starvation=sum(d.starvation for d in ds),
+            resyncs=sum(d.resyncs for d in ds),
+            invariant_violations=self.invariant_violations,
+            drones=stats,
+        )
+        if self.trace is not None and self.record_path is not None:
+            if not success:
+                self._event(None, EventKind.FAILURE, f"{reason}: {detail}")
+            write_recording(self.record_path, self.trace.finish(), res.to_dict())
+        return res

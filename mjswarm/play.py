@@ -1,0 +1,147 @@
+"""``python -m mjswarm.play``: fly one mission, print its outcome, write a Rerun recording.
+
+Examples::
+
+    python -m mjswarm.play scenarios/task3.yaml
+    python -m mjswarm.play scenarios/circle12.yaml --params scenarios/per_task_params.yaml
+    python -m mjswarm.play --circle 8 --radius 10 --seed 3 --json --no-record
+
+Exit status: 0 when the mission ran (also when it failed as a flight), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from mjswarm.cli import OneLineParser, bad_input
+from mjswarm.errors import ConfigError
+from mjswarm.mission import MissionResult, run_mission
+from mjswarm.params import ParamSet, load_param_file
+from mjswarm.scenario import Scenario, circle_scenario, load_scenario
+
+PROG = "python -m mjswarm.play"
+RECORDINGS_DIR = Path("recordings")  # default output folder, relative to the working directory
+
+
+def build_parser() -> OneLineParser:
+    """The play command's flags."""
+    p = OneLineParser(prog=PROG, description="Fly one mission in MuJoCo and report its outcome.")
+    p.add_argument("scenario", nargs="?", type=Path, help="scenario YAML file")
+    p.add_argument(
+        "--circle", type=int, metavar="N", help="fly a random circle of N drones"
+    )
+    p.add_argument("--radius", type=float, default=10.0, help="circle radius, m (default 10)")
+    p.add_argument("--params", type=Path, metavar="FILE", help="parameter file (one θ or per task)")
+    p.add_argument(
+        "--seed", type=int, help="seed (start jitter, circle layout)"
+    )
+    rec = p.add_mutually_exclusive_group()
+    rec.add_argument("--record", type=Path, metavar="PATH", help="write the recording here")
+    rec.add_argument("--no-record", action="store_true", help="write no recording")
+    p.add_argument(
+        "--deterministic", type=int, metavar="K", help="K CCP iterations, no clock"
+    )
+    p.add_argument("--compute-scale", type=float, help="planner budget multiplier (default 1.0)")
+    p.add_argument("--wall-limit", type=float, metavar="S", help="wall-clock limit, s")
+    p.add_argument("--json", action="store_true", help="print one JSON object, nothing else")
+    return p
+
+
+def _scenario(args) -> Scenario:
+    if (args.scenario is None) == (args.circle is None):
+        raise ConfigError("give a scenario file or --circle N (exactly one)")
+    if args.circle is not None:
+        seed = 0 if args.seed is None else args.seed
+        try:
+            return circle_scenario(args.circle, args.radius, seed)
+        except ValueError as err:
+            raise ConfigError(f"--circle: {err}") from None
+    return load_scenario(args.scenario)
+
+
+def _options(sc: Scenario, args) -> Scenario:
+    changes: dict = {}
+    if args.seed is not None:
+        if args.seed < 0:
+            raise ConfigError(f"--seed: expected an integer >= 0, got {args.seed}")
+        changes["seed"] = args.seed
+    if args.deterministic is not None:
+        if args.deterministic < 1:
+            raise ConfigError(f"--deterministic: expected K >= 1, got {args.deterministic}")
+        changes["deterministic_iterations"] = args.deterministic
+    if args.compute_scale is not None:
+        if not (math.isfinite(args.compute_scale) and args.compute_scale > 0):
+            raise ConfigError(f"--compute-scale: expected a number > 0, got {args.compute_scale}")
+        changes["compute_scale"] = args.compute_scale
+    if args.wall_limit is not None:
+        if not (math.isfinite(args.wall_limit) and args.wall_limit > 0):
+            raise ConfigError(f"--wall-limit: expected seconds > 0, got {args.wall_limit}")
+        changes["wall_limit"] = args.wall_limit
+    return sc.with_options(**changes) if changes else sc
+
+
+def _record_path(sc: Scenario, args) -> Path | None:
+    if args.no_record or not sc.recording.enabled and args.record is None:
+        return None
+    if args.record is not None:
+        return args.record
+    if sc.recording.path is not None:
+        return Path(sc.recording.path)
+    return RECORDINGS_DIR / f"{sc.name}-{sc.sim.seed}.rrd"
+
+
+def summary(result: MissionResult, record: Path | None) -> str:
+    """Readable multi-line outcome of a mission."""
+    r = result
+    head = (
+        f"SUCCESS  mission time {r.mission_time:.2f} s"
+        if r.success
+        else f"FAILED   {r.reason}: {r.detail}"
+    )
+    sep = "n/a" if not math.isfinite(r.min_separation) else f"{r.min_separation:.3f} m"
+    lines = [
+        f"{r.scenario}: {r.n_drones} drone(s), seed {r.seed}",
+        head,
+        f"min separation {sep}, sim {r.sim_time:.2f} s, wall {r.wall_time:.1f} s, "
+        f"planner CPU {r.cpu_time:.1f} s",
+        f"replans {r.replans}, rejected {r.rejected_plans}, CCP iterations {r.ccp_iterations} "
+        f"({r.accepted_iterations} accepted), starved {r.starvation}, resyncs {r.resyncs}",
+        "drone  task  m    T[s]   δ[s]   arrival[s]  replans  rejected  cpu[s]",
+    ]
+    for i, d in enumerate(r.drones):
+        arr = "—" if d.arrival_time is None else f"{d.arrival_time:.2f}"
+        p = d.params
+        lines.append(
+            f"{i:>5}  {d.task:>4}  {p['m']:<3}  {p['T']:<5.3f}  {p['delta_opt']:<5.3f}  "
+            f"{arr:>10}  {d.replans:>7}  {d.rejected_plans:>8}  {d.cpu_time:>6.2f}"
+        )
+    if record is not None:
+        lines.append(f"recording: {record}  (review: rerun {record})")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; return the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        sc = _options(_scenario(args), args)
+        params: ParamSet | None = load_param_file(args.params) if args.params else None
+        record = _record_path(sc, args)
+        result = run_mission(sc, params, record_path=record)
+    except ConfigError as err:
+        return bad_input(PROG, str(err))
+    if args.json:
+        out = result.to_dict()
+        out["recording"] = None if record is None else str(record)
+        print(json.dumps(out))
+    else:
+        print(summary(result, record))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

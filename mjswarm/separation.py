@@ -1,0 +1,60 @@
+"""Separation between two committed trajectories: a proof (control hulls) and a measurement.
+
+Both curves hover outside their knots. On each interval of their common refinement both are single
+degree-7 polynomials, so their difference is one too, and its control-point hull contains the
+difference curve: if that hull stays ≥ d from the origin, so does the curve for every t. Hulls are
+tightened by de Casteljau subdivision where the first test fails; a curve that passes is separated
+for all t, a curve that fails may still be (the test is conservative).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from mjswarm import bernstein
+from mjswarm.trajectory import DEGREE, Trajectory, common_intervals
+
+HOVER_TAIL = 1.0  # s checked past the later end: both curves are constant there
+
+
+@lru_cache(maxsize=1)
+def _halves() -> np.ndarray:
+    """(2, n+1, n+1) restriction matrices onto [0, ½] and [½, 1]."""
+    return np.stack(
+        [
+            bernstein.restriction_matrix(DEGREE, 0.0, 0.5),
+            bernstein.restriction_matrix(DEGREE, 0.5, 1.0),
+        ]
+    )
+
+
+def window(a: Trajectory, b: Trajectory, t0: float) -> tuple[float, float]:
+    """[t0, t1] s covering both curves from t0 on, including a stretch of both hovering."""
+    return t0, max(a.t_end, b.t_end, t0) + HOVER_TAIL
+
+
+def hull_separated(
+    a: Trajectory, b: Trajectory, t0: float, d_min: float, depth: int = 3, tol: float = 1e-6
+) -> bool:
+    """True if ``a`` and ``b`` are proven ≥ d_min − tol (m) apart for every t ≥ t0 (s)."""
+    t0, t1 = window(a, b, t0)
+    _, pa, pb = common_intervals(a, b, t0, t1)
+    rel = pa - pb  # (Q, n+1, 3) control points of the difference curve on each interval
+    bound = d_min - tol
+    for _ in range(depth + 1):
+        dist = np.linalg.norm(bernstein.hull_closest_points(rel), axis=-1)
+        rel = rel[dist < bound]
+        if rel.shape[0] == 0:
+            return True
+        rel = np.einsum("sij,qjd->qsid", _halves(), rel).reshape(-1, DEGREE + 1, 3)
+    return False
+
+
+def sampled_separation(a: Trajectory, b: Trajectory, t0: float, dt: float = 0.005) -> float:
+    """Minimum of ‖a(t) − b(t)‖ (m) over t ≥ t0 sampled every ``dt`` s (plus every knot)."""
+    t0, t1 = window(a, b, t0)
+    knots = np.concatenate((a.knots, b.knots))
+    t = np.unique(np.concatenate((np.arange(t0, t1, dt), knots[(knots >= t0) & (knots <= t1)])))
+    return float(np.min(np.linalg.norm(a.sample(t, 0)[0] - b.sample(t, 0)[0], axis=-1)))
