@@ -42,8 +42,6 @@ SEP_MARGIN = 1e-6  # m, solved-for extra separation so that verification holds e
 BOUND_MARGIN = 1e-6  # relative tightening of the v/a bounds in the solve
 VERIFY_TOL = 1e-9  # verification slack (m, relative for v/a)
 GAP_TOL = 1e-6  # m, largest position jump accepted between segments of an input trajectory
-DEBUG = False
-_LAST: list = []
 
 
 @dataclass(frozen=True)
@@ -59,6 +57,8 @@ class PlanResult:
         status: "converged", "max_iterations", "budget", "no_iteration_fits", "rejected",
             "at_goal" or "solver_error: ...".
         neighbours_used: neighbours that added constraints (the others were culled).
+        build_time: s, thread CPU time spent compiling a new problem shape (not in cpu_time,
+            not charged to the budget: the onboard computer would have it precompiled).
     """
 
     trajectory: Trajectory
@@ -68,6 +68,7 @@ class PlanResult:
     cpu_time: float
     status: str
     neighbours_used: int = 0
+    build_time: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable summary (no trajectory arrays)."""
@@ -78,6 +79,7 @@ class PlanResult:
             "cpu_time": float(self.cpu_time),
             "status": str(self.status),
             "neighbours_used": int(self.neighbours_used),
+            "build_time": float(self.build_time),
             "t_start": self.trajectory.t_start,
             "t_end": self.trajectory.t_end,
         }
@@ -180,17 +182,16 @@ P_PER_INTERVAL = NP * NP + 3 + NP  # R (8×8), a (3), rhs (8)
 class _Shape:
     """One compiled problem shape: the nlpsol instances and what is needed to fill them."""
 
-    def __init__(self, m: int, slots: int, k_mid: int, k_last: int) -> None:
-        self.m, self.slots, self.k_mid, self.k_last = m, slots, k_mid, k_last
+    def __init__(self, m: int, pattern: tuple[tuple[int, ...], ...]) -> None:
+        self.m, self.pattern, self.slots = m, pattern, len(pattern)
         self.A, self.F, self.free = _free_layout(m)
         self.S_inv = np.linalg.inv(_jet_scaling(m))
         self.nz = self.A.shape[1]
         self.v_rows, self.a_rows = _va_rows(m)
-        self.seg_of_slot = np.array(
-            [seg for seg in range(m) for _ in range(k_last if seg == m - 1 else k_mid)], dtype=int
+        self.seg_of_int = np.array(
+            [seg for counts in pattern for seg in range(m) for _ in range(counts[seg])], dtype=int
         )
-        self.per_slot = self.seg_of_slot.size
-        self.n_int = slots * self.per_slot
+        self.n_int = self.seg_of_int.size
         self.n_g = len(self.v_rows) + len(self.a_rows) + NP * self.n_int
         self.ema: float | None = None  # s, running estimate of one CCP iteration
         self._solvers: dict[bool, Any] = {}
@@ -219,13 +220,12 @@ class _Shape:
         for s, k in self.a_rows:
             g.append(s_a * ca.sumsqr(segs[s][k + 2, :] - 2 * segs[s][k + 1, :] + segs[s][k, :]))
         off = N_FIXED_P
-        for _ in range(self.slots):
-            for s in self.seg_of_slot:
-                r_mat = ca.reshape(p[off : off + NP * NP], NP, NP)
-                a_vec = p[off + NP * NP : off + NP * NP + 3]
-                rhs = p[off + NP * NP + 3 : off + P_PER_INTERVAL]
-                off += P_PER_INTERVAL
-                g.append(r_mat @ (segs[int(s)] @ a_vec) - rhs)
+        for s in self.seg_of_int:
+            r_mat = ca.reshape(p[off : off + NP * NP], NP, NP)
+            a_vec = p[off + NP * NP : off + NP * NP + 3]
+            rhs = p[off + NP * NP + 3 : off + P_PER_INTERVAL]
+            off += P_PER_INTERVAL
+            g.append(r_mat @ (segs[int(s)] @ a_vec) - rhs)
         return {"x": ca.vec(z), "p": p, "f": f, "g": ca.vertcat(*g) if g else ca.SX(0, 1)}
 
     def solver(self, warm: bool) -> Any:
@@ -240,6 +240,7 @@ class _Shape:
                 "ipopt.acceptable_tol": 1e-6,
                 "ipopt.max_iter": 60,
                 "ipopt.mu_strategy": "adaptive",
+                "ipopt.mumps_scaling": 0,
             }
             if warm:
                 opts.update(
@@ -257,14 +258,19 @@ class _Shape:
         return self._solvers[warm]
 
 
-_CACHE: dict[tuple[int, int, int, int], _Shape] = {}
+_CACHE: dict[tuple[int, tuple[tuple[int, ...], ...]], _Shape] = {}
 
 
-def _shape(m: int, slots: int, k_mid: int, k_last: int) -> _Shape:
-    key = (m, slots, k_mid, k_last)
-    if key not in _CACHE:
-        _CACHE[key] = _Shape(*key)
-    return _CACHE[key]
+def _shape(m: int, pattern: tuple[tuple[int, ...], ...]) -> tuple[_Shape, float]:
+    """The cached shape for m and the intervals per own segment of each slot; build time (s)."""
+    key = (m, pattern)
+    if key in _CACHE:
+        return _CACHE[key], 0.0
+    t0 = time.thread_time()
+    shape = _Shape(m, pattern)
+    shape.solver(False)
+    _CACHE[key] = shape
+    return shape, time.thread_time() - t0
 
 
 def clear_cache() -> None:
@@ -360,10 +366,12 @@ class _Intervals:
     seg: np.ndarray  # (Q,) own segment of each slot interval
     rmat: np.ndarray  # (Q, 8, 8) own restriction matrices
     nb_ctrl: np.ndarray  # (Q, 8, 3) m, neighbour control points
-    enabled: np.ndarray  # (Q,) bool
-    slots: int
-    k_mid: int
-    k_last: int
+    pattern: tuple[tuple[int, ...], ...]  # intervals per own segment, per neighbour slot
+
+    @property
+    def slots(self) -> int:
+        """Neighbours that add constraints."""
+        return len(self.pattern)
 
 
 def _intervals(
@@ -389,38 +397,24 @@ def _intervals(
         # Cull: the own curve stays within v_max·(t − t_s) of p0 (and hovers after the horizon).
         reach = limits.v_max * (np.minimum(b, t_hor) - t_s) + limits.d_min
         dist = np.linalg.norm(bernstein.hull_closest_points(q - p0), axis=1)
-        keep = dist <= reach + 1e-9
-        if not np.any(keep):
-            continue
+        if not np.any(dist <= reach + 1e-9):
+            continue  # culled: it cannot come within d_min during the horizon
         mid = 0.5 * (a + b)
         seg = np.clip(np.floor((mid - t_s) / h).astype(int), 0, m - 1)
         u0 = np.clip((a - t_s) / h - seg, 0.0, 1.0)
         u1 = np.clip((b - t_s) / h - seg, 0.0, 1.0)
-        per_nb.append((seg[keep], u0[keep], u1[keep], q[keep]))
+        per_nb.append((seg, u0, u1, q))
     if not per_nb:
         z = np.zeros((0,), dtype=int)
-        return _Intervals(z, np.zeros((0, NP, NP)), np.zeros((0, NP, 3)), z.astype(bool), 0, 0, 0)
-    counts = np.array([np.bincount(s, minlength=m) for s, *_ in per_nb])
-    k_mid = int(counts[:, :-1].max())
-    k_last = int(counts[:, -1].max())
-    layout = np.array([s for s in range(m) for _ in range(k_last if s == m - 1 else k_mid)])
-    per_slot = layout.size
-    total = len(per_nb) * per_slot
-    segs = np.tile(layout, len(per_nb))
-    u0s = np.zeros(total)
-    u1s = np.ones(total)
-    qs = np.zeros((total, NP, 3))
-    en = np.zeros(total, dtype=bool)
-    starts = np.concatenate(([0], np.cumsum([k_mid] * (m - 1))))
-    for j, (seg, u0, u1, q) in enumerate(per_nb):
-        # rank of each interval within its segment
-        order = np.argsort(seg, kind="stable")
-        seg, u0, u1, q = seg[order], u0[order], u1[order], q[order]
-        first = np.searchsorted(seg, seg, side="left")
-        pos = j * per_slot + starts[seg] + (np.arange(seg.size) - first)
-        u0s[pos], u1s[pos], qs[pos], en[pos] = u0, u1, q, True
+        return _Intervals(z, np.zeros((0, NP, NP)), np.zeros((0, NP, 3)), ())
+    pats = [tuple(int(c) for c in np.bincount(seg, minlength=m)) for seg, *_ in per_nb]
+    order = sorted(range(len(per_nb)), key=lambda j: pats[j])  # canonical slot order
+    segs = np.concatenate([per_nb[j][0] for j in order])
+    u0s = np.concatenate([per_nb[j][1] for j in order])
+    u1s = np.concatenate([per_nb[j][2] for j in order])
+    qs = np.concatenate([per_nb[j][3] for j in order])
     rmat = bernstein.restriction_matrices(N, u0s, u1s)
-    return _Intervals(segs, rmat, qs, en, len(per_nb), k_mid, k_last)
+    return _Intervals(segs, rmat, qs, tuple(pats[j] for j in order))
 
 
 def _linearise(ctrl: np.ndarray, iv: _Intervals, d_min: float) -> tuple[np.ndarray, np.ndarray]:
@@ -492,6 +486,7 @@ def plan(
     budget = params.delta_opt * compute_scale
     p0 = guess[0, 0].copy()
     iv = _intervals(neighbours, t_s, m, h, p0, limits)
+    build_time = 0.0
 
     def result(ctrl: np.ndarray, run: int, acc: int, costs: list[float], status: str) -> PlanResult:
         return PlanResult(
@@ -502,12 +497,14 @@ def plan(
             time.thread_time() - t_clock,
             status,
             iv.slots,
+            build_time,
         )
 
     if cost0 <= ABS_TOL:
         return result(guess, 0, 0, [cost0], "at_goal")
     try:
-        shape = _shape(m, iv.slots, iv.k_mid, iv.k_last)
+        shape, build_time = _shape(m, iv.pattern)
+        t_clock += build_time  # one-off compilation is not part of the onboard budget
     except Exception as err:  # noqa: BLE001 - CasADi build failure is a status, not a crash
         return result(guess, 0, 0, [cost0], f"solver_error: {type(err).__name__}: {err}")
     length = max(limits.v_max * horizon, 1e-3)  # m, length unit
@@ -525,7 +522,6 @@ def plan(
     lbg = np.full(shape.n_g, -np.inf)
     ubg = np.full(shape.n_g, np.inf)
     ubg[:n_va] = 1.0
-    rows_en = np.repeat(iv.enabled, NP)
     free_l = np.array([s for s, _ in shape.free])
     free_k = np.array([k for _, k in shape.free])
 
@@ -570,7 +566,7 @@ def plan(
             pvec = np.concatenate((fixed, ivp.ravel()))
         else:
             pvec = fixed
-        lbg[n_va:] = np.where(rows_en, 0.0, -np.inf)
+        lbg[n_va:] = 0.0
         x0 = z_of(current)
         candidate = None
         stalled = False
@@ -580,8 +576,6 @@ def plan(
                 if warm and lam is not None:
                     kwargs["lam_g0"], kwargs["lam_x0"] = lam
                 sol = shape.solver(warm)(**kwargs)
-                if DEBUG:
-                    _LAST[:] = [shape, kwargs]
                 zsol = np.asarray(sol["x"]).ravel()
                 if not np.all(np.isfinite(zsol)):
                     continue
@@ -589,19 +583,11 @@ def plan(
                 sep_ok = True
                 if iv.rmat.shape[0]:
                     sep = _separation(cand, iv, a_dir)
-                    sep_ok = bool(np.all(sep[iv.enabled] >= rhs[iv.enabled] - VERIFY_TOL))
+                    sep_ok = bool(np.all(sep >= rhs - VERIFY_TOL))
                 cost_new = _cost(cand, goal_v, limits, c_snap)
                 if cost_new > cost_cur and cost_new <= cost_cur + ABS_TOL + REL_TOL * cost_cur:
                     stalled = True  # no real progress left: keep the current iterate
                     break
-                if DEBUG:
-                    print(
-                        "cand",
-                        warm,
-                        sep_ok,
-                        cost_new - cost_cur,
-                        shape.solver(warm).stats()["return_status"],
-                    )
                 if sep_ok and cost_new <= cost_cur and _va_ok(cand, h, limits):
                     candidate = (cand, cost_new, sol)
                     break
