@@ -284,8 +284,11 @@ class Campaign:
         )
 
     def _on_done(self, record: EvalRecord, spec_of: dict[int, EvalSpec]) -> None:
-        value = reward(record, study_penalty(self.db.evaluations(), self.settings))
-        self.db.finish(record, value)
+        penalty = study_penalty(self.db.evaluations(), self.settings)
+        self.db.finish(record, reward(record, penalty))
+        after = study_penalty(self.db.evaluations(), self.settings)
+        if after != penalty or not record.success:
+            self.db.set_failure_reward(after)
         self._done_here += 1
         if self._console is None:
             return

@@ -198,6 +198,15 @@ class Study:
         if cur.rowcount != 1:
             raise RuntimeError(f"evaluation {record.index} of study {self.name!r} is not stored")
 
+    def set_failure_reward(self, penalty: float | None) -> None:
+        """Set the stored reward of every failed evaluation (the penalty is fixed by the design)."""
+        with self.db:
+            self.db.execute(
+                "UPDATE evaluations SET reward = ? WHERE study = ? "
+                "AND status IN ('failed', 'crashed', 'hung')",
+                (penalty, self.name),
+            )
+
     def evaluations(self) -> list[StoredEval]:
         """All evaluations of the study in index order."""
         rows = self.db.execute(

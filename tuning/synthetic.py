@@ -107,8 +107,8 @@ def always_fail(params: PlannerParams, task: int, seed: int, record_path: Path |
 
 
 def fail_first(params: PlannerParams, task: int, seed: int, record_path: Path | None) -> dict:
-    """Fails for evaluation seeds below 10 000 (the initial design), else like :func:`evaluate`."""
-    if seed < 10_000:
+    """Fails the first 12 evaluations of a study (seed = study seed·100 000 + index)."""
+    if seed % 100_000 < 12:
         return _result(None, "collision")
     return _result(true_time(params, task))
 

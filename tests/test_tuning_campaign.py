@@ -1,0 +1,300 @@
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjswarm.errors import ConfigError
+from mjswarm.params import load_param_file
+from tuning.average import AverageApproach
+from tuning.campaign import Campaign, Settings
+from tuning.executor import InProcessExecutor, LocalExecutor
+from tuning.single import SingleTaskApproach, beta
+from tuning.space import random_params
+from tuning.synthetic import average_optimum, optimum, true_time
+
+REPO = Path(__file__).resolve().parent.parent
+CHEAP = dict(fit_maxiter=20, num_restarts=1, raw_samples=16)
+
+
+def run(tmp_path, approach, iterations, name="s", executor=None, **kw):
+    settings = Settings(approach=approach.name, **{**CHEAP, **kw})
+    camp = Campaign(
+        approach,
+        settings,
+        tmp_path / "db.sqlite",
+        name,
+        iterations,
+        executor or InProcessExecutor(),
+        progress=False,
+    )
+    return camp, camp.run()
+
+
+def rows(db, study):
+    with sqlite3.connect(db) as con:
+        return con.execute(
+            "SELECT idx, round, m, T, delta_opt, task, seed, status, reward FROM evaluations "
+            "WHERE study = ? ORDER BY idx",
+            (study,),
+        ).fetchall()
+
+
+def test_average_approach_beats_random_search(tmp_path):
+    tasks, seeds = list(range(6)), [0, 1, 2]
+    opt = average_optimum(tasks)
+    bo, rnd = [], []
+    for seed in seeds:
+        camp, summary = run(
+            tmp_path,
+            AverageApproach(),
+            12,
+            name=f"a{seed}",
+            seed=seed,
+            init_per_task=3,
+            objective="synthetic",
+        )
+        theta = camp.approach.recommend(camp.final_model()[0], camp.settings).shared
+        bo.append(np.mean([true_time(theta, t) for t in tasks]) - opt)
+        rng = np.random.default_rng(seed)
+        n_theta = summary["evaluations"] // len(tasks)  # same evaluations, every θ on all tasks
+        rnd.append(
+            min(
+                np.mean([true_time(p, t) for t in tasks])
+                for p in (random_params(rng) for _ in range(n_theta))
+            )
+            - opt
+        )
+    assert np.mean(bo) < np.mean(rnd), (bo, rnd)
+
+
+def test_single_task_approach_beats_random_search(tmp_path):
+    tasks, seeds = [0, 3, 5], [0, 1, 2]
+    bo, rnd = [], []
+    for seed in seeds:
+        camp, summary = run(
+            tmp_path,
+            SingleTaskApproach(),
+            4,
+            name=f"s{seed}",
+            seed=seed,
+            tasks=tuple(tasks),
+            init_per_task=3,
+            objective="synthetic",
+        )
+        assert set(summary["recommended"]["per_task"]) == set(tasks)
+        best = summary["best_observed"]  # deterministic objective: observed = true time
+        bo.append(np.mean([best[str(t)]["mission_time"] - optimum(t) for t in tasks]))
+        rng = np.random.default_rng(seed)
+        per_task = summary["evaluations"] // len(tasks)
+        rnd.append(
+            np.mean(
+                [
+                    min(true_time(random_params(rng), t) for _ in range(per_task)) - optimum(t)
+                    for t in tasks
+                ]
+            )
+        )
+    assert np.mean(bo) < np.mean(rnd), (bo, rnd)
+
+
+def test_beta_grows_with_rounds_and_scales():
+    assert beta(2) > beta(1) > 0
+    assert beta(3, scale=1.0) == pytest.approx(5 * beta(3, scale=0.2))
+
+
+def test_failures_get_the_penalty_below_the_worst_success(tmp_path):
+    camp, summary = run(
+        tmp_path,
+        AverageApproach(),
+        2,
+        tasks=(2, 3),
+        init_per_task=6,
+        objective="synthetic-fail",
+        penalty=None,
+    )
+    evals = camp.db.evaluations()
+    ok = [-e.record.mission_time for e in evals if e.record.success]
+    failed = [e for e in evals if not e.record.success]
+    assert failed, "the design should hit the failure region"
+    assert all(e.reward == summary["penalty"] for e in failed)
+    assert summary["penalty"] < min(ok)
+    assert summary["failures"] == len(failed)
+
+
+def test_all_failure_initial_design_is_handled(tmp_path):
+    # fail_first fails the first 12 evaluations: the whole design of 2 tasks × 6
+    camp, summary = run(
+        tmp_path,
+        AverageApproach(),
+        3,
+        tasks=(0, 1),
+        init_per_task=6,
+        objective="tuning.synthetic:fail_first",
+    )
+    evals = camp.db.evaluations()
+    assert all(not e.record.success for e in evals[:12])
+    assert all(e.record.success for e in evals[12:]) and len(evals) == 15
+    assert summary["penalty"] is not None and summary["recommended"]["params"]
+    camp2, summary2 = run(
+        tmp_path,
+        SingleTaskApproach(),
+        1,
+        name="never",
+        tasks=(0, 1),
+        init_per_task=3,
+        objective="tuning.synthetic:always_fail",
+    )
+    assert summary2["penalty"] is None and summary2["failures"] == summary2["evaluations"] == 8
+
+
+def test_executor_choice_does_not_change_the_answers(tmp_path):
+    common = dict(tasks=(0, 1), init_per_task=3, objective="synthetic", batch=2)
+    run(tmp_path, AverageApproach(), 4, name="inproc", **common)
+    pool = LocalExecutor(workers=2)
+    try:
+        run(tmp_path, AverageApproach(), 4, name="local", executor=pool, **common)
+    finally:
+        pool.close()
+    assert rows(tmp_path / "db.sqlite", "inproc") == rows(tmp_path / "db.sqlite", "local")
+
+
+def test_study_with_different_settings_is_refused(tmp_path):
+    run(tmp_path, AverageApproach(), 0, tasks=(0, 1), init_per_task=2, objective="synthetic")
+    with pytest.raises(ConfigError, match="different settings.*rank"):
+        run(
+            tmp_path,
+            AverageApproach(),
+            0,
+            tasks=(0, 1),
+            init_per_task=2,
+            objective="synthetic",
+            rank=1,
+        )
+
+
+def test_rerun_of_a_finished_study_evaluates_nothing_twice(tmp_path):
+    common = dict(tasks=(0, 1), init_per_task=2, objective="synthetic")
+    run(tmp_path, AverageApproach(), 2, **common)
+    before = rows(tmp_path / "db.sqlite", "s")
+    run(tmp_path, AverageApproach(), 2, **common)
+    assert rows(tmp_path / "db.sqlite", "s") == before
+
+
+def cli(tmp_path, module, *args):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (env.get("PYTHONPATH"), str(REPO)) if p)
+    return [sys.executable, "-m", module, *args], env
+
+
+def test_resume_after_sigkill_reproduces_an_uninterrupted_run(tmp_path):
+    flags = [
+        "--iterations",
+        "6",
+        "--init-per-task",
+        "3",
+        "--tasks",
+        "0,1",
+        "--objective",
+        "tuning.synthetic:slow",
+        "--executor",
+        "inprocess",
+        "--workers",
+        "1",
+        "--fit-maxiter",
+        "30",
+        "--num-restarts",
+        "2",
+        "--raw-samples",
+        "32",
+        "--quiet",
+        "--json",
+    ]
+    killed_db, full_db = tmp_path / "killed.db", tmp_path / "full.db"
+    cmd, env = cli(
+        tmp_path,
+        "tuning.average",
+        "--study",
+        "k",
+        "--storage",
+        str(killed_db),
+        "--out",
+        str(tmp_path / "k.yaml"),
+        *flags,
+    )
+    proc = subprocess.Popen(
+        cmd, env=env, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if killed_db.exists():
+            try:
+                with sqlite3.connect(killed_db) as con:
+                    done = con.execute(
+                        "SELECT COUNT(*) FROM evaluations WHERE status != 'running'"
+                    ).fetchone()[0]
+            except sqlite3.OperationalError:
+                done = 0
+            if done >= 8:  # mid-way through the BO rounds
+                break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert len(rows(killed_db, "k")) < 12, "the campaign should have been killed mid-way"
+    for db in (killed_db, full_db):
+        cmd, env = cli(
+            tmp_path,
+            "tuning.average",
+            "--study",
+            "k",
+            "--storage",
+            str(db),
+            "--out",
+            str(tmp_path / f"{db.stem}.yaml"),
+            *flags,
+        )
+        subprocess.run(cmd, env=env, cwd=tmp_path, check=True, capture_output=True, timeout=300)
+    assert rows(killed_db, "k") == rows(full_db, "k")
+    assert len(rows(full_db, "k")) == 12
+    assert load_param_file(tmp_path / "killed.yaml").shared is not None
+    assert (tmp_path / "killed.png").stat().st_size > 0
+
+
+def test_cli_bad_flag_is_one_line_exit_2(tmp_path):
+    for args in (
+        ["--study", "x", "--iterations", "many"],
+        ["--study", "x", "--tasks", "0,9", "--storage", str(tmp_path / "x.db")],
+        ["--study", "x", "--objective", "nope", "--storage", str(tmp_path / "x.db")],
+    ):
+        cmd, env = cli(tmp_path, "tuning.single", *args)
+        res = subprocess.run(
+            cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120
+        )
+        assert res.returncode == 2, res.stderr
+        assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+
+
+def test_ray_campaign_completes(tmp_path):
+    pytest.importorskip("ray")
+    from tuning.executor import RayExecutor
+
+    ex = RayExecutor(workers=2)
+    try:
+        camp, summary = run(
+            tmp_path,
+            SingleTaskApproach(),
+            1,
+            executor=ex,
+            tasks=(0, 1),
+            init_per_task=2,
+            objective="synthetic",
+        )
+    finally:
+        ex.close()
+    assert summary["evaluations"] == 6 and summary["failures"] == 0
+    assert set(summary["recommended"]["per_task"]) == {0, 1}
