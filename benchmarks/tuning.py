@@ -34,7 +34,7 @@ def data(n: int, seed: int = 0) -> Data:
 
 
 def optimiser_seconds(approach, n: int) -> float:
-    """CPU-free wall seconds of one decision (warm-started refit + acquisition) at n observations."""
+    """Wall seconds of one decision (warm-started refit + acquisition) at n observations."""
     settings = Settings(approach=approach.name, objective="synthetic")
     d = data(n)
     model, _ = build_model(d, settings, 1, None)  # cold fit gives the warm-start state
