@@ -1,0 +1,100 @@
+"""Physics + control loop speed (no planning): real-time factor and µs per 2 ms step.
+
+For N = 1, 6, 12, 24 drones hovering on a ring, times ``Swarm.step`` (one vectorised SE(3)
+controller call + one ``mujoco.mj_step``) and a baseline that runs the same controller law once
+per drone in a Python loop. Prints a table, then one JSON line. Usage::
+
+    python benchmarks/sim_loop.py [--steps 1500]
+"""
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # small matrices: threads only add overhead
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjswarm.control import Reference, SE3Controller  # noqa: E402
+from mjswarm.sim import Swarm  # noqa: E402
+
+
+def ring(n):
+    angles = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    r = max(1.0, 0.5 * n / np.pi)
+    return np.column_stack([r * np.cos(angles), r * np.sin(angles), np.full(n, 1.0)])
+
+
+def time_vectorised(n, steps, repeats):
+    starts = ring(n)
+    swarm = Swarm(starts)
+    ref = Reference.hover(starts + [0.05, -0.05, 0.1])
+    for _ in range(200):
+        swarm.step(ref)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            swarm.step(ref)
+        best = min(best, (time.perf_counter() - t0) / steps)
+    assert not swarm.warnings()
+    return best, swarm.dt
+
+
+def time_per_drone(n, steps, repeats):
+    starts = ring(n)
+    swarm = Swarm(starts)
+    model, data = swarm.model, swarm.data
+    targets = starts + [0.05, -0.05, 0.1]
+    refs = [Reference.hover(targets[i : i + 1]) for i in range(n)]
+    ctrls = [SE3Controller(1, swarm.vehicle) for _ in range(n)]
+    qpos, qvel = data.qpos.reshape(n, 7), data.qvel.reshape(n, 6)
+    ctrl = data.ctrl.reshape(n, 4)
+
+    def tick():
+        for i in range(n):
+            s = slice(i, i + 1)
+            ctrl[s] = ctrls[i](qpos[s, 0:3], qvel[s, 0:3], qpos[s, 3:7], qvel[s, 3:6], refs[i])
+        mujoco.mj_step(model, data)
+
+    for _ in range(200):
+        tick()
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            tick()
+        best = min(best, (time.perf_counter() - t0) / steps)
+    return best
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--steps", type=int, default=1500, help="timed steps per repeat")
+    parser.add_argument("--repeats", type=int, default=3, help="repeats; the best is kept")
+    args = parser.parse_args()
+    rows = []
+    print(f"{'drones':>6} {'us/step':>9} {'rtf':>7} {'baseline us/step':>17} {'baseline rtf':>13}")
+    for n in (1, 6, 12, 24):
+        per_step, dt = time_vectorised(n, args.steps, args.repeats)
+        base = time_per_drone(n, max(args.steps // 3, 100), args.repeats)
+        row = {
+            "drones": n,
+            "rtf": round(dt / per_step, 2),
+            "us_per_step": round(per_step * 1e6, 1),
+            "baseline_rtf": round(dt / base, 2),
+        }
+        rows.append(row)
+        print(
+            f"{n:>6} {row['us_per_step']:>9} {row['rtf']:>7} {base * 1e6:>17.1f} "
+            f"{row['baseline_rtf']:>13}"
+        )
+    print(json.dumps({"benchmark": "sim_loop", "rows": rows}))
+
+
+if __name__ == "__main__":
+    main()
