@@ -175,7 +175,7 @@ def _va_rows(m: int) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
 
 
 # --------------------------------------------------------------------------- solver cache
-N_FIXED_P = 9 + 9  # goal(3), rho/L, eps/L, c_snap, s_v, s_a, x_init(3,3)
+N_FIXED_P = 9 + 9  # goal(3), rho/L, eps/L, c_snap, s_v, s_a, objective scale, x_init(3,3)
 P_PER_INTERVAL = NP * NP + 3 + NP  # R (8×8), a (3), rhs (8)
 
 
@@ -213,7 +213,7 @@ class _Shape:
         for s in range(m):
             energy += ca.sum1(ca.sum2(segs[s] * (hs @ segs[s])))
         e = segs[-1][N, :].T - goal
-        f = rho_l * (ca.sqrt(ca.sumsqr(e) + eps_l**2) - eps_l) + c_snap * energy
+        f = p[8] * (rho_l * (ca.sqrt(ca.sumsqr(e) + eps_l**2) - eps_l) + c_snap * energy)
         g = []
         for s, k in self.v_rows:
             g.append(s_v * ca.sumsqr(segs[s][k + 1, :] - segs[s][k, :]))
@@ -515,7 +515,6 @@ def plan(
     fixed[5] = c_snap
     fixed[6] = (N * length / (limits.v_max * h)) ** 2 / (1.0 - BOUND_MARGIN) ** 2
     fixed[7] = (N * (N - 1) * length / (limits.a_max * h * h)) ** 2 / (1.0 - BOUND_MARGIN) ** 2
-    fixed[8] = 0.0
     x_init = (guess[0, :3] - p0) / length  # (3 points, 3 axes)
     fixed[9:18] = x_init.ravel(order="F")  # column-major (points × axes) for ca.reshape
     n_va = len(shape.v_rows) + len(shape.a_rows)
@@ -553,6 +552,7 @@ def plan(
                 break
         t_iter = time.thread_time()
         a_dir, rhs = _linearise(current, iv, limits.d_min)
+        fixed[8] = length**2 / max(cost_cur, 1e-6)  # Ipopt sees an objective of 1 at the start
         if iv.rmat.shape[0]:
             ivp = np.concatenate(
                 (

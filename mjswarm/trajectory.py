@@ -150,6 +150,7 @@ class Trajectory:
         u1 = np.clip((b - self.knots[seg]) / h, 0.0, 1.0)
         out = np.empty((a.size, DEGREE + 1, 3))
         full = (u0 <= KNOT_TOL / h) & (u1 >= 1.0 - KNOT_TOL / h)
+        full |= np.all(self.ctrl[seg] == self.ctrl[seg][:, :1], axis=(1, 2))  # constant: copy
         out[full] = self.ctrl[seg[full]]
         part = ~full
         if np.any(part):

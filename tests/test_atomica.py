@@ -1,0 +1,239 @@
+"""ATOMICA planner: constraints hold for all t, the CCP is monotone, anytime and robust."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mjswarm import atomica, bernstein
+from mjswarm.atomica import PlanResult, plan
+from mjswarm.params import PlannerLimits, PlannerParams
+from mjswarm.trajectory import Trajectory
+
+LIM = PlannerLimits()
+TOL = 1e-6
+
+
+def assert_valid_plan(res: PlanResult, commit: Trajectory, t_s: float, neighbours, limits=LIM):
+    """(a) initial state and C³ continuity, (b) v/a bounds, (c) d_min separation, (d, e) costs."""
+    tr = res.trajectory
+    assert tr.t_start == pytest.approx(t_s)
+    # (a) initial position, velocity, acceleration equal the commit's at t_s.
+    np.testing.assert_allclose(tr.sample(t_s, 2), commit.sample(t_s, 2), atol=TOL)
+    # C³ continuity between segments and terminal rest, on derivative control points.
+    h = tr.durations
+    for r in range(4):
+        d = bernstein.derivative_ctrl(tr.ctrl, r, h[:, None, None][..., 0, 0])
+        if tr.n_segments > 1:
+            np.testing.assert_allclose(d[1:, 0], d[:-1, -1], atol=TOL * max(1.0, h.min() ** -r))
+        if r > 0:
+            np.testing.assert_allclose(d[-1, -1], 0.0, atol=TOL * max(1.0, h.min() ** -r))
+    # (b) velocity and acceleration bounds at dense samples.
+    t = np.linspace(tr.t_start, tr.t_end, 400)
+    s = tr.sample(t, 2)
+    assert np.linalg.norm(s[1], axis=1).max() <= limits.v_max * (1 + TOL)
+    assert np.linalg.norm(s[2], axis=1).max() <= limits.a_max * (1 + TOL)
+    # (c) separation over the horizon and the hover extension (own plan spliced on the commit).
+    own = commit.splice(tr, t_s)
+    t_end = max([tr.t_end] + [nb.t_end for nb in neighbours]) + 0.5
+    t = np.linspace(t_s, t_end, 1500)
+    p = own.sample(t, 0)[0]
+    for nb in neighbours:
+        dist = np.linalg.norm(p - nb.sample(t, 0)[0], axis=1)
+        assert dist.min() >= limits.d_min - TOL, f"separation {dist.min():.6f} < d_min"
+    # (d) never rising, (e) never worse than the guess; the reported cost is the plan's.
+    costs = np.array(res.costs)
+    assert np.all(np.diff(costs) <= 0.0)
+    assert costs[-1] <= costs[0]
+    assert len(costs) == res.iterations_accepted + 1
+
+
+def moving_neighbours(rng, own_start, count, t0_own):
+    """Neighbours on their own random grids, planned against the own hover (so all separated)."""
+    obstacles = [Trajectory.hover(own_start, t0_own, 3.0)]
+    out = []
+    for _ in range(count):
+        while True:
+            start = own_start + rng.uniform(-2.5, 2.5, 3) * [1, 1, 0.3]
+            if min(np.linalg.norm(start - o.final_position) for o in obstacles) > LIM.d_min + 0.3:
+                break
+        goal = own_start + rng.uniform(-2.5, 2.5, 3) * [1, 1, 0.3]
+        p = PlannerParams(int(rng.integers(2, 8)), float(rng.uniform(0.3, 2.0)), 0.1)
+        t0 = t0_own + float(rng.uniform(-0.3, 0.3))
+        c = Trajectory.hover(start, t0, 1.0)
+        res = plan(c, t0, goal, obstacles, p, max_iterations=3)
+        tr = c.splice(res.trajectory, t0)
+        obstacles.append(tr)
+        out.append(tr)
+    return out
+
+
+@settings(
+    max_examples=12,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    n_nb=st.integers(0, 3),
+    m=st.integers(2, 7),
+    horizon=st.floats(0.3, 2.0),
+)
+def test_plans_satisfy_every_constraint_for_random_scenes(seed, n_nb, m, horizon):
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(-1, 1, 3)
+    neighbours = moving_neighbours(rng, start, n_nb, 0.0)
+    goal = start + rng.uniform(-4, 4, 3)
+    params = PlannerParams(m, horizon, 0.1)
+    commit = Trajectory.hover(start, 0.0, 1.0)
+    res = plan(commit, 0.0, goal, neighbours, params, max_iterations=4)
+    assert_valid_plan(res, commit, 0.0, neighbours)
+    # A random feasible *moving* commit: replan one knot later from the spliced commit.
+    commit2 = commit.splice(res.trajectory, 0.0)
+    t_s = params.h
+    res2 = plan(commit2, t_s, goal, neighbours, params, max_iterations=4)
+    assert_valid_plan(res2, commit2, t_s, neighbours)
+
+
+@pytest.mark.parametrize("m", range(2, 8))
+def test_every_m_with_neighbours_on_other_grids(m):
+    rng = np.random.default_rng(100 + m)
+    start = np.array([0.0, 0.0, 1.5])
+    neighbours = moving_neighbours(rng, start, 3, 0.05)
+    for horizon in (0.3, 2.0):
+        params = PlannerParams(m, horizon, 0.1)
+        commit = Trajectory.hover(start, 0.0, 0.5)
+        res = plan(commit, 0.0, start + [3.0, 1.0, 0.0], neighbours, params, max_iterations=5)
+        assert_valid_plan(res, commit, 0.0, neighbours)
+        assert res.iterations_accepted >= 1
+        assert res.costs[-1] < res.costs[0]
+
+
+def test_moves_towards_the_goal_in_free_space():
+    commit = Trajectory.hover(np.zeros(3), 0.0)
+    res = plan(commit, 0.0, np.array([4.0, 0.0, 0.0]), [], PlannerParams(4, 1.5, 0.1))
+    assert res.trajectory.final_position[0] > 0.5
+    assert res.status in {"converged", "budget"}
+
+
+def test_tiny_budget_returns_the_guess_unchanged():
+    commit = Trajectory.hover(np.array([1.0, 2.0, 3.0]), 0.0, 5.0)
+    params = PlannerParams(3, 1.0, 0.01)
+    res = plan(commit, params.h, np.array([4.0, 0, 0]), [], params, compute_scale=1e-9)
+    assert res.status == "no_iteration_fits"
+    assert res.iterations_accepted == 0 and len(res.costs) == 1
+    guess = atomica.guess_ctrl(commit, params.h, params.m, params.h)
+    np.testing.assert_array_equal(res.trajectory.ctrl, guess)
+    np.testing.assert_array_equal(guess, np.broadcast_to([1.0, 2.0, 3.0], (3, 8, 3)))
+
+
+def test_deterministic_mode_is_reproducible_bit_for_bit():
+    rng = np.random.default_rng(5)
+    nbs = moving_neighbours(rng, np.zeros(3), 2, 0.0)
+    commit = Trajectory.hover(np.zeros(3), 0.0)
+    args = (commit, 0.0, np.array([3.0, 0.0, 0.0]), nbs, PlannerParams(4, 1.2, 0.1))
+    a, b = plan(*args, max_iterations=3), plan(*args, max_iterations=3)
+    np.testing.assert_array_equal(a.trajectory.ctrl, b.trajectory.ctrl)
+    assert a.costs == b.costs
+
+
+def test_far_neighbours_are_culled():
+    far = Trajectory.hover(np.array([50.0, 0, 0]), 0.0)
+    res = plan(
+        Trajectory.hover(np.zeros(3), 0.0),
+        0.0,
+        np.ones(3),
+        [far],
+        PlannerParams(4, 1.0, 0.1),
+        max_iterations=2,
+    )
+    assert res.neighbours_used == 0
+
+
+def test_two_drones_swap_places_without_coming_closer_than_d_min():
+    params = PlannerParams(4, 1.5, 0.1)
+    starts = [np.array([-4.0, 0.0, 1.5]), np.array([4.0, 0.1, 1.5])]
+    goals = [starts[1], starts[0]]
+    commits = [Trajectory.hover(s, 0.0, params.T) for s in starts]
+    t, h = 0.0, params.h
+    closest = np.inf
+    for _ in range(60):
+        for i in (0, 1):
+            res = plan(commits[i], t, goals[i], [commits[1 - i]], params, max_iterations=6)
+            commits[i] = commits[i].splice(res.trajectory, t).drop_before(t - h)
+        ts = np.linspace(t, t + h, 40)
+        gap = np.linalg.norm(commits[0].sample(ts, 0)[0] - commits[1].sample(ts, 0)[0], axis=1)
+        closest = min(closest, gap.min())
+        t += h
+        if all(
+            np.linalg.norm(c.final_position - g) < 0.05 for c, g in zip(commits, goals, strict=True)
+        ):
+            break
+    for c, g in zip(commits, goals, strict=True):
+        assert np.linalg.norm(c.final_position - g) < 0.05
+    assert closest >= LIM.d_min - TOL
+
+
+def test_bad_input_raises_naming_the_argument():
+    commit = Trajectory.hover(np.zeros(3), 0.0)
+    params = PlannerParams(4, 1.0, 0.1)
+    with pytest.raises(ValueError, match="goal"):
+        plan(commit, 0.0, np.array([np.nan, 0, 0]), [], params)
+    with pytest.raises(ValueError, match="limits.v_max"):
+        plan(commit, 0.0, np.ones(3), [], params, PlannerLimits(v_max=0.0))
+    with pytest.raises(ValueError, match="m"):
+        plan(commit, 0.0, np.ones(3), [], PlannerParams(8, 1.0, 0.1))
+    bad_params = object.__new__(PlannerParams)  # bypasses validation, as a careless caller might
+    for k, v in {"m": 1, "T": 1.0, "delta_opt": 0.1}.items():
+        object.__setattr__(bad_params, k, v)
+    with pytest.raises(ValueError, match="params.m"):
+        plan(commit, 0.0, np.ones(3), [], bad_params)
+    ctrl = np.zeros((2, 8, 3))
+    ctrl[1] += 1.0  # a 1.7 m jump at the inner knot
+    with pytest.raises(ValueError, match=r"neighbours\[1\]"):
+        plan(commit, 0.0, np.ones(3), [commit, Trajectory([0, 1, 2], ctrl)], params)
+    with pytest.raises(ValueError, match="compute_scale"):
+        plan(commit, 0.0, np.ones(3), [], params, compute_scale=-1.0)
+    with pytest.raises(ValueError, match="t_s"):
+        plan(commit, float("inf"), np.ones(3), [], params)
+
+
+def test_solver_exception_is_caught_and_the_guess_returned(monkeypatch):
+    def boom(self, warm):
+        def call(**kwargs):
+            raise RuntimeError("ipopt exploded")
+
+        return call
+
+    monkeypatch.setattr(atomica._Shape, "solver", boom)
+    monkeypatch.setattr(atomica, "_CACHE", {})
+    commit = Trajectory.hover(np.array([0.0, 1.0, 2.0]), 0.0)
+    res = plan(commit, 0.0, np.ones(3), [], PlannerParams(3, 1.0, 0.1), max_iterations=3)
+    assert res.status.startswith("solver_error") and "exploded" in res.status
+    np.testing.assert_array_equal(res.trajectory.ctrl, np.broadcast_to([0.0, 1, 2], (3, 8, 3)))
+
+
+def test_result_summary_is_json_serialisable():
+    res = plan(
+        Trajectory.hover(np.zeros(3), 0.0),
+        0.0,
+        np.ones(3),
+        [],
+        PlannerParams(2, 0.5, 0.1),
+        max_iterations=2,
+    )
+    d = json.loads(json.dumps(res.to_dict()))
+    assert d["iterations_run"] == res.iterations_run and d["status"] == res.status
+
+
+def test_limits_change_the_plan():
+    commit = Trajectory.hover(np.zeros(3), 0.0)
+    params = PlannerParams(4, 1.5, 0.1)
+    slow = replace(LIM, v_max=0.5)
+    res = plan(commit, 0.0, np.array([5.0, 0, 0]), [], params, slow, max_iterations=5)
+    v = res.trajectory.sample(np.linspace(0, 1.5, 200), 1)[1]
+    assert np.linalg.norm(v, axis=1).max() <= 0.5 * (1 + TOL)
