@@ -59,6 +59,7 @@ class PlanResult:
         neighbours_used: neighbours that added constraints (the others were culled).
         build_time: s, thread CPU time spent compiling a new problem shape (not in cpu_time,
             not charged to the budget: the onboard computer would have it precompiled).
+        iteration_times: s, thread CPU time of each CCP iteration run (linearise, solve, verify).
     """
 
     trajectory: Trajectory
@@ -69,6 +70,7 @@ class PlanResult:
     status: str
     neighbours_used: int = 0
     build_time: float = 0.0
+    iteration_times: tuple[float, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable summary (no trajectory arrays)."""
@@ -80,6 +82,7 @@ class PlanResult:
             "status": str(self.status),
             "neighbours_used": int(self.neighbours_used),
             "build_time": float(self.build_time),
+            "iteration_times": [float(t) for t in self.iteration_times],
             "t_start": self.trajectory.t_start,
             "t_end": self.trajectory.t_end,
         }
@@ -236,8 +239,9 @@ class _Shape:
                 "error_on_fail": False,
                 "ipopt.print_level": 0,
                 "ipopt.sb": "yes",
-                "ipopt.tol": 1e-8,
-                "ipopt.acceptable_tol": 1e-6,
+                "ipopt.tol": 1e-6,
+                "ipopt.acceptable_tol": 1e-4,
+                "ipopt.acceptable_iter": 3,
                 "ipopt.max_iter": 60,
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.mumps_scaling": 0,
@@ -487,6 +491,7 @@ def plan(
     p0 = guess[0, 0].copy()
     iv = _intervals(neighbours, t_s, m, h, p0, limits)
     build_time = 0.0
+    iter_times: list[float] = []
 
     def result(ctrl: np.ndarray, run: int, acc: int, costs: list[float], status: str) -> PlanResult:
         return PlanResult(
@@ -498,6 +503,7 @@ def plan(
             status,
             iv.slots,
             build_time,
+            tuple(iter_times),
         )
 
     if cost0 <= ABS_TOL:
@@ -597,6 +603,7 @@ def plan(
             break
         run += 1
         dt = time.thread_time() - t_iter
+        iter_times.append(dt)
         last_iter = dt
         shape.ema = dt if shape.ema is None else 0.8 * shape.ema + 0.2 * dt
         if max_iterations is None and time.thread_time() - t_clock > budget:

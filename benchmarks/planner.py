@@ -1,0 +1,164 @@
+"""CPU time of the ATOMICA planner per CCP iteration and per replan, against a naive baseline.
+
+Scenes: the own drone mid-flight (one earlier plan spliced onto its hover commit) among moving
+neighbours on their own random knot grids, all within interaction range. For every m in {2, 4, 7}
+and neighbours in {0, 1, 5, 11}: SCENES scenes x 2 replans in deterministic mode (up to 10 CCP
+iterations, i.e. to convergence). The baseline solves the first CCP subproblem of the same replan
+(same linearised constraints, same cost) with a `casadi.Opti` built from scratch per call, in raw
+physical units with control points and explicit equality constraints (Ipopt defaults, max_iter 200).
+
+Run: python benchmarks/planner.py [--scenes 6]
+Last line: {"benchmark": "planner", "rows": [...]}. Times are thread CPU time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import casadi as ca
+import numpy as np
+
+from mjswarm import atomica, bernstein
+from mjswarm.params import PlannerLimits, PlannerParams
+from mjswarm.trajectory import DEGREE, Trajectory
+
+LIM = PlannerLimits()
+NP = DEGREE + 1
+
+
+def scene(rng: np.random.Generator, n_nb: int, params: PlannerParams):
+    """Own moving commit, goal and n_nb moving neighbours (all separated from the own commit)."""
+    start = np.zeros(3)
+    goal = np.array([4.0, 0.0, 0.0])
+    own = Trajectory.hover(start, 0.0, 1.0)
+    first = atomica.plan(own, 0.0, goal, [], params, LIM, max_iterations=3)
+    own = own.splice(first.trajectory, 0.0)
+    obstacles = [own]
+    nbs = []
+    box = 2.0 + 0.15 * n_nb
+    while len(nbs) < n_nb:
+        p0 = rng.uniform(-box, box, 3) * [1, 1, 0.3] + [1.5, 0, 0]
+        if (
+            min(
+                np.linalg.norm(o.sample(np.linspace(0, 3, 30), 0)[0] - p0, axis=1).min()
+                for o in obstacles
+            )
+            < LIM.d_min + 0.3
+        ):
+            continue
+        pj = PlannerParams(int(rng.integers(2, 8)), float(rng.uniform(0.6, 2.0)), 0.1)
+        t0 = float(rng.uniform(-0.2, 0.2))
+        c = Trajectory.hover(p0, t0, 1.0)
+        res = atomica.plan(c, t0, np.array([3.0, 0, 0]) - p0, obstacles, pj, LIM, max_iterations=3)
+        tr = c.splice(res.trajectory, t0)
+        obstacles.append(tr)
+        nbs.append(tr)
+    return own, goal, nbs
+
+
+def naive_opti(commit, t_s, goal, nbs, params) -> tuple[float, str]:
+    """First CCP subproblem with a casadi.Opti rebuilt for this call; (CPU s, Ipopt status)."""
+    t0 = time.thread_time()
+    m, h = params.m, params.h
+    guess = atomica.guess_ctrl(commit, t_s, m, h)
+    iv = atomica._intervals(nbs, t_s, m, h, guess[0, 0], LIM)
+    a_dir, rhs = atomica._linearise(guess, iv, LIM.d_min)
+    opti = ca.Opti()
+    xs = [opti.variable(NP, 3) for _ in range(m)]
+    for k in range(3):
+        opti.subject_to(xs[0][k, :] == guess[0, k][None, :])
+    dm = [bernstein.difference_matrix(DEGREE, r) for r in range(4)]
+    for s in range(m - 1):
+        for r in range(4):
+            end = (dm[r] @ np.eye(NP))[-1]
+            start = (dm[r] @ np.eye(NP))[0]
+            opti.subject_to(ca.mtimes(end[None, :], xs[s]) == ca.mtimes(start[None, :], xs[s + 1]))
+    for k in range(4, DEGREE):
+        opti.subject_to(xs[-1][k, :] == xs[-1][DEGREE, :])
+    for s in range(m):
+        for k in range(DEGREE):
+            opti.subject_to(ca.sumsqr(DEGREE / h * (xs[s][k + 1, :] - xs[s][k, :])) <= LIM.v_max**2)
+        for k in range(DEGREE - 1):
+            acc = (
+                DEGREE * (DEGREE - 1) / h**2 * (xs[s][k + 2, :] - 2 * xs[s][k + 1, :] + xs[s][k, :])
+            )
+            opti.subject_to(ca.sumsqr(acc) <= LIM.a_max**2)
+    for q in range(iv.rmat.shape[0]):
+        own = ca.mtimes(iv.rmat[q], xs[int(iv.seg[q])]) - iv.nb_ctrl[q]
+        opti.subject_to(ca.mtimes(own, a_dir[q][:, None]) >= rhs[q])
+    hs = ca.DM(atomica._SNAP_H)
+    energy = sum(ca.sum1(ca.sum2(x * ca.mtimes(hs, x))) for x in xs)
+    e = xs[-1][DEGREE, :].T - goal
+    cost = LIM.rho * (ca.sqrt(ca.sumsqr(e) + LIM.eps**2) - LIM.eps)
+    opti.minimize(cost + atomica.snap_weight(m) * energy)
+    for s in range(m):
+        opti.set_initial(xs[s], guess[s])
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": 200})
+    try:
+        opti.solve()
+        status = "ok"
+    except RuntimeError:
+        status = opti.stats()["return_status"]
+    return time.thread_time() - t0, status
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", type=int, default=6, help="scenes per configuration")
+    args = parser.parse_args()
+    rows = []
+    print(
+        f"{'m':>2} {'nb':>3} {'iter ms med':>11} {'p90':>7} {'replan med':>10} {'p90':>7} "
+        f"{'it/replan':>9} {'baseline':>9} {'ratio':>6}  statuses"
+    )
+    for m in (2, 4, 7):
+        params = PlannerParams(m, 1.5, 0.1)
+        for n_nb in (0, 1, 5, 11):
+            rng = np.random.default_rng(1000 * m + n_nb)
+            iters, replans, counts, base, statuses, bstat = [], [], [], [], {}, {}
+            for _ in range(args.scenes):
+                own, goal, nbs = scene(rng, n_nb, params)
+                t_s = params.h
+                for k in range(2):
+                    res = atomica.plan(own, t_s, goal, nbs, params, LIM, max_iterations=10)
+                    if res.build_time > 0:  # first use of this shape: time it again, compiled
+                        res = atomica.plan(own, t_s, goal, nbs, params, LIM, max_iterations=10)
+                    iters += list(res.iteration_times)
+                    replans.append(res.cpu_time)
+                    counts.append(res.iterations_run)
+                    statuses[res.status] = statuses.get(res.status, 0) + 1
+                    if k == 0:
+                        b_time, b_status = naive_opti(own, t_s, goal, nbs, params)
+                        base.append(b_time)
+                        bstat[b_status] = bstat.get(b_status, 0) + 1
+                    own = own.splice(res.trajectory, t_s)
+                    t_s += params.h
+            it = np.array(iters) * 1e3
+            rp = np.array(replans) * 1e3
+            bl = np.array(base) * 1e3
+            row = {
+                "m": m,
+                "neighbours": n_nb,
+                "iter_ms_median": round(float(np.median(it)), 3),
+                "iter_ms_p90": round(float(np.percentile(it, 90)), 3),
+                "replan_ms_median": round(float(np.median(rp)), 3),
+                "replan_ms_p90": round(float(np.percentile(rp, 90)), 3),
+                "iterations_per_replan": round(float(np.mean(counts)), 2),
+                "baseline_ms_median": round(float(np.median(bl)), 3),
+                "baseline_ratio": round(float(np.median(bl) / np.median(it)), 2),
+            }
+            rows.append(row)
+            print(
+                f"{m:>2} {n_nb:>3} {row['iter_ms_median']:>11.2f} {row['iter_ms_p90']:>7.2f} "
+                f"{row['replan_ms_median']:>10.2f} {row['replan_ms_p90']:>7.2f} "
+                f"{row['iterations_per_replan']:>9.2f} {row['baseline_ms_median']:>9.2f} "
+                f"{row['baseline_ratio']:>6.1f}  {statuses}",
+                flush=True,
+            )
+    print(json.dumps({"benchmark": "planner", "rows": rows}))
+
+
+if __name__ == "__main__":
+    main()
