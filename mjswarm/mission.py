@@ -209,31 +209,28 @@ class _Mission:
         self.ref = np.zeros((5, self.n, 3))
         self.ref_block = np.zeros((5, self.n, REFERENCE_BLOCK, 3))
         self.ref_origin = np.full(self.n, -(10**9), dtype=int)  # step at block index 0
+        self.iu = np.triu_indices(self.n, 1)
+        self.last: tuple[int, Any, np.ndarray, float] | None = None  # latest observation
+        self.last_recorded = -1  # step of the latest recorded sample
         self.wall_start = time.monotonic()
         self.t = 0.0
 
     # ------------------------------------------------------------------ main loop
     def run(self) -> MissionResult:
         """Step until every drone arrived or a failure ends the mission."""
-        iu = np.triu_indices(self.n, 1)
         yaw = np.zeros(self.n)
         step = 0
+        self._reference(step)
+        self._observe(step, self.swarm.state(), self.swarm.last_thrusts)
         while True:
             self.t = step * self.dt
             self._events()
             self._reference(step)
-            ref = Reference(*self.ref, yaw)
-            thrusts = self.swarm.step(ref)
+            thrusts = self.swarm.step(Reference(*self.ref, yaw))
             step += 1
             self.t = step * self.dt
             state = self.swarm.state()
-            seps = np.linalg.norm(state.pos[iu[0]] - state.pos[iu[1]], axis=-1)
-            sep_now = float(seps.min()) if seps.size else math.inf
-            self.min_sep = min(self.min_sep, sep_now)
-            if self.trace is not None and self.trace.due(self.t):
-                self.trace.append(
-                    self.t, step, state.pos, state.quat, state.vel, thrusts, self.ref[0], sep_now
-                )
+            sep_now = self._observe(step, state, thrusts)
             failure = self._failure(state, sep_now)
             if failure is not None:
                 return self.result(*failure)
@@ -247,6 +244,23 @@ class _Mission:
                 return self.result("timeout", f"not all drones arrived by {self.timeout:.1f} s")
             if step % WALL_CHECK_STEPS == 0 and self._wall_exceeded():
                 return self.result("wall_limit", f"wall clock exceeded {self.wall_limit:g} s")
+
+    def _observe(self, step: int, state: Any, thrusts: np.ndarray) -> float:
+        """Track the minimum separation (m) and feed the recording; returns this step's."""
+        seps = np.linalg.norm(state.pos[self.iu[0]] - state.pos[self.iu[1]], axis=-1)
+        sep_now = float(seps.min()) if seps.size else math.inf
+        self.min_sep = min(self.min_sep, sep_now)
+        self.last = (step, state, thrusts, sep_now)
+        if self.trace is not None and self.trace.due(step * self.dt):
+            self._append(*self.last)
+        return sep_now
+
+    def _append(self, step: int, state: Any, thrusts: np.ndarray, sep_now: float) -> None:
+        assert self.trace is not None
+        self.trace.append(
+            step * self.dt, step, state.pos, state.quat, state.vel, thrusts, self.ref[0], sep_now
+        )
+        self.last_recorded = step
 
     # ------------------------------------------------------------------ planning
     def _events(self) -> None:
@@ -470,6 +484,8 @@ class _Mission:
             drones=stats,
         )
         if self.trace is not None and self.record_path is not None:
+            if self.last is not None and self.last[0] != self.last_recorded:
+                self._append(*self.last)  # the final state, off the recording grid
             if not success:
                 self._event(None, EventKind.FAILURE, f"{reason}: {detail}")
             write_recording(self.record_path, self.trace.finish(), res.to_dict())
