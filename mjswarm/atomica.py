@@ -273,6 +273,7 @@ def _shape(m: int, pattern: tuple[tuple[int, ...], ...]) -> tuple[_Shape, float]
     t0 = time.thread_time()
     shape = _Shape(m, pattern)
     shape.solver(False)
+    shape.solver(True)
     _CACHE[key] = shape
     return shape, time.thread_time() - t0
 
