@@ -105,8 +105,9 @@ class MissionJob:
     wall_limit: float | None = None  # s of wall clock for the mission; None = scenario default
 
     def scenario(self) -> Any:
-        """The scenario this job flies (:class:`mjswarm.scenario.Scenario`)."""
-        return make_scenario(self.size, self.scenario_seed, self.deterministic)
+        """The scenario this job flies, mission seed set (:class:`mjswarm.scenario.Scenario`)."""
+        scenario = make_scenario(self.size, self.scenario_seed, self.deterministic)
+        return scenario.with_options(seed=self.seed)
 
 
 def make_scenario(size: int, seed: int, deterministic: int | None = None) -> Any:
