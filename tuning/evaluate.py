@@ -526,7 +526,9 @@ def parser(prog: str = "python -m tuning.evaluate") -> argparse.ArgumentParser:
         metavar="NAME=FILE",
         help=f"parameter sets to compare (default: {defaults})",
     )
-    p.add_argument("--sizes", nargs="+", type=int, default=list(DEFAULT_SIZES), help="drones")
+    p.add_argument(
+        "--sizes", nargs="+", type=int, default=list(DEFAULT_SIZES), metavar="N", help="drones"
+    )
     p.add_argument("--scenarios", type=int, default=3, help="random scenarios per size")
     p.add_argument("--trials", type=int, default=5, help="trials per scenario (mission seeds)")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed (fixes the scenarios)")
