@@ -2,7 +2,8 @@
 
 For N = 1, 6, 12, 24 drones hovering on a ring, times ``Swarm.step`` (one vectorised SE(3)
 controller call + one ``mujoco.mj_step``) and a baseline that runs the same controller law once
-per drone in a Python loop. Prints a table, then one JSON line. Usage::
+per drone in a Python loop. The table also splits a step into its controller and physics parts
+(timed separately inside the same loop). Prints a table, then one JSON line. Usage::
 
     python benchmarks/sim_loop.py [--steps 1500]
 """
@@ -41,8 +42,33 @@ def time_vectorised(n, steps, repeats):
         for _ in range(steps):
             swarm.step(ref)
         best = min(best, (time.perf_counter() - t0) / steps)
-    assert not swarm.warnings()
+    assert not swarm.warnings() and swarm.data.ncon == 0
     return best, swarm.dt
+
+
+def time_split(n, steps, repeats):
+    """Best per-step controller and mj_step times, s, timed call by call in one loop."""
+    starts = ring(n)
+    swarm = Swarm(starts)
+    ref = Reference.hover(starts + [0.05, -0.05, 0.1])
+    model, data, ctrl = swarm.model, swarm.data, swarm.controller
+    pos, vel, quat, omega = swarm._pos, swarm._vel, swarm._quat, swarm._omega
+    clock = time.perf_counter
+    best_c = best_p = float("inf")
+    for _ in range(repeats):
+        tc = tp = 0.0
+        for _ in range(steps):
+            t0 = clock()
+            f = ctrl(pos, vel, quat, omega, ref)
+            t1 = clock()
+            np.matmul(f, swarm._alloc_t, out=swarm._ctrl)
+            t2 = clock()
+            mujoco.mj_step(model, data)
+            tp += clock() - t2
+            tc += t1 - t0
+        best_c, best_p = min(best_c, tc / steps), min(best_p, tp / steps)
+    assert not swarm.warnings() and data.ncon == 0
+    return best_c, best_p
 
 
 def time_per_drone(n, steps, repeats):
@@ -53,12 +79,14 @@ def time_per_drone(n, steps, repeats):
     refs = [Reference.hover(targets[i : i + 1]) for i in range(n)]
     ctrls = [SE3Controller(1, swarm.vehicle) for _ in range(n)]
     qpos, qvel = data.qpos.reshape(n, 7), data.qvel.reshape(n, 6)
-    ctrl = data.ctrl.reshape(n, 4)
+    ctrl = data.ctrl.reshape(n, 4)  # per drone [T, Mx, My, Mz] (the scene's wrench actuators)
+    alloc_t = np.ascontiguousarray(swarm.vehicle.allocation.T)
 
     def tick():
         for i in range(n):
             s = slice(i, i + 1)
-            ctrl[s] = ctrls[i](qpos[s, 0:3], qvel[s, 0:3], qpos[s, 3:7], qvel[s, 3:6], refs[i])
+            f = ctrls[i](qpos[s, 0:3], qvel[s, 0:3], qpos[s, 3:7], qvel[s, 3:6], refs[i])
+            np.matmul(f, alloc_t, out=ctrl[s])
         mujoco.mj_step(model, data)
 
     for _ in range(200):
@@ -69,6 +97,7 @@ def time_per_drone(n, steps, repeats):
         for _ in range(steps):
             tick()
         best = min(best, (time.perf_counter() - t0) / steps)
+    assert not swarm.warnings() and data.ncon == 0
     return best
 
 
@@ -78,9 +107,13 @@ def main():
     parser.add_argument("--repeats", type=int, default=3, help="repeats; the best is kept")
     args = parser.parse_args()
     rows = []
-    print(f"{'drones':>6} {'us/step':>9} {'rtf':>7} {'baseline us/step':>17} {'baseline rtf':>13}")
+    print(
+        f"{'drones':>6} {'us/step':>9} {'rtf':>7} {'ctrl us':>8} {'mj_step us':>11} "
+        f"{'baseline us/step':>17} {'baseline rtf':>13}"
+    )
     for n in (1, 6, 12, 24):
         per_step, dt = time_vectorised(n, args.steps, args.repeats)
+        ctrl_s, phys_s = time_split(n, args.steps, args.repeats)
         base = time_per_drone(n, max(args.steps // 3, 100), args.repeats)
         row = {
             "drones": n,
@@ -90,7 +123,8 @@ def main():
         }
         rows.append(row)
         print(
-            f"{n:>6} {row['us_per_step']:>9} {row['rtf']:>7} {base * 1e6:>17.1f} "
+            f"{n:>6} {row['us_per_step']:>9} {row['rtf']:>7} {ctrl_s * 1e6:>8.1f} "
+            f"{phys_s * 1e6:>11.1f} {base * 1e6:>17.1f} "
             f"{row['baseline_rtf']:>13}"
         )
     print(json.dumps({"benchmark": "sim_loop", "rows": rows}))

@@ -2,7 +2,9 @@
 
 ``Swarm(starts)`` composes and compiles the scene, then each ``step(ref)`` runs the vectorised
 controller on the current state and advances the physics by exactly one ``mujoco.mj_step``
-(2 ms, RK4). State is read through zero-copy views of ``data.qpos``/``data.qvel``. Later parts
+(2 ms, RK4). State is read through zero-copy views of ``data.qpos``/``data.qvel``. The scene is
+the lean simulation scene of :mod:`mjswarm.scene` (wrench actuation): ``data.ctrl`` holds each
+drone's [T, Mx, My, Mz] = A f for the commanded rotor thrusts f. Later parts
 (the mission loop, recording) use ``state()``, ``contacts()``, ``last_thrusts`` and
 ``warnings()``; ``model`` and ``data`` are the raw MuJoCo objects.
 """
@@ -15,7 +17,14 @@ import mujoco
 import numpy as np
 
 from mjswarm.control import Gains, Reference, SE3Controller
-from mjswarm.scene import DRONE_PREFIX, FLOOR_NAME, build_scene, check_starts, compile_scene
+from mjswarm.scene import (
+    DRONE_PREFIX,
+    FLOOR_NAME,
+    WRENCH_ACTUATORS,
+    build_scene,
+    check_starts,
+    compile_scene,
+)
 from mjswarm.vehicle import VehicleParams, default_vehicle
 
 _BAD_STATE_WARNINGS = (
@@ -46,6 +55,8 @@ class Swarm:
         motor_lag: first-order rotor lag (τ = vehicle.motor_tau); rotors start at hover thrust.
         feedforward: feed Ωd and Ω̇d forward from the reference jerk and snap.
         yaws: (N,) rad start headings; default 0.
+        visual: include the drones' visual geoms (only for viewing ``model`` in MuJoCo's viewer;
+            the physics is the same, each step a little slower).
     """
 
     def __init__(
@@ -56,11 +67,12 @@ class Swarm:
         motor_lag: bool = False,
         feedforward: bool = True,
         yaws: np.ndarray | None = None,
+        visual: bool = False,
     ) -> None:
         pos, yaw = check_starts(starts, yaws)
         self.vehicle = default_vehicle() if vehicle is None else vehicle
         self.n: int = pos.shape[0]
-        self.mjcf_root = build_scene(pos, yaw, self.vehicle, motor_lag=motor_lag)
+        self.mjcf_root = build_scene(pos, yaw, self.vehicle, motor_lag=motor_lag, visual=visual)
         self.model: mujoco.MjModel = compile_scene(self.mjcf_root)
         self.data: mujoco.MjData = mujoco.MjData(self.model)
         self.dt: float = float(self.model.opt.timestep)
@@ -73,11 +85,13 @@ class Swarm:
         qvel = self.data.qvel.reshape(n, 6)
         self._pos, self._quat = qpos[:, 0:3], qpos[:, 3:7]
         self._vel, self._omega = qvel[:, 0:3], qvel[:, 3:6]
-        self._ctrl = self.data.ctrl.reshape(n, 4)
+        self._ctrl = self.data.ctrl.reshape(n, 4)  # (N, 4) [T, Mx, My, Mz] per drone
+        assert np.shares_memory(self._ctrl, self.data.ctrl)
+        self._alloc_t = np.ascontiguousarray(self.vehicle.allocation.T)  # f row → wrench row
         self._thrusts = np.full((n, 4), self.vehicle.hover_thrust)
-        self._ctrl[:] = self._thrusts
+        np.matmul(self._thrusts, self._alloc_t, out=self._ctrl)
         if self.motor_lag:
-            self.data.act[:] = self.vehicle.hover_thrust
+            self.data.act[:] = self.data.ctrl
         mujoco.mj_forward(self.model, self.data)
 
     def _index_model(self) -> None:
@@ -93,7 +107,7 @@ class Swarm:
                 raise RuntimeError(f"scene layout: drone {i} state is not at its drone-major slot")
             root_to_drone[body] = i
         for a in range(m.nu):
-            want = f"{DRONE_PREFIX}{a // 4}/m{a % 4 + 1}"
+            want = f"{DRONE_PREFIX}{a // 4}/{WRENCH_ACTUATORS[a % 4]}"
             if m.actuator(a).name != want:
                 raise RuntimeError(
                     f"scene layout: actuator {a} is {m.actuator(a).name}, not {want}"
@@ -132,7 +146,7 @@ class Swarm:
         if not isinstance(ref, Reference):
             raise ValueError(f"ref: expected a Reference, got {type(ref).__name__}")
         thrusts = self.controller(self._pos, self._vel, self._quat, self._omega, ref)
-        self._ctrl[:] = thrusts
+        np.matmul(thrusts, self._alloc_t, out=self._ctrl)  # rotor thrusts → body wrench
         self._thrusts = thrusts
         mujoco.mj_step(self.model, self.data)
         self.steps += 1

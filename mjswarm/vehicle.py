@@ -229,7 +229,12 @@ def _v(values: Any) -> str:
 
 
 def vehicle_mjcf(
-    vehicle: VehicleParams | None = None, *, free_joint: bool = True, motor_lag: bool = False
+    vehicle: VehicleParams | None = None,
+    *,
+    free_joint: bool = True,
+    motor_lag: bool = False,
+    visual: bool = True,
+    actuators: bool = True,
 ) -> str:
     """MJCF text of one vehicle.
 
@@ -241,10 +246,17 @@ def vehicle_mjcf(
             frame, so each drone is exactly one body (cheaper kinematics).
         motor_lag: rotors as first-order lags (``general``, ``dyntype="filterexact"``, τ =
             ``motor_tau``) instead of ideal ``motor`` actuators.
+        visual: include the visual geoms (arms, propellers). They never collide and carry no
+            mass, but each costs kinematics time in every RK4 stage, so simulation scenes,
+            recorded with Rerun rather than rendered by MuJoCo, leave them out.
+        actuators: include the four rotor actuators. False (only with ``free_joint=False``)
+            lets the scene actuate the drone by its wrench instead (see :mod:`mjswarm.scene`).
 
     Returns:
         The MJCF document. Actuators ``m1``..``m4`` at sites ``m1``..``m4`` take rotor thrust in N.
     """
+    if free_joint and not actuators:
+        raise ValueError("actuators: a standalone vehicle (free_joint=True) needs its rotors")
     v = default_vehicle() if vehicle is None else vehicle
     hx, hy, hz = v.collision_half_size
     pos = v.rotor_positions
@@ -266,13 +278,16 @@ def vehicle_mjcf(
         '      <geom contype="1" conaffinity="1" group="3" density="0" rgba="0.5 0.5 0.5 0.3"/>',
         "    </default>",
         "  </default>",
-        "  <asset>",
-        '    <material name="frame" rgba="0.15 0.15 0.15 1"/>',
-        '    <material name="prop_front" rgba="0.85 0.2 0.2 0.6"/>',
-        '    <material name="prop_back" rgba="0.8 0.8 0.8 0.6"/>',
-        "  </asset>",
-        "  <worldbody>",
     ]
+    if visual:
+        lines += [
+            "  <asset>",
+            '    <material name="frame" rgba="0.15 0.15 0.15 1"/>',
+            '    <material name="prop_front" rgba="0.85 0.2 0.2 0.6"/>',
+            '    <material name="prop_back" rgba="0.8 0.8 0.8 0.6"/>',
+            "  </asset>",
+        ]
+    lines.append("  <worldbody>")
     ind = "      " if free_joint else "    "
     if free_joint:
         lines.append(f'    <body name="{v.name}">')
@@ -283,7 +298,7 @@ def vehicle_mjcf(
     lines.append(
         f'{ind}<geom name="collision" class="collision" type="box" size="{_v((hx, hy, hz))}"/>'
     )
-    for i, j in ((0, 2), (1, 3)):  # the two diagonal arms
+    for i, j in ((0, 2), (1, 3)) if visual else ():  # the two diagonal arms
         lines.append(
             f'{ind}<geom name="arm{i + 1}{j + 1}" class="visual" type="capsule" size="0.004"'
             f' fromto="{_v(pos[i])} {_v(pos[j])}" material="frame"/>'
@@ -291,14 +306,20 @@ def vehicle_mjcf(
     for i in range(4):
         x, y, z = pos[i]
         side = "front" if x > 0 else "back"
-        lines += [
-            f'{ind}<geom name="prop{i + 1}" class="visual" type="cylinder"'
-            f' size="{_f(prop_r)} 0.0015" pos="{_v((x, y, z + 0.008))}" material="prop_{side}"/>',
-            f'{ind}<site name="m{i + 1}" pos="{_v((x, y, z))}" size="0.004"/>',
-        ]
+        if visual:
+            lines.append(
+                f'{ind}<geom name="prop{i + 1}" class="visual" type="cylinder"'
+                f' size="{_f(prop_r)} 0.0015" pos="{_v((x, y, z + 0.008))}"'
+                f' material="prop_{side}"/>'
+            )
+        lines.append(f'{ind}<site name="m{i + 1}" pos="{_v((x, y, z))}" size="0.004"/>')
     if free_joint:
         lines.append("    </body>")
-    lines += ["  </worldbody>", "  <actuator>"]
+    lines.append("  </worldbody>")
+    if not actuators:
+        lines.append("</mujoco>")
+        return "\n".join(lines) + "\n"
+    lines.append("  <actuator>")
     for i in range(4):
         gear = _v((0, 0, 1, 0, 0, v.yaw_signs[i] * v.yaw_torque_coeff))
         common = (
