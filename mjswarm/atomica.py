@@ -13,7 +13,11 @@ Numerics (why they look like this):
   state, C³ continuity and terminal rest hold by construction, to machine precision.
 - Lengths are in units of L = v_max·T about the start point, time in units of h: Ipopt sees O(1).
 - Each neighbour constraint is the hull-closest-point half-space of DESIGN §5.2 on every common
-  interval, so every iterate is collision-free for all t and the cost never rises.
+  interval, so every iterate is collision-free for all t and the cost never rises. Where the plane
+  tilted by SIDESTEP_ANGLE about the world z axis still separates the hulls by d_min, the tilted
+  plane is used instead (both properties still hold: the current iterate satisfies it and it
+  separates by d_min); this right-hand rule breaks the symmetry of head-on encounters, which
+  otherwise deadlock face to face (exact swaps, circle scenarios).
 - One ``nlpsol`` per problem shape (m, neighbour slots, intervals per segment), cached per process;
   everything else is a parameter; unused interval slots are switched off through their bounds.
 """
@@ -42,6 +46,7 @@ SEP_MARGIN = 1e-6  # m, solved-for extra separation so that verification holds e
 BOUND_MARGIN = 1e-6  # relative tightening of the v/a bounds in the solve
 VERIFY_TOL = 1e-9  # verification slack (m, relative for v/a)
 GAP_TOL = 1e-6  # m, largest position jump accepted between segments of an input trajectory
+SIDESTEP_ANGLE = math.radians(30.0)  # rad, right-hand tilt of separating planes (0 = off)
 
 
 @dataclass(frozen=True)
@@ -433,6 +438,22 @@ def _linearise(ctrl: np.ndarray, iv: _Intervals, d_min: float) -> tuple[np.ndarr
     a_dir[safe] = c[safe] / norm[safe, None]
     a_dir[~safe, 0] = 1.0
     support = np.einsum("qkd,qd->qk", rel, a_dir).min(axis=1)
+    if SIDESTEP_ANGLE > 0.0:
+        # Right-hand rule: tilt the plane about the world z axis where the tilted plane still
+        # separates the hulls by d_min. Any such direction keeps the current iterate feasible and
+        # the d_min guarantee for all t; the tilt breaks the symmetry of head-on encounters.
+        cs, sn = math.cos(SIDESTEP_ANGLE), math.sin(SIDESTEP_ANGLE)
+        tilted = np.stack(
+            (
+                cs * a_dir[:, 0] + sn * a_dir[:, 1],
+                -sn * a_dir[:, 0] + cs * a_dir[:, 1],
+                a_dir[:, 2],
+            ),
+            axis=1,
+        )
+        t_support = np.einsum("qkd,qd->qk", rel, tilted).min(axis=1)
+        use = t_support >= d_min
+        a_dir[use], support[use] = tilted[use], t_support[use]
     return a_dir, np.minimum(d_min, support)
 
 

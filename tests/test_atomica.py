@@ -154,9 +154,10 @@ def test_far_neighbours_are_culled():
     assert res.neighbours_used == 0
 
 
-def test_two_drones_swap_places_without_coming_closer_than_d_min():
+@pytest.mark.parametrize("offset", [0.0, 0.1])  # 0.0: exactly head-on, symmetric
+def test_two_drones_swap_places_without_coming_closer_than_d_min(offset):
     params = PlannerParams(4, 1.5, 0.1)
-    starts = [np.array([-4.0, 0.0, 1.5]), np.array([4.0, 0.1, 1.5])]
+    starts = [np.array([-4.0, 0.0, 1.5]), np.array([4.0, offset, 1.5])]
     goals = [starts[1], starts[0]]
     commits = [Trajectory.hover(s, 0.0, params.T) for s in starts]
     t, h = 0.0, params.h
