@@ -50,6 +50,11 @@ def _quat_to_rot_matrix() -> np.ndarray:
 
 
 _QUAT_TO_ROT = _quat_to_rot_matrix()
+# The same map into a (3, 5) row-major block [R | 0 | 0] (the controller's [R | jerk | snap]).
+_QUAT_TO_RHS = np.zeros((16, 3, 5))
+_QUAT_TO_RHS[:, :, 0:3] = _QUAT_TO_ROT.reshape(16, 3, 3)
+_QUAT_TO_RHS = _QUAT_TO_RHS.reshape(16, 15)
+_Q_COLS = np.array([5 * r + k for r in range(3) for k in range(3)])  # Q entries in a 3×5 block
 
 
 def quat_to_rotation(quat: np.ndarray) -> np.ndarray:
@@ -182,7 +187,7 @@ class _Allocator:
     def fast(self, wrench: np.ndarray) -> np.ndarray:
         """Rotor thrusts (N, 4) for wrenches (N, 4); priority logic only if a rotor saturates."""
         f = wrench @ self.inv_t
-        if np.abs(f - self.mid).max() <= 0.5 * self.width:
+        if f.max() <= self.fmax and f.min() >= self.fmin:
             return f
         return self(wrench[:, 0], wrench[:, 1:])
 
@@ -270,12 +275,30 @@ class SE3Controller:
             ]
         )
         self._ecross = _EPS.reshape(9, 3)
-        self._feat = np.zeros((self.n, 36))
-        self._feat_q = self._feat[:, 0:9].reshape(self.n, 3, 3)  # a view into _feat
-        assert np.shares_memory(self._feat_q, self._feat)
-        self._rdt = np.zeros((self.n, 3, 3))  # Rdᵀ: rows are the desired body axes
-        self._rhs = np.zeros((self.n, 3, 5))  # [R | jerk | snap]
-        self._wrench = np.zeros((self.n, 4))
+        # Feature layout (36 + 6 columns): [P (3×5, row-major) | Ω | Ωd_b | Ω̇d_b | Ω ⊗ (Ω, Ωd_b)]
+        # with P = Rdᵀ [R | jerk | snap]: its jerk/snap columns get zero rows in G, so the batched
+        # matmul writes straight into the features (no copies); preallocated views cut calls.
+        g_rows = np.zeros((42, 3))
+        g_rows[_Q_COLS] = self._G[0:9]
+        g_rows[15:42] = self._G[9:36]
+        self._G = g_rows
+        n = self.n
+        self._feat = np.zeros((n, 42))
+        self._feat_p = self._feat[:, 0:15].reshape(n, 3, 5)  # views into _feat
+        self._feat_q = self._feat_p[:, :, 0:3]  # Q = Rdᵀ R
+        self._feat_w = self._feat[:, 15:18]  # Ω
+        self._feat_wd = self._feat[:, 18:24].reshape(n, 2, 3)  # Ωd_b, Ω̇d_b
+        self._feat_outer = self._feat[:, 24:42].reshape(n, 3, 6)  # Ω ⊗ (Ω, Ωd_b)
+        self._feat_pair = self._feat[:, None, 15:21]  # (Ω, Ωd_b) as (N, 1, 6)
+        for view in (self._feat_p, self._feat_wd, self._feat_outer, self._feat_pair):
+            assert np.shares_memory(view, self._feat)
+        self._rdt = np.zeros((n, 3, 3))  # Rdᵀ: rows are the desired body axes
+        self._rhs = np.zeros((n, 3, 5))  # [R | jerk | snap]
+        self._rot = self._rhs[:, :, 0:3]  # R, written in place by the quaternion map
+        self._rhs15 = self._rhs.reshape(n, 15)
+        assert np.shares_memory(self._rhs15, self._rhs)
+        self._coef = np.zeros((n, 2, 3))  # rows Ωd c, Ω̇d c in the desired frame: (−v_y, v_x, 0)
+        self._wrench = np.zeros((n, 4))
 
     @property
     def last_wrench(self) -> np.ndarray:
@@ -305,52 +328,54 @@ class SE3Controller:
         n = self.n
         if ref.pos.shape[0] != n:
             raise ValueError(f"ref: expected a reference for {n} drones, got {ref.pos.shape[0]}")
-        rot = ((quat[:, :, None] * quat[:, None, :]).reshape(n, 16) @ _QUAT_TO_ROT).reshape(n, 3, 3)
+        rhs = self._rhs
+        outer = (quat[:, :, None] * quat[:, None, :]).reshape(n, 16)
+        np.matmul(outer, _QUAT_TO_RHS, out=self._rhs15)
+        rot = self._rot  # (N, 3, 3), a view of rhs[:, :, :3]
 
         # Desired specific force (m/s²); tilt-limited only when some drone needs it.
         acc = np.concatenate((pos, vel, ref.pos, ref.vel, ref.acc, self._ones), axis=1) @ self._K
-        c = np.sqrt((acc * acc).sum(axis=1))
-        if (acc[:, 2] < self._cos_tilt * c).any():
-            c = self._limit_tilt(acc)
-        cinv = 1.0 / c
-        zd = acc * cinv[:, None]
+        cinv = 1.0 / np.sqrt(np.einsum("ij,ij->i", acc, acc))
+        rdt = self._rdt
+        zd = np.multiply(acc, cinv[:, None], out=rdt[:, 2])
+        if zd[:, 2].min() < self._cos_tilt:
+            cinv = 1.0 / self._limit_tilt(acc)
+            np.multiply(acc, cinv[:, None], out=zd)
 
         # Desired attitude Rd = [xd yd zd]: zd along the force, heading from the reference yaw.
         cy = np.cos(ref.yaw)
         sy = np.sin(ref.yaw)
-        z1, z2, z3 = zd[:, 0], zd[:, 1], zd[:, 2]
-        rdt = self._rdt
+        z1, z2, z3 = zd.T
         w = z1 * sy - z2 * cy
         inv = 1.0 / np.sqrt(z3 * z3 + w * w)
+        z3 = z3 * inv
         yd = rdt[:, 1]
-        yd[:, 0] = -z3 * sy * inv
-        yd[:, 1] = z3 * cy * inv
-        yd[:, 2] = w * inv
-        rdt[:, 2] = zd
-        rdt[:, 0] = (yd[:, :, None] * zd[:, None, :]).reshape(n, 9) @ self._ecross
+        np.multiply(z3, sy, out=yd[:, 0])
+        np.negative(yd[:, 0], out=yd[:, 0])
+        np.multiply(z3, cy, out=yd[:, 1])
+        np.multiply(w, inv, out=yd[:, 2])
+        np.matmul((yd[:, :, None] * zd[:, None, :]).reshape(n, 9), self._ecross, out=rdt[:, 0])
 
         feat = self._feat
         if self.feedforward:
-            rhs = self._rhs
-            rhs[:, :, :3] = rot
             rhs[:, :, 3] = ref.jerk
             rhs[:, :, 4] = ref.snap
-            prod = rdt @ rhs  # (N, 3, 5): [Rdᵀ R | Rdᵀ j | Rdᵀ s]
-            self._feat_q[:] = prod[:, :, :3]
+            prod = np.matmul(rdt, rhs, out=self._feat_p)  # (N, 3, 5): [Rdᵀ R | Rdᵀ j | Rdᵀ s]
             jb = prod[:, :, 3]
             # Ωd = (−jb_y, jb_x, 0)/c, Ω̇d = perm(sb − 2 ċ jb / c)/c with ċ = zd·j (= jb_z).
-            ab = prod[:, :, 4] - (2.0 * jb[:, 2] * cinv)[:, None] * jb
-            wd = np.stack((jb, ab), axis=1)[:, :, _PERM] * (_SIGN * cinv[:, None, None])
-            feat[:, 12:18] = (wd @ prod[:, :, :3]).reshape(n, 6)  # Rᵀ Rd Ωd, Rᵀ Rd Ω̇d
+            prod[:, :, 4] -= jb * (jb[:, 2] * (cinv + cinv))[:, None]  # sb → ab
+            pair = prod[:, :, 3:5]  # (N, 3, 2): jb, ab
+            coef = self._coef
+            np.multiply(pair[:, 1], -cinv[:, None], out=coef[:, :, 0])
+            np.multiply(pair[:, 0], cinv[:, None], out=coef[:, :, 1])
+            np.matmul(coef, self._feat_q, out=self._feat_wd)  # Rᵀ Rd Ωd, Rᵀ Rd Ω̇d (rows)
         else:
             np.matmul(rdt, rot, out=self._feat_q)
-        feat[:, 9:12] = omega
-        feat[:, 18:36] = (omega[:, :, None] * feat[:, None, 9:15]).reshape(n, 18)
-        moment = feat @ self._G
-        thrust = self._mass * (acc * rot[:, :, 2]).sum(axis=1)
+        self._feat_w[:] = omega
+        np.multiply(omega[:, :, None], self._feat_pair, out=self._feat_outer)
         wrench = self._wrench
-        wrench[:, 0] = thrust
-        wrench[:, 1:] = moment
+        np.matmul(feat, self._G, out=wrench[:, 1:])
+        np.multiply(np.einsum("ij,ij->i", acc, rot[:, :, 2]), self._mass, out=wrench[:, 0])
         return self._alloc.fast(wrench)
 
     def _limit_tilt(self, acc: np.ndarray) -> np.ndarray:
