@@ -2,8 +2,10 @@
 
 For N = 1, 6, 12, 24 drones hovering on a ring, times ``Swarm.step`` (one vectorised SE(3)
 controller call + one ``mujoco.mj_step``) and a baseline that runs the same controller law once
-per drone in a Python loop. The table also splits a step into its controller and physics parts
-(timed separately inside the same loop). Prints a table, then one JSON line. Usage::
+per drone in a Python loop (the numpy law, ``compiled=False``, as a per-drone simulator would
+run it; the table also shows that loop calling the compiled kernel per drone). The table splits
+a step into its controller and physics parts (timed call by call in the same loop). Prints a
+table, then one JSON line. Usage::
 
     python benchmarks/sim_loop.py [--steps 1500]
 """
@@ -20,7 +22,7 @@ import time  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjswarm.control import Reference, SE3Controller  # noqa: E402
+from mjswarm.control import HAVE_NUMBA, Reference, SE3Controller  # noqa: E402
 from mjswarm.sim import Swarm  # noqa: E402
 
 
@@ -71,13 +73,13 @@ def time_split(n, steps, repeats):
     return best_c, best_p
 
 
-def time_per_drone(n, steps, repeats):
+def time_per_drone(n, steps, repeats, compiled=False):
     starts = ring(n)
     swarm = Swarm(starts)
     model, data = swarm.model, swarm.data
     targets = starts + [0.05, -0.05, 0.1]
     refs = [Reference.hover(targets[i : i + 1]) for i in range(n)]
-    ctrls = [SE3Controller(1, swarm.vehicle) for _ in range(n)]
+    ctrls = [SE3Controller(1, swarm.vehicle, compiled=compiled) for _ in range(n)]
     qpos, qvel = data.qpos.reshape(n, 7), data.qvel.reshape(n, 6)
     ctrl = data.ctrl.reshape(n, 4)  # per drone [T, Mx, My, Mz] (the scene's wrench actuators)
     alloc_t = np.ascontiguousarray(swarm.vehicle.allocation.T)
@@ -109,12 +111,13 @@ def main():
     rows = []
     print(
         f"{'drones':>6} {'us/step':>9} {'rtf':>7} {'ctrl us':>8} {'mj_step us':>11} "
-        f"{'baseline us/step':>17} {'baseline rtf':>13}"
+        f"{'baseline us/step':>17} {'baseline rtf':>13} {'per-drone compiled us':>22}"
     )
     for n in (1, 6, 12, 24):
         per_step, dt = time_vectorised(n, args.steps, args.repeats)
         ctrl_s, phys_s = time_split(n, args.steps, args.repeats)
         base = time_per_drone(n, max(args.steps // 3, 100), args.repeats)
+        base_jit = time_per_drone(n, max(args.steps // 3, 100), args.repeats, HAVE_NUMBA)
         row = {
             "drones": n,
             "rtf": round(dt / per_step, 2),
@@ -125,7 +128,7 @@ def main():
         print(
             f"{n:>6} {row['us_per_step']:>9} {row['rtf']:>7} {ctrl_s * 1e6:>8.1f} "
             f"{phys_s * 1e6:>11.1f} {base * 1e6:>17.1f} "
-            f"{row['baseline_rtf']:>13}"
+            f"{row['baseline_rtf']:>13} {base_jit * 1e6:>22.1f}"
         )
     print(json.dumps({"benchmark": "sim_loop", "rows": rows}))
 

@@ -3,8 +3,10 @@
 Lee, Leok, McClamroch (2010), "Geometric tracking control of a quadrotor UAV on SE(3)", with
 the desired angular velocity and angular acceleration fed forward from the reference jerk and snap
 (as the Crazyflie firmware's Lee controller does). Every array has a leading drone axis N; one
-call computes all drones with a fixed, small number of numpy operations, because a per-drone
-Python loop at 500 Hz is what makes simulators slow.
+call computes all drones, because a per-drone Python loop at 500 Hz is what makes simulators slow.
+The law exists twice, with the same result to round-off: a vectorised numpy path (a fixed, small
+number of numpy calls whatever N is; the reference) and, when numba is installed, one compiled
+kernel for the common case (about 40 µs of numpy call overhead per tick become a few µs).
 
 Pipeline per tick: position error → desired acceleration (tilt-limited) → desired attitude Rd →
 feed-forward Ωd, Ω̇d from jerk/snap → moments → rotor thrusts by the inverse allocation with
@@ -20,10 +22,12 @@ import numpy as np
 
 from mjswarm.vehicle import GRAVITY, VehicleParams, default_vehicle
 
-_I1 = np.array([1, 2, 0])  # cross product index pattern: (a × b) = a[I1] b[I2] − a[I2] b[I1]
-_I2 = np.array([2, 0, 1])
-_PERM = np.array([1, 0, 2])  # (x, y, z) → (y, x, z), with _SIGN gives (−y, x, 0)
-_SIGN = np.array([-1.0, 1.0, 0.0])
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a declared dependency; numpy path remains
+    numba = None
+
+HAVE_NUMBA = numba is not None
 _VEE_A = np.array([7, 2, 3])  # flat indices of (Q21, Q02, Q10) in a row-major 3×3
 _VEE_B = np.array([5, 6, 1])  # flat indices of (Q12, Q20, Q01)
 
@@ -222,11 +226,131 @@ def _levi_civita() -> np.ndarray:
 _EPS = _levi_civita()
 
 
+def _se3_kernel(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    quat: np.ndarray,
+    omega: np.ndarray,
+    rpos: np.ndarray,
+    rvel: np.ndarray,
+    racc: np.ndarray,
+    rjerk: np.ndarray,
+    rsnap: np.ndarray,
+    ryaw: np.ndarray,
+    kmat: np.ndarray,
+    gmat: np.ndarray,
+    inv_t: np.ndarray,
+    consts: np.ndarray,
+    wrench: np.ndarray,
+    thrusts: np.ndarray,
+) -> bool:
+    """The controller law drone by drone (compiled by numba): fills ``wrench`` and ``thrusts``.
+
+    Same maths and constants as the numpy path: ``kmat`` (16, 3) maps [p, v, p_d, v_d, a_d, 1]
+    to the desired specific force, ``gmat`` (42, 3) maps the moment features, ``inv_t`` (4, 4)
+    maps a wrench row to rotor thrusts, ``consts`` = [mass kg, cos and tan of the tilt limit,
+    vertical floor m/s², feed-forward flag, fmin N, fmax N]. ``wrench`` (N, 4) gets [T, M] in N
+    and N·m, ``thrusts`` (N, 4) N the unsaturated ``wrench @ inv_t``. Returns True if any rotor
+    leaves its range (the caller then runs the priority allocation).
+    """
+    mass, cos_tilt, tan_tilt, az_min, ff, fmin, fmax = consts[0:7]
+    acc = np.empty(3)
+    rot = np.empty((3, 3))
+    rdt = np.empty((3, 3))
+    feat = np.zeros(42)
+    saturated = False
+    for i in range(pos.shape[0]):
+        w, x, y, z = quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]
+        rot[0, 0] = w * w + x * x - y * y - z * z
+        rot[1, 1] = w * w - x * x + y * y - z * z
+        rot[2, 2] = w * w - x * x - y * y + z * z
+        rot[0, 1] = 2.0 * (x * y - w * z)
+        rot[1, 0] = 2.0 * (x * y + w * z)
+        rot[0, 2] = 2.0 * (x * z + w * y)
+        rot[2, 0] = 2.0 * (x * z - w * y)
+        rot[1, 2] = 2.0 * (y * z - w * x)
+        rot[2, 1] = 2.0 * (y * z + w * x)
+        for k in range(3):
+            acc[k] = (
+                pos[i, k] * kmat[k, k]
+                + vel[i, k] * kmat[3 + k, k]
+                + rpos[i, k] * kmat[6 + k, k]
+                + rvel[i, k] * kmat[9 + k, k]
+                + racc[i, k]
+                + kmat[15, k]
+            )
+        c = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
+        if acc[2] < cos_tilt * c or acc[2] < az_min:  # floor the vertical, cap the tilt
+            az = max(acc[2], az_min)
+            acc[2] = az
+            h2 = acc[0] * acc[0] + acc[1] * acc[1]
+            lim = az * tan_tilt
+            scale = lim / math.sqrt(max(h2, lim * lim))
+            acc[0] *= scale
+            acc[1] *= scale
+            c = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
+        cinv = 1.0 / c
+        z1, z2, z3 = acc[0] * cinv, acc[1] * cinv, acc[2] * cinv
+        cy, sy = math.cos(ryaw[i]), math.sin(ryaw[i])
+        wy = z1 * sy - z2 * cy
+        inv = 1.0 / math.sqrt(z3 * z3 + wy * wy)
+        y1, y2, y3 = -(z3 * inv) * sy, (z3 * inv) * cy, wy * inv
+        rdt[0, 0], rdt[0, 1], rdt[0, 2] = y2 * z3 - y3 * z2, y3 * z1 - y1 * z3, y1 * z2 - y2 * z1
+        rdt[1, 0], rdt[1, 1], rdt[1, 2] = y1, y2, y3
+        rdt[2, 0], rdt[2, 1], rdt[2, 2] = z1, z2, z3
+        for r in range(3):  # Q = Rdᵀ R into the feature block
+            for k in range(3):
+                feat[5 * r + k] = (
+                    rdt[r, 0] * rot[0, k] + rdt[r, 1] * rot[1, k] + rdt[r, 2] * rot[2, k]
+                )
+        for k in range(18, 24):
+            feat[k] = 0.0
+        if ff:
+            jb0 = rdt[0, 0] * rjerk[i, 0] + rdt[0, 1] * rjerk[i, 1] + rdt[0, 2] * rjerk[i, 2]
+            jb1 = rdt[1, 0] * rjerk[i, 0] + rdt[1, 1] * rjerk[i, 1] + rdt[1, 2] * rjerk[i, 2]
+            jb2 = rdt[2, 0] * rjerk[i, 0] + rdt[2, 1] * rjerk[i, 1] + rdt[2, 2] * rjerk[i, 2]
+            sb0 = rdt[0, 0] * rsnap[i, 0] + rdt[0, 1] * rsnap[i, 1] + rdt[0, 2] * rsnap[i, 2]
+            sb1 = rdt[1, 0] * rsnap[i, 0] + rdt[1, 1] * rsnap[i, 1] + rdt[1, 2] * rsnap[i, 2]
+            k2 = jb2 * (cinv + cinv)
+            ab0, ab1 = sb0 - jb0 * k2, sb1 - jb1 * k2
+            # Ωd = (−jb_y, jb_x, 0)/c and Ω̇d = (−ab_y, ab_x, 0)/c, to the body frame: row @ Q
+            for k in range(3):
+                q0, q1 = feat[k], feat[5 + k]
+                feat[18 + k] = -jb1 * cinv * q0 + jb0 * cinv * q1
+                feat[21 + k] = -ab1 * cinv * q0 + ab0 * cinv * q1
+        for k in range(3):
+            feat[15 + k] = omega[i, k]
+        for a in range(3):
+            for b in range(6):
+                feat[24 + 6 * a + b] = omega[i, a] * feat[15 + b]
+        for k in range(3):
+            m = 0.0
+            for f in range(42):
+                m += feat[f] * gmat[f, k]
+            wrench[i, 1 + k] = m
+        wrench[i, 0] = mass * (acc[0] * rot[0, 2] + acc[1] * rot[1, 2] + acc[2] * rot[2, 2])
+        for r in range(4):
+            f = 0.0
+            for k in range(4):
+                f += wrench[i, k] * inv_t[k, r]
+            thrusts[i, r] = f
+            if f > fmax or f < fmin:
+                saturated = True
+    return saturated
+
+
+if HAVE_NUMBA:
+    _se3_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_se3_kernel)
+
+
 class SE3Controller:
     """Lee SE(3) tracking controller for N drones of one vehicle type.
 
     Call it with the swarm's state and a :class:`Reference`; it returns rotor thrusts (N, 4) N.
     ``feedforward=False`` drops the jerk/snap feed-forward of Ωd and Ω̇d (for comparison).
+
+    ``compiled`` (default: whenever numba is installed) runs the law as one compiled kernel;
+    ``compiled=False`` forces the vectorised numpy path (same results to round-off).
 
     For speed every linear map is folded into constant matrices: the desired acceleration is
     ``[p, v, p_d, v_d, a_d, 1] @ K`` and the moment is ``F @ G`` with features
@@ -240,7 +364,10 @@ class SE3Controller:
         vehicle: VehicleParams | None = None,
         gains: Gains | None = None,
         feedforward: bool = True,
+        compiled: bool | None = None,
     ) -> None:
+        if compiled and not HAVE_NUMBA:
+            raise ValueError("compiled: numba is not installed")
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
             raise ValueError(f"n: expected an integer number of drones >= 1, got {n!r}")
         self.n = int(n)
@@ -299,6 +426,18 @@ class SE3Controller:
         assert np.shares_memory(self._rhs15, self._rhs)
         self._coef = np.zeros((n, 2, 3))  # rows Ωd c, Ω̇d c in the desired frame: (−v_y, v_x, 0)
         self._wrench = np.zeros((n, 4))
+        self.compiled = HAVE_NUMBA if compiled is None else bool(compiled)
+        self._consts = np.array(
+            [
+                v.mass,
+                self._cos_tilt,
+                self._tan_tilt,
+                self._az_min,
+                float(self.feedforward),
+                v.thrust_min,
+                v.thrust_max,
+            ]
+        )
 
     @property
     def last_wrench(self) -> np.ndarray:
@@ -328,6 +467,13 @@ class SE3Controller:
         n = self.n
         if ref.pos.shape[0] != n:
             raise ValueError(f"ref: expected a reference for {n} drones, got {ref.pos.shape[0]}")
+        if self.compiled:
+            wrench, f = self._wrench, np.empty((n, 4))
+            saturated = _se3_kernel(
+                pos, vel, quat, omega, ref.pos, ref.vel, ref.acc, ref.jerk, ref.snap, ref.yaw,
+                self._K, self._G, self._alloc.inv_t, self._consts, wrench, f,
+            )  # fmt: skip
+            return self._alloc(wrench[:, 0], wrench[:, 1:]) if saturated else f
         rhs = self._rhs
         outer = (quat[:, :, None] * quat[:, None, :]).reshape(n, 16)
         np.matmul(outer, _QUAT_TO_RHS, out=self._rhs15)
@@ -338,7 +484,7 @@ class SE3Controller:
         cinv = 1.0 / np.sqrt(np.einsum("ij,ij->i", acc, acc))
         rdt = self._rdt
         zd = np.multiply(acc, cinv[:, None], out=rdt[:, 2])
-        if zd[:, 2].min() < self._cos_tilt:
+        if zd[:, 2].min() < self._cos_tilt or acc[:, 2].min() < self._az_min:
             cinv = 1.0 / self._limit_tilt(acc)
             np.multiply(acc, cinv[:, None], out=zd)
 

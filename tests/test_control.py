@@ -6,7 +6,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mjswarm.control import Gains, Reference, SE3Controller, allocate, quat_to_rotation
+from mjswarm.control import (
+    HAVE_NUMBA,
+    Gains,
+    Reference,
+    SE3Controller,
+    allocate,
+    quat_to_rotation,
+)
 from mjswarm.vehicle import GRAVITY, default_vehicle, vehicle_mjcf
 
 V = default_vehicle()
@@ -174,3 +181,59 @@ def test_gains_reject_nonpositive_or_out_of_range():
         Gains(kx=(1.0, -1.0, 1.0))
     with pytest.raises(ValueError, match="gains.max_tilt"):
         Gains(max_tilt=math.pi)
+
+
+def _random_case(rng, n, scale):
+    """States and references from gentle (hover-like) to violent (saturating, tilt-limited)."""
+    pos = rng.normal(size=(n, 3)) * scale
+    vel = rng.normal(size=(n, 3)) * scale
+    quat = rng.normal(size=(n, 4))
+    quat[:, 0] += 3.0 / scale
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    omega = rng.normal(size=(n, 3)) * scale
+    derivs = [rng.normal(size=(n, 3)) * scale for _ in range(4)]
+    ref = Reference(pos + rng.normal(size=(n, 3)) * scale, *derivs, rng.normal(size=n))
+    return pos, vel, quat, omega, ref
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("feedforward", [True, False])
+def test_compiled_kernel_equals_numpy_path(feedforward):
+    rng = np.random.default_rng(11)
+    kinds = set()
+    for n in (1, 4, 12):
+        fast = SE3Controller(n, feedforward=feedforward, compiled=True)
+        ref_ctrl = SE3Controller(n, feedforward=feedforward, compiled=False)
+        assert fast.compiled and not ref_ctrl.compiled
+        for _ in range(60):
+            case = _random_case(rng, n, rng.choice([0.01, 0.3, 3.0]))
+            got, want = fast(*case), ref_ctrl(*case)
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
+            np.testing.assert_allclose(fast.last_wrench, ref_ctrl.last_wrench, rtol=0, atol=1e-13)
+            saturated = np.isclose(want, V.thrust_max).any() or np.isclose(want, 0.0).any()
+            kinds.add(bool(saturated))
+    assert kinds == {True, False}  # both the fast path and the priority allocation were compared
+
+
+@pytest.mark.parametrize("compiled", [False, True] if HAVE_NUMBA else [False])
+def test_each_drone_command_is_independent_of_the_others(compiled):
+    """A drone flown alone gets the same command as inside a swarm (incl. tilt limiting)."""
+    rng = np.random.default_rng(5)
+    n = 6
+    swarm_ctrl = SE3Controller(n, compiled=compiled)
+    single = SE3Controller(1, compiled=compiled)
+    for scale in (0.01, 0.3, 3.0):
+        pos, vel, quat, omega, ref = _random_case(rng, n, scale)
+        fields = [ref.pos.copy(), ref.vel.copy(), ref.acc.copy(), ref.jerk, ref.snap, ref.yaw]
+        vel[0] = [0.0, 0.0, 30.0]  # drone 0: strong descent, so its tilt and floor limits act
+        fields[0][1], fields[1][1] = pos[1], vel[1]  # drone 1: on its reference, nearly
+        fields[2][1] = [0.0, 0.0, 0.5 - GRAVITY]  # free fall: upright but below the floor
+        ref = Reference(*fields)
+        got = swarm_ctrl(pos, vel, quat, omega, ref)
+        for i in range(n):
+            s = slice(i, i + 1)
+            alone = Reference(
+                ref.pos[s], ref.vel[s], ref.acc[s], ref.jerk[s], ref.snap[s], ref.yaw[s]
+            )
+            want = single(pos[s], vel[s], quat[s], omega[s], alone)
+            np.testing.assert_allclose(got[i], want[0], rtol=0, atol=1e-13)
