@@ -18,7 +18,7 @@ from mjswarm.scenario import (
 )
 
 TRACKING_MARGIN = 0.05  # m, physical separation may fall this far below d_min (tracking error)
-DETERMINISTIC = 4  # CCP iterations per replan in deterministic mode
+DETERMINISTIC = 6  # CCP iterations per replan in deterministic mode
 
 
 def fly(sc: Scenario, params=None, **kw) -> MissionResult:
