@@ -122,7 +122,7 @@ def make_scenario(size: int, seed: int, deterministic: int | None = None) -> Any
     return scenario.with_options(start_jitter=START_JITTER, deterministic_iterations=deterministic)
 
 
-def fly_job(job: MissionJob, *_unused: Any) -> dict[str, Any]:
+def fly_job(job: MissionJob) -> dict[str, Any]:
     """Fly one evaluation mission; the MissionResult dict (a failed flight is a result)."""
     from mjswarm.mission import run_mission
 
@@ -136,27 +136,10 @@ def fly_job(job: MissionJob, *_unused: Any) -> dict[str, Any]:
     return result.to_dict()
 
 
-@dataclass(frozen=True)
-class _JobSpec(EvalSpec):
-    """An EvalSpec that carries a whole :class:`MissionJob` through the tuning executors.
-
-    ``run_spec`` calls ``objective(spec.planner_params, task, seed, record_path)``; a per-task set
-    and a scenario do not fit the (θ, base task) shape of the tuning objective, so here
-    ``planner_params`` is the job itself and the objective is :func:`fly_job`.
-    """
-
-    job: MissionJob | None = None
-
-    @property
-    def planner_params(self) -> Any:  # the job, see the class docstring
-        """The job handed to :func:`fly_job`."""
-        return self.job
-
-
-def _spec(index: int, job: MissionJob) -> _JobSpec:
+def _spec(index: int, job: MissionJob) -> EvalSpec:
     kill = None if job.wall_limit is None else job.wall_limit + KILL_MARGIN
     first = job.param_set.shared or next(iter(job.param_set.per_task.values()))  # type: ignore[union-attr]
-    return _JobSpec(
+    return EvalSpec(
         index=index,
         params=first.as_dict(),
         task=-1,
@@ -164,7 +147,7 @@ def _spec(index: int, job: MissionJob) -> _JobSpec:
         objective="tuning.evaluate:fly_job",
         record_path=job.record_path,
         wall_limit=kill,
-        job=job,
+        payload=job,
     )
 
 

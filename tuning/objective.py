@@ -45,6 +45,7 @@ class EvalSpec:
     objective: str = "mission"  # objective name or module:function
     record_path: str | None = None  # .rrd path or None
     wall_limit: float | None = None  # s, per-evaluation wall-clock limit
+    payload: Any = None  # picklable job for objectives of the form fn(payload) (e.g. evaluation)
 
     @property
     def planner_params(self) -> PlannerParams:
@@ -123,7 +124,9 @@ def run_spec(spec: EvalSpec) -> EvalRecord:
     try:
         func = resolve(spec.objective)
         args = (spec.planner_params, spec.task, spec.seed, spec.record_path)
-        if OBJECTIVES.get(spec.objective, spec.objective) == OBJECTIVES["mission"]:
+        if spec.payload is not None:
+            raw = func(spec.payload)
+        elif OBJECTIVES.get(spec.objective, spec.objective) == OBJECTIVES["mission"]:
             raw = func(*args, wall_limit=spec.wall_limit)
         else:
             raw = func(*args)
