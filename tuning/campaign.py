@@ -27,6 +27,7 @@ import numpy as np
 import torch
 from botorch.optim import optimize_acqf_mixed
 
+from mjswarm.cli import OneLineParser
 from mjswarm.errors import ConfigError
 from mjswarm.params import N_BASE_TASKS, ParamSet, PlannerParams, write_param_file
 from tuning.executor import EXECUTORS, Executor, make_executor
@@ -432,20 +433,36 @@ class Campaign:
         )
         write_param_file(out, param_set, comment)
         png = out.with_suffix(".png")
-        plot_convergence(self.db.evaluations(), self.settings, png, self.study)
+        plot_convergence(self.db.evaluations(), self.db.rounds(), self.settings, png, self.study)
         return png
 
 
 def plot_convergence(
-    evals: Sequence[StoredEval], settings: Settings, path: Path, title: str
+    evals: Sequence[StoredEval],
+    rounds: Sequence[dict[str, Any]],
+    settings: Settings,
+    path: Path,
+    title: str,
 ) -> None:
-    """Best mission time so far per task against evaluation number (PNG, Agg backend)."""
+    """Best mission time so far per task against evaluations and against CPU time (PNG).
+
+    The CPU axis is the campaign's cumulative cost in evaluation order: each evaluation's CPU time
+    plus the optimiser CPU time of the round that chose it (the paper's cost comparison).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    optimiser = {r["round"]: r["optimiser_cpu_s"] for r in rounds}
+    cpu, charged, spent = {}, set(), 0.0
+    for e in sorted(evals, key=lambda e: e.spec.index):
+        if e.round not in charged:
+            spent += optimiser.get(e.round, 0.0)
+            charged.add(e.round)
+        spent += e.record.cpu_s if e.record is not None else 0.0
+        cpu[e.spec.index] = spent
+    fig, (ax_n, ax_cpu) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     n_design = settings.init_per_task * len(settings.tasks)
     for t in settings.tasks:
         xs, ys, best = [], [], math.inf
@@ -458,22 +475,18 @@ def plot_convergence(
                 xs.append(e.spec.index)
                 ys.append(best)
         if xs:
-            ax.step(xs, ys, where="post", label=f"task {t}")
-    ax.axvline(n_design - 0.5, color="grey", linestyle=":", label="end of initial design")
-    ax.set_xlabel("evaluation")
-    ax.set_ylabel("best mission time so far (s)")
-    ax.set_title(title)
-    ax.legend(fontsize=8)
+            ax_n.step(xs, ys, where="post", label=f"task {t}")
+            ax_cpu.step([cpu[x] for x in xs], ys, where="post", label=f"task {t}")
+    ax_n.axvline(n_design - 0.5, color="grey", linestyle=":", label="end of initial design")
+    ax_n.set_xlabel("evaluation")
+    ax_cpu.set_xlabel("campaign CPU time (s): evaluations + optimiser")
+    ax_n.set_ylabel("best mission time so far (s)")
+    fig.suptitle(title)
+    ax_n.legend(fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2 (DESIGN §12)
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(2)
 
 
 def _tasks(text: str) -> tuple[int, ...]:
@@ -485,7 +498,11 @@ def _tasks(text: str) -> tuple[int, ...]:
 
 def parser(prog: str, approach: str) -> argparse.ArgumentParser:
     """The CLI shared by ``python -m tuning.average`` and ``python -m tuning.single``."""
-    p = _Parser(prog=prog, description=f"{approach} multi-task BO of ATOMICA's θ = (m, T, δ_opt)")
+    p = OneLineParser(
+        prog=prog,
+        description=f"{approach} multi-task BO of ATOMICA's θ = (m, T, δ_opt)",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     p.add_argument("--study", required=True, help="study name (resumes if it exists)")
     p.add_argument("--storage", type=Path, help="SQLite file (default tuning/studies/<study>.db)")
     p.add_argument("--iterations", type=int, default=350, help="BO iterations after the design")
