@@ -1,4 +1,4 @@
-"""mjswarm: MuJoCo physics-in-the-loop testbed for decentralized multi-drone trajectory generation."""
+"""mjswarm: MuJoCo physics-in-the-loop testbed for decentralized multi-drone trajectories."""
 
 import os
 

@@ -23,7 +23,7 @@ from typing import Any
 
 import yaml
 
-from mjswarm.errors import ConfigError
+from mjswarm.errors import ConfigError, read_yaml
 
 M_RANGE: tuple[int, int] = (2, 7)  # segments per plan, inclusive
 T_RANGE: tuple[float, float] = (0.3, 2.0)  # s, planning horizon
@@ -156,14 +156,7 @@ def parse_param_set(raw: Any, where: str) -> ParamSet:
 def load_param_file(path: str | Path) -> ParamSet:
     """Read and validate a parameter file; every problem raises ConfigError naming the file."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read parameter file ({err.strerror})") from None
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: malformed YAML ({str(err).splitlines()[0]})") from None
+    raw = read_yaml(path, "parameter")
     return parse_param_set(raw, str(path))
 
 

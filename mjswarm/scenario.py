@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mjswarm.errors import ConfigError
+from mjswarm.errors import ConfigError, read_yaml
 from mjswarm.params import (
     DEFAULT_PARAMS,
     N_BASE_TASKS,
@@ -440,14 +440,7 @@ def parse_scenario(raw: object, where: str, base_dir: Path | None = None) -> Sce
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file; every problem raises ConfigError naming the file."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read scenario file ({err.strerror})") from None
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: malformed YAML ({str(err).splitlines()[0]})") from None
+    raw = read_yaml(path, "scenario")
     return parse_scenario(raw, str(path), base_dir=path.parent)
 
 

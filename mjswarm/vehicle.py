@@ -19,9 +19,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from mjswarm.errors import ConfigError
+from mjswarm.errors import ConfigError, read_yaml
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 DEFAULT_VEHICLE_FILE = MODELS_DIR / "cf2.yaml"
@@ -203,14 +202,7 @@ def parse_vehicle(raw: Any, where: str) -> VehicleParams:
 def load_vehicle(path: str | Path | None = None) -> VehicleParams:
     """Read a vehicle YAML file (default models/cf2.yaml); problems raise ConfigError."""
     path = DEFAULT_VEHICLE_FILE if path is None else Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read vehicle file ({err.strerror})") from None
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: malformed YAML ({str(err).splitlines()[0]})") from None
+    raw = read_yaml(path, "vehicle")
     return parse_vehicle(raw, str(path))
 
 
