@@ -58,7 +58,7 @@ class DroneStats:
     ccp_iterations: int  # CCP iterations run
     accepted_iterations: int  # CCP iterations accepted
     starvation: int  # replans that accepted no iteration
-    resyncs: int  # tracking-error alarms (> TRACKING_ALARM)
+    resyncs: int  # tracking-error alarms (> TRACKING_ALARM); the commit is kept, see _tracking
     cpu_time: float  # s, planner CPU time
 
 
@@ -392,7 +392,12 @@ class _Mission:
                 self._event(int(i), EventKind.ARRIVAL, f"reached its goal at {self.t:.2f} s")
 
     def _tracking(self, state: Any) -> None:
-        """Count excursions of the tracking error beyond TRACKING_ALARM."""
+        """Count excursions of the tracking error beyond TRACKING_ALARM (an event each).
+
+        The drone keeps planning from its commit: the SE(3) controller tracks commits to
+        millimetres, so an excursion means a physical disturbance, and re-anchoring the commit at
+        the measured state would void the separation guarantee the others rely on.
+        """
         err = np.linalg.norm(state.pos - self.ref[0], axis=1)
         for i, d in enumerate(self.drones):
             high = bool(err[i] > TRACKING_ALARM)
