@@ -65,6 +65,8 @@ class PlanResult:
         build_time: s, thread CPU time spent compiling a new problem shape (not in cpu_time,
             not charged to the budget: the onboard computer would have it precompiled).
         iteration_times: s, thread CPU time of each CCP iteration run (linearise, solve, verify).
+        backend: the backend asked for ("ipopt" or "qp").
+        qp_iterations: iterations solved as QPs (the others, if any, by Ipopt).
     """
 
     trajectory: Trajectory
@@ -76,6 +78,8 @@ class PlanResult:
     neighbours_used: int = 0
     build_time: float = 0.0
     iteration_times: tuple[float, ...] = ()
+    backend: str = "ipopt"
+    qp_iterations: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable summary (no trajectory arrays)."""
@@ -88,6 +92,8 @@ class PlanResult:
             "neighbours_used": int(self.neighbours_used),
             "build_time": float(self.build_time),
             "iteration_times": [float(t) for t in self.iteration_times],
+            "backend": str(self.backend),
+            "qp_iterations": int(self.qp_iterations),
             "t_start": self.trajectory.t_start,
             "t_end": self.trajectory.t_end,
         }
@@ -286,6 +292,139 @@ def _shape(m: int, pattern: tuple[tuple[int, ...], ...]) -> tuple[_Shape, float]
 def clear_cache() -> None:
     """Forget every compiled solver (tests, memory)."""
     _CACHE.clear()
+    _QP_CACHE.clear()
+    _QP_SOLVERS.clear()
+
+
+# --------------------------------------------------------------------------- QP backend
+def ball_polytope(frequency: int = 3) -> tuple[np.ndarray, float]:
+    """Inner polytope of the unit ball: facet normals (F, 3) and offset r, {x: n·x <= r}.
+
+    The normals are the vertices of a geodesic icosphere (each icosahedron face split into
+    frequency² triangles; frequency 3: 92 facets). r is the largest offset with every vertex
+    of the polytope inside the unit sphere (the vertices of {n·x <= 1} are the polar points of
+    the facets of the normals' hull), so the polytope is inscribed: sound. The speed reachable
+    along a direction d is r / max_i(n_i·d): 1 at the polytope's vertices, r along a facet
+    normal; the worst-case loss 1 − r is POLYTOPE_LOSS (2.8 % at frequency 3).
+    """
+    from scipy.spatial import ConvexHull  # noqa: PLC0415 - one-off, at import time only
+
+    gr = (1.0 + math.sqrt(5.0)) / 2.0
+    ico = []
+    for a in (-1.0, 1.0):
+        for b in (-1.0, 1.0):
+            ico += [[0.0, a, b * gr], [a, b * gr, 0.0], [b * gr, 0.0, a]]
+    v = np.array(ico) / math.hypot(1.0, gr)
+    pts = []
+    for tri in ConvexHull(v).simplices:
+        pa, pb, pc = v[tri]
+        for i in range(frequency + 1):
+            for j in range(frequency + 1 - i):
+                p = (i * pa + j * pb + (frequency - i - j) * pc) / frequency
+                pts.append(p / np.linalg.norm(p))
+    normals = np.unique(np.round(np.array(pts), 12), axis=0)
+    hull = ConvexHull(normals)
+    return normals, float(np.min(-hull.equations[:, 3]))
+
+
+_POLY_N, _POLY_R = ball_polytope()
+POLYTOPE_FACETS = _POLY_N.shape[0]
+POLYTOPE_LOSS = 1.0 - _POLY_R  # worst-case relative speed/acceleration loss of the QP backend
+POLY_TOL = 1e-8  # relative: an iterate counts as inside the polytope up to this violation
+POLY_SHRINK = 1e-8  # relative tightening of the polytope in the QP (solver tolerance)
+# DAQP (dual active set, dense): fastest accurate plugin measured here on the working-set QPs
+# (qpOASES dense ~1.7x slower, qpOASES sparse ~4x, qrqp/HiGHS/OSQP slower or inaccurate).
+QP_SOLVER = "daqp"
+QP_OPTS: dict[str, Any] = {
+    "daqp": {"primal_tol": 1e-12},
+    "error_on_fail": False,
+    "print_time": False,
+}
+
+
+_QP_SOLVERS: dict[tuple[int, int], Any] = {}  # (m, working-set rows) -> conic
+_POLY_ROWS: dict[int, np.ndarray] = {}
+
+
+def _poly_rows(m: int, d_va: np.ndarray) -> np.ndarray:
+    """Constant polytope rows (R·F, 3 nz) for m: facet n of row r is n ⊗ d_va[r] (axis blocks)."""
+    if m not in _POLY_ROWS:
+        rows = np.einsum("fd,ri->rfdi", _POLY_N, d_va)  # (R, F, 3, nz)
+        _POLY_ROWS[m] = rows.reshape(-1, 3 * d_va.shape[1])
+    return _POLY_ROWS[m]
+
+
+class _QPShape:
+    """One QP problem shape: constant matrices (snap Hessian, polytope rows) and the conic.
+
+    Variables are w = vec(z) (column-major: axis blocks of nz), the same free, jet-scaled
+    variables as the Ipopt problem, in the same length unit L about p0.
+    """
+
+    def __init__(self, m: int, pattern: tuple[tuple[int, ...], ...]) -> None:
+        self.m, self.pattern = m, pattern
+        self.A, self.F, self.free = _free_layout(m)
+        self.S_inv = np.linalg.inv(_jet_scaling(m))
+        nz = self.nz = self.A.shape[1]
+        self.v_rows, self.a_rows = _va_rows(m)
+        self.seg_of_int = np.array(
+            [seg for counts in pattern for seg in range(m) for _ in range(counts[seg])], dtype=int
+        )
+        self.n_int = self.seg_of_int.size
+        a3 = self.A.reshape(m, NP, nz)
+        f3 = self.F.reshape(m, NP, 3)
+        hb = np.einsum("sij,jk,skl->il", a3.transpose(0, 2, 1), _SNAP_H, a3)  # Σ A_sᵀ H A_s
+        self.q_snap = 0.5 * (hb + hb.T)  # (nz, nz)
+        self.g_snap = np.einsum("sij,jk,skl->il", a3.transpose(0, 2, 1), _SNAP_H, f3)  # (nz, 3)
+        self.a_last, self.f_last = a3[-1, N], f3[-1, N]  # x_last = a_last·z + f_last·x_init
+        # Velocity / acceleration differences of the scaled control points: D z + E x_init.
+        dv = np.array([a3[s, k + 1] - a3[s, k] for s, k in self.v_rows])
+        ev = np.array([f3[s, k + 1] - f3[s, k] for s, k in self.v_rows])
+        da = np.array([a3[s, k + 2] - 2 * a3[s, k + 1] + a3[s, k] for s, k in self.a_rows])
+        ea = np.array([f3[s, k + 2] - 2 * f3[s, k + 1] + f3[s, k] for s, k in self.a_rows])
+        self.d_va = np.concatenate((dv, da))  # (R, nz)
+        self.e_va = np.concatenate((ev, ea))  # (R, 3)
+        self.n_v = dv.shape[0]
+        # Polytope rows: facet n on row r: Σ_d n_d (d_va[r]·z_d) <= b_r − n·(e_va[r] @ x_init).
+        self.a_poly = _poly_rows(m, self.d_va)  # (R·F, 3 nz), shared by every shape of this m
+        self.n_poly = self.a_poly.shape[0]
+        # Separation rows: (R_q A_s)[k]·z_d weighted by a_d; R_q varies, A_s is constant.
+        self.a_seg = a3[self.seg_of_int]  # (Q, 8, nz)
+        self.f_seg = f3[self.seg_of_int]  # (Q, 8, 3)
+        self.n_rows = self.n_poly + NP * self.n_int
+        self.ema: float | None = None  # s, running estimate of one CCP iteration
+        self.n_x = 3 * nz
+
+    def solver(self, rows: int) -> Any:
+        """The cached conic instance for a working set of ``rows`` constraint rows."""
+        key = (self.m, rows)
+        if key not in _QP_SOLVERS:
+            nx = self.n_x
+            sp = {"h": ca.Sparsity.dense(nx, nx), "a": ca.Sparsity.dense(rows, nx)}
+            _QP_SOLVERS[key] = ca.conic(f"atomica_qp_{self.m}_{rows}", QP_SOLVER, sp, QP_OPTS)
+        return _QP_SOLVERS[key]
+
+    def poly_values(self, x_cur: np.ndarray) -> np.ndarray:
+        """(R, F) facet values n·(D z_d) (scaled units) of an iterate's free variables (nz, 3)."""
+        return np.einsum("ri,id,fd->rf", self.d_va, x_cur, _POLY_N)
+
+    def poly_offsets(self, x_init: np.ndarray) -> np.ndarray:
+        """(R, F) constant parts n·(E x_init) of the facet rows."""
+        return np.einsum("ri,id,fd->rf", self.e_va, x_init, _POLY_N)
+
+
+_QP_CACHE: dict[tuple[int, tuple[tuple[int, ...], ...]], _QPShape] = {}
+
+
+def _qp_shape(m: int, pattern: tuple[tuple[int, ...], ...]) -> tuple[_QPShape, float]:
+    """The cached QP shape for m and the interval pattern; build time (s)."""
+    key = (m, pattern)
+    if key in _QP_CACHE:
+        return _QP_CACHE[key], 0.0
+    t0 = time.thread_time()
+    shape = _QPShape(m, pattern)
+    _QP_CACHE[key] = shape
+    return shape, time.thread_time() - t0
 
 
 # --------------------------------------------------------------------------- validation
@@ -470,6 +609,53 @@ def _va_ok(ctrl: np.ndarray, h: float, limits: PlannerLimits) -> bool:
     return bool(v_ok and a_ok)
 
 
+BACKENDS = ("ipopt", "qp")
+KEEP_SLACK = 0.1  # working set: rows with slack below this fraction of their scale at x0
+ROW_BUCKET = 32  # working-set sizes are rounded up to multiples of this (one conic per size)
+WS_ROUNDS = 4  # constraint-generation rounds before the full QP is solved
+WS_TOL = 1e-10  # relative (to the row scale) violation that sends a row into the working set
+
+
+def _qp_working_set(
+    qshape: _QPShape,
+    hess: np.ndarray,
+    grad: np.ndarray,
+    a_mat: np.ndarray,
+    lba: np.ndarray,
+    uba: np.ndarray,
+    x0: np.ndarray,
+    row_scale: np.ndarray,
+) -> dict[str, Any]:
+    """Solve min ½xᵀHx + gᵀx s.t. lba <= A x <= uba by constraint generation.
+
+    Only 1–2 % of the polytope rows are ever active, so the QP is solved on a working set (rows
+    nearly tight at x0) and re-solved with every row the solution violates added; a solution
+    that satisfies every row is the optimum of the full QP (it solves a relaxation). After
+    WS_ROUNDS rounds the full QP is solved. Row sizes are padded to ROW_BUCKET multiples with
+    free rows so that a few cached conic instances serve every working set.
+    """
+    n_rows = a_mat.shape[0]
+    val = a_mat @ x0
+    slack = np.minimum(val - lba, uba - val)
+    keep = slack <= KEEP_SLACK * row_scale
+    for rnd in range(WS_ROUNDS + 1):
+        idx = np.flatnonzero(keep) if rnd < WS_ROUNDS else np.arange(n_rows)
+        rows = max(ROW_BUCKET, -(-idx.size // ROW_BUCKET) * ROW_BUCKET)
+        a_ws = np.zeros((rows, a_mat.shape[1]))
+        lo, hi = np.full(rows, -np.inf), np.full(rows, np.inf)
+        a_ws[: idx.size], lo[: idx.size], hi[: idx.size] = a_mat[idx], lba[idx], uba[idx]
+        sol = qshape.solver(rows)(h=hess, g=grad, a=a_ws, lba=lo, uba=hi, x0=x0)
+        z = np.asarray(sol["x"]).ravel()
+        if idx.size == n_rows or not np.all(np.isfinite(z)):
+            return sol
+        val = a_mat @ z
+        viol = np.maximum(lba - val, val - uba) > WS_TOL * row_scale
+        if not np.any(viol & ~keep):
+            return sol
+        keep |= viol
+    return sol
+
+
 def plan(
     commit: Trajectory,
     t_s: float,
@@ -480,6 +666,7 @@ def plan(
     *,
     compute_scale: float = 1.0,
     max_iterations: int | None = None,
+    backend: str = "ipopt",
 ) -> PlanResult:
     """Plan one drone once on [t_s, t_s + T] (DESIGN §5); never raises for solver trouble.
 
@@ -494,6 +681,11 @@ def plan(
         limits: v_max, a_max, d_min, ρ, ε.
         compute_scale: budget multiplier: the budget is δ_opt·compute_scale of thread CPU time.
         max_iterations: deterministic mode: at most this many CCP iterations, no clock.
+        backend: "ipopt" (the convex subproblem with the exact v/a balls, Ipopt) or "qp" (a
+            convex QP per iteration: quadratic majoriser of the terminal cost, v/a balls
+            replaced by an inscribed polytope of POLYTOPE_FACETS facets, qpOASES). An
+            iteration whose current iterate lies outside the polytope (a commit planned by
+            Ipopt) is solved by Ipopt instead; see PlanResult.qp_iterations.
 
     Returns:
         PlanResult; at worst the guess, with the status saying why.
@@ -502,6 +694,8 @@ def plan(
     goal_v = _check_inputs(
         commit, t_s, goal, neighbours, params, limits, compute_scale, max_iterations
     )
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
     m, horizon = params.m, params.T
     h = horizon / m
     t_s = float(t_s)
@@ -514,6 +708,7 @@ def plan(
     iv = _intervals(neighbours, t_s, m, h, p0, limits)
     build_time = 0.0
     iter_times: list[float] = []
+    n_qp = 0
 
     def result(ctrl: np.ndarray, run: int, acc: int, costs: list[float], status: str) -> PlanResult:
         return PlanResult(
@@ -526,15 +721,24 @@ def plan(
             iv.slots,
             build_time,
             tuple(iter_times),
+            backend,
+            n_qp,
         )
 
     if cost0 <= ABS_TOL:
         return result(guess, 0, 0, [cost0], "at_goal")
+    shape: _Shape | None = None
+    qshape: _QPShape | None = None
     try:
-        shape, build_time = _shape(m, iv.pattern)
+        if backend == "qp":
+            qshape, build_time = _qp_shape(m, iv.pattern)
+        else:
+            shape, build_time = _shape(m, iv.pattern)
         t_clock += build_time  # one-off compilation is not part of the onboard budget
     except Exception as err:  # noqa: BLE001 - CasADi build failure is a status, not a crash
         return result(guess, 0, 0, [cost0], f"solver_error: {type(err).__name__}: {err}")
+    base: _Shape | _QPShape = qshape if qshape is not None else shape  # type: ignore[assignment]
+    nz = base.nz
     length = max(limits.v_max * horizon, 1e-3)  # m, length unit
     fixed = np.empty(N_FIXED_P)
     fixed[0:3] = (goal_v - p0) / length
@@ -545,65 +749,107 @@ def plan(
     fixed[7] = (N * (N - 1) * length / (limits.a_max * h * h)) ** 2 / (1.0 - BOUND_MARGIN) ** 2
     x_init = (guess[0, :3] - p0) / length  # (3 points, 3 axes)
     fixed[9:18] = x_init.ravel(order="F")  # column-major (points × axes) for ca.reshape
-    n_va = len(shape.v_rows) + len(shape.a_rows)
-    lbg = np.full(shape.n_g, -np.inf)
-    ubg = np.full(shape.n_g, np.inf)
-    ubg[:n_va] = 1.0
-    free_l = np.array([s for s, _ in shape.free])
-    free_k = np.array([k for _, k in shape.free])
+    n_va = len(base.v_rows) + len(base.a_rows)
+    free_l = np.array([s for s, _ in base.free])
+    free_k = np.array([k for _, k in base.free])
+    if qshape is not None:
+        # Polytope bounds b (R, F) in scaled units, inscribed in the tightened balls.
+        radius = np.concatenate(
+            (
+                np.full(qshape.n_v, 1.0 / math.sqrt(fixed[6])),
+                np.full(n_va - qshape.n_v, 1.0 / math.sqrt(fixed[7])),
+            )
+        )
+        b_poly = np.broadcast_to((_POLY_R * radius)[:, None], (n_va, POLYTOPE_FACETS))
+        poly_off = qshape.poly_offsets(x_init)
+        q_lin = np.einsum("qij,qjn->qin", iv.rmat, qshape.a_seg)  # (Q, 8, nz)
+        q_off = np.einsum("qij,qjp,pd->qid", iv.rmat, qshape.f_seg, x_init)  # (Q, 8, 3)
+        nb_rel = (iv.nb_ctrl - p0) / length  # (Q, 8, 3)
+        a_mat = np.empty((qshape.n_rows, 3 * nz))
+        a_mat[: qshape.n_poly] = qshape.a_poly
+        lba = np.full(qshape.n_rows, -np.inf)
+        uba = np.full(qshape.n_rows, np.inf)
+        g_goal = x_init.T @ qshape.f_last - fixed[0:3]  # (3,) x_last offset minus goal
+        row_scale = np.concatenate(
+            (np.repeat(radius, POLYTOPE_FACETS), np.full(NP * iv.seg.size, limits.d_min / length))
+        )
 
     def z_of(ctrl: np.ndarray) -> np.ndarray:
-        return (shape.S_inv @ ((ctrl[free_l, free_k] - p0) / length)).ravel(order="F")
+        return (base.S_inv @ ((ctrl[free_l, free_k] - p0) / length)).ravel(order="F")
 
     def ctrl_of(zv: np.ndarray) -> np.ndarray:
-        zz = zv.reshape(shape.nz, 3, order="F")
-        xs = shape.A @ zz + shape.F @ x_init
+        zz = zv.reshape(nz, 3, order="F")
+        xs = base.A @ zz + base.F @ x_init
         out = p0 + length * xs.reshape(m, NP, 3)
         out[0, :3] = guess[0, :3]  # bit-exact initial state
         return out
+
+    def qp_solve(x0: np.ndarray, a_dir: np.ndarray, rhs: np.ndarray, scale: float) -> Any:
+        """One convex QP: snap energy + majorised terminal cost, polytope v/a, separation."""
+        assert qshape is not None
+        zz = x0.reshape(nz, 3, order="F")
+        e0 = qshape.a_last @ zz + g_goal  # (3,) scaled terminal error of the current iterate
+        s0 = math.sqrt(float(e0 @ e0) + fixed[4] ** 2)
+        w = fixed[3] / (2.0 * s0)  # majoriser: ρ_l (‖e‖² − ‖e0‖²) / (2 s0) + const
+        hz = 2.0 * scale * (c_snap * qshape.q_snap + w * np.outer(qshape.a_last, qshape.a_last))
+        hess = np.kron(np.eye(3), hz)
+        grad = (
+            2.0 * scale * (c_snap * (qshape.g_snap @ x_init) + w * np.outer(qshape.a_last, g_goal))
+        )  # (nz, 3)
+        cur = poly_cur + poly_off
+        uba[: qshape.n_poly] = (np.maximum(b_poly * (1.0 - POLY_SHRINK), cur) - poly_off).ravel()
+        if iv.rmat.shape[0]:
+            a_mat[qshape.n_poly :] = np.einsum("qkn,qd->qkdn", q_lin, a_dir).reshape(-1, 3 * nz)
+            bound = (rhs + SEP_MARGIN) / length
+            lba[qshape.n_poly :] = (
+                bound[:, None]
+                + np.einsum("qkd,qd->qk", nb_rel, a_dir)
+                - np.einsum("qkd,qd->qk", q_off, a_dir)
+            ).ravel()
+        return _qp_working_set(qshape, hess, grad.ravel(order="F"), a_mat, lba, uba, x0, row_scale)
 
     current, cost_cur = guess, cost0
     costs = [cost0]
     run = acc = 0
     status = "max_iterations"
     lam: tuple[np.ndarray, np.ndarray] | None = None
-    last_iter = shape.ema or 0.0
+    last_iter = base.ema or 0.0
     while True:
+        ema = max([s.ema for s in (shape, qshape) if s is not None and s.ema] or [0.0])
         if max_iterations is not None:
             if run >= max_iterations:
                 status = "max_iterations"
                 break
         else:
             spent = time.thread_time() - t_clock
-            if spent + max(last_iter, shape.ema or 0.0) > budget:
+            if spent + max(last_iter, ema) > budget:
                 status = "budget" if acc else "no_iteration_fits"
                 break
         t_iter = time.thread_time()
         a_dir, rhs = _linearise(current, iv, limits.d_min)
-        fixed[8] = length**2 / max(cost_cur, 1e-6)  # Ipopt sees an objective of 1 at the start
-        if iv.rmat.shape[0]:
-            ivp = np.concatenate(
-                (
-                    np.transpose(iv.rmat, (0, 2, 1)).reshape(-1, NP * NP),  # column-major
-                    a_dir,
-                    ((rhs + SEP_MARGIN)[:, None] + np.einsum("qkd,qd->qk", iv.nb_ctrl - p0, a_dir))
-                    / length,
-                ),
-                axis=1,
-            )
-            pvec = np.concatenate((fixed, ivp.ravel()))
-        else:
-            pvec = fixed
-        lbg[n_va:] = 0.0
+        fixed[8] = length**2 / max(cost_cur, 1e-6)  # the solver sees an objective of 1
         x0 = z_of(current)
+        use_qp = False
+        if qshape is not None:
+            poly_cur = qshape.poly_values(x0.reshape(nz, 3, order="F"))
+            use_qp = bool(np.all(poly_cur + poly_off <= b_poly * (1.0 + POLY_TOL)))
         candidate = None
         stalled = False
+        solver_used: _Shape | _QPShape
         try:
-            for warm in (True, False) if lam is not None else (False,):
-                kwargs: dict[str, Any] = {"x0": x0, "p": pvec, "lbg": lbg, "ubg": ubg}
-                if warm and lam is not None:
-                    kwargs["lam_g0"], kwargs["lam_x0"] = lam
-                sol = shape.solver(warm)(**kwargs)
+            if use_qp:
+                assert qshape is not None
+                solver_used = qshape
+                attempts: Any = (qp_solve(x0, a_dir, rhs, fixed[8]),)
+            else:
+                if shape is None:  # QP backend, iterate outside the polytope: Ipopt iteration
+                    shape, b_time = _shape(m, iv.pattern)
+                    build_time += b_time
+                    t_clock += b_time
+                    t_iter += b_time
+                solver_used = shape
+                attempts = _ipopt_attempts(shape, fixed, iv, a_dir, rhs, p0, length, x0, lam)
+            for sol in attempts:
                 zsol = np.asarray(sol["x"]).ravel()
                 if not np.all(np.isfinite(zsol)):
                     continue
@@ -624,10 +870,11 @@ def plan(
             status = f"solver_error: {type(err).__name__}: {err}"
             break
         run += 1
+        n_qp += use_qp
         dt = time.thread_time() - t_iter
         iter_times.append(dt)
         last_iter = dt
-        shape.ema = dt if shape.ema is None else 0.8 * shape.ema + 0.2 * dt
+        solver_used.ema = dt if solver_used.ema is None else 0.8 * solver_used.ema + 0.2 * dt
         if max_iterations is None and time.thread_time() - t_clock > budget:
             status = "budget" if acc else "no_iteration_fits"
             break
@@ -642,8 +889,47 @@ def plan(
         costs.append(cost_new)
         decrease = cost_cur - cost_new
         current, cost_cur = cand, cost_new
-        lam = (np.asarray(sol["lam_g"]).ravel(), np.asarray(sol["lam_x"]).ravel())
+        lam = (
+            None if use_qp else (np.asarray(sol["lam_g"]).ravel(), np.asarray(sol["lam_x"]).ravel())
+        )
         if decrease <= REL_TOL * abs(cost_new) + ABS_TOL:
             status = "converged"
             break
     return result(current, run, acc, costs, status)
+
+
+def _ipopt_attempts(
+    shape: _Shape,
+    fixed: np.ndarray,
+    iv: _Intervals,
+    a_dir: np.ndarray,
+    rhs: np.ndarray,
+    p0: np.ndarray,
+    length: float,
+    x0: np.ndarray,
+    lam: tuple[np.ndarray, np.ndarray] | None,
+) -> Any:
+    """Ipopt solutions of one CCP subproblem, lazily: warm start first (if any), then cold."""
+    if iv.rmat.shape[0]:
+        ivp = np.concatenate(
+            (
+                np.transpose(iv.rmat, (0, 2, 1)).reshape(-1, NP * NP),  # column-major
+                a_dir,
+                ((rhs + SEP_MARGIN)[:, None] + np.einsum("qkd,qd->qk", iv.nb_ctrl - p0, a_dir))
+                / length,
+            ),
+            axis=1,
+        )
+        pvec = np.concatenate((fixed, ivp.ravel()))
+    else:
+        pvec = fixed
+    n_va = len(shape.v_rows) + len(shape.a_rows)
+    lbg = np.full(shape.n_g, -np.inf)
+    ubg = np.full(shape.n_g, np.inf)
+    ubg[:n_va] = 1.0
+    lbg[n_va:] = 0.0
+    for warm in (True, False) if lam is not None else (False,):
+        kwargs: dict[str, Any] = {"x0": x0, "p": pvec, "lbg": lbg, "ubg": ubg}
+        if warm and lam is not None:
+            kwargs["lam_g0"], kwargs["lam_x0"] = lam
+        yield shape.solver(warm)(**kwargs)

@@ -15,6 +15,7 @@ from mjswarm.trajectory import Trajectory
 
 LIM = PlannerLimits()
 TOL = 1e-6
+BACKENDS = pytest.mark.parametrize("backend", atomica.BACKENDS)
 
 
 def assert_valid_plan(res: PlanResult, commit: Trajectory, t_s: float, neighbours, limits=LIM):
@@ -71,6 +72,7 @@ def moving_neighbours(rng, own_start, count, t0_own):
     return out
 
 
+@BACKENDS
 @settings(
     max_examples=12,
     deadline=None,
@@ -83,31 +85,35 @@ def moving_neighbours(rng, own_start, count, t0_own):
     m=st.integers(2, 7),
     horizon=st.floats(0.3, 2.0),
 )
-def test_plans_satisfy_every_constraint_for_random_scenes(seed, n_nb, m, horizon):
+def test_plans_satisfy_every_constraint_for_random_scenes(backend, seed, n_nb, m, horizon):
     rng = np.random.default_rng(seed)
     start = rng.uniform(-1, 1, 3)
     neighbours = moving_neighbours(rng, start, n_nb, 0.0)
     goal = start + rng.uniform(-4, 4, 3)
     params = PlannerParams(m, horizon, 0.1)
     commit = Trajectory.hover(start, 0.0, 1.0)
-    res = plan(commit, 0.0, goal, neighbours, params, max_iterations=4)
+    res = plan(commit, 0.0, goal, neighbours, params, max_iterations=4, backend=backend)
     assert_valid_plan(res, commit, 0.0, neighbours)
     # A random feasible *moving* commit: replan one knot later from the spliced commit.
     commit2 = commit.splice(res.trajectory, 0.0)
     t_s = params.h
-    res2 = plan(commit2, t_s, goal, neighbours, params, max_iterations=4)
+    res2 = plan(commit2, t_s, goal, neighbours, params, max_iterations=4, backend=backend)
     assert_valid_plan(res2, commit2, t_s, neighbours)
+    if backend == "qp":  # a QP plan lies in the polytope: its replan needs no Ipopt iteration
+        assert res2.qp_iterations == res2.iterations_run
 
 
+@BACKENDS
 @pytest.mark.parametrize("m", range(2, 8))
-def test_every_m_with_neighbours_on_other_grids(m):
+def test_every_m_with_neighbours_on_other_grids(m, backend):
     rng = np.random.default_rng(100 + m)
     start = np.array([0.0, 0.0, 1.5])
     neighbours = moving_neighbours(rng, start, 3, 0.05)
     for horizon in (0.3, 2.0):
         params = PlannerParams(m, horizon, 0.1)
         commit = Trajectory.hover(start, 0.0, 0.5)
-        res = plan(commit, 0.0, start + [3.0, 1.0, 0.0], neighbours, params, max_iterations=5)
+        goal = start + [3.0, 1.0, 0.0]
+        res = plan(commit, 0.0, goal, neighbours, params, max_iterations=5, backend=backend)
         assert_valid_plan(res, commit, 0.0, neighbours)
         assert res.iterations_accepted >= 1
         assert res.costs[-1] < res.costs[0]
@@ -154,8 +160,9 @@ def test_far_neighbours_are_culled():
     assert res.neighbours_used == 0
 
 
+@BACKENDS
 @pytest.mark.parametrize("offset", [0.0, 0.1])  # 0.0: exactly head-on, symmetric
-def test_two_drones_swap_places_without_coming_closer_than_d_min(offset):
+def test_two_drones_swap_places_without_coming_closer_than_d_min(offset, backend):
     params = PlannerParams(4, 1.5, 0.1)
     starts = [np.array([-4.0, 0.0, 1.5]), np.array([4.0, offset, 1.5])]
     goals = [starts[1], starts[0]]
@@ -164,7 +171,9 @@ def test_two_drones_swap_places_without_coming_closer_than_d_min(offset):
     closest = np.inf
     for _ in range(60):
         for i in (0, 1):
-            res = plan(commits[i], t, goals[i], [commits[1 - i]], params, max_iterations=6)
+            res = plan(
+                commits[i], t, goals[i], [commits[1 - i]], params, max_iterations=6, backend=backend
+            )
             commits[i] = commits[i].splice(res.trajectory, t).drop_before(t - h)
         ts = np.linspace(t, t + h, 40)
         gap = np.linalg.norm(commits[0].sample(ts, 0)[0] - commits[1].sample(ts, 0)[0], axis=1)
@@ -201,6 +210,8 @@ def test_bad_input_raises_naming_the_argument():
         plan(commit, 0.0, np.ones(3), [], params, compute_scale=-1.0)
     with pytest.raises(ValueError, match="t_s"):
         plan(commit, float("inf"), np.ones(3), [], params)
+    with pytest.raises(ValueError, match="backend"):
+        plan(commit, 0.0, np.ones(3), [], params, backend="osqp")
 
 
 def test_solver_exception_is_caught_and_the_guess_returned(monkeypatch):
@@ -238,3 +249,129 @@ def test_limits_change_the_plan():
     res = plan(commit, 0.0, np.array([5.0, 0, 0]), [], params, slow, max_iterations=5)
     v = res.trajectory.sample(np.linspace(0, 1.5, 200), 1)[1]
     assert np.linalg.norm(v, axis=1).max() <= 0.5 * (1 + TOL)
+
+
+# --------------------------------------------------------------------------- QP backend
+def test_ball_polytope_is_inscribed_and_its_loss_is_as_stated():
+    normals, r = atomica.ball_polytope()
+    assert normals.shape == (atomica.POLYTOPE_FACETS, 3)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0)
+    d = np.random.default_rng(0).normal(size=(20000, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    reach = r / np.max(d @ normals.T, axis=1)  # largest t with t·d in the polytope
+    assert reach.max() <= 1.0 + 1e-12  # inside the unit ball (sound)
+    assert reach.min() >= 1.0 - atomica.POLYTOPE_LOSS - 1e-12  # the stated worst case
+    assert reach.min() < 1.0 - 0.9 * atomica.POLYTOPE_LOSS  # and it is nearly attained
+    assert reach.max() > 1.0 - 0.1 * atomica.POLYTOPE_LOSS  # near the vertices: nearly full
+    np.testing.assert_allclose(r / np.max(normals @ normals.T, axis=1), r)  # along the normals
+    assert atomica.POLYTOPE_LOSS < 0.05
+
+
+def test_working_set_solution_equals_the_full_qp(monkeypatch):
+    rng = np.random.default_rng(3)
+    shape, _ = atomica._qp_shape(3, ())
+    n = shape.n_x
+    for _ in range(5):
+        q = rng.normal(size=(n, n))
+        hess = q @ q.T + 0.1 * np.eye(n)
+        grad = rng.normal(size=n) * 5
+        a_mat = rng.normal(size=(300, n))
+        x0 = np.zeros(n)  # feasible: 0 in [lba, uba]
+        lba = -rng.uniform(0.1, 1.0, 300)
+        uba = rng.uniform(0.1, 1.0, 300)
+        scale = np.ones(300)
+        ws = np.asarray(
+            atomica._qp_working_set(shape, hess, grad, a_mat, lba, uba, x0, scale)["x"]
+        ).ravel()
+        monkeypatch.setattr(atomica, "WS_ROUNDS", 0)  # the full QP in one solve
+        full = np.asarray(
+            atomica._qp_working_set(shape, hess, grad, a_mat, lba, uba, x0, scale)["x"]
+        ).ravel()
+        monkeypatch.undo()
+        np.testing.assert_allclose(ws, full, atol=1e-7)
+        val = a_mat @ ws
+        assert np.all(val >= lba - 1e-9) and np.all(val <= uba + 1e-9)
+
+
+def test_qp_plans_respect_the_true_balls_and_d_min_when_they_bind():
+    """Far goal, strong pull: speed and acceleration limits bind; the QP stays inside them."""
+    rng = np.random.default_rng(11)
+    start = np.array([0.0, 0.0, 1.5])
+    nbs = moving_neighbours(rng, start, 3, 0.0)
+    lim = replace(LIM, rho=200.0)
+    params = PlannerParams(4, 1.5, 0.1)
+    commit = Trajectory.hover(start, 0.0, 1.0)
+    goal = start + np.array([6.0, 4.0, 1.0])
+    t_s = 0.0
+    for _ in range(4):
+        res = plan(commit, t_s, goal, nbs, params, lim, max_iterations=10, backend="qp")
+        assert_valid_plan(res, commit, t_s, nbs, lim)
+        assert res.qp_iterations == res.iterations_run and res.iterations_accepted >= 1
+        commit = commit.splice(res.trajectory, t_s)
+        t_s += params.h
+    v = commit.sample(np.linspace(0.0, t_s, 300), 1)[1]
+    speed = np.linalg.norm(v, axis=1).max()
+    assert speed <= lim.v_max * (1 + TOL)
+    assert speed >= (1.0 - atomica.POLYTOPE_LOSS) * lim.v_max * 0.98  # the polytope binds
+
+
+@BACKENDS
+def test_cost_never_rises_over_replans(backend):
+    rng = np.random.default_rng(21)
+    start = np.zeros(3)
+    nbs = moving_neighbours(rng, start, 4, 0.0)
+    params = PlannerParams(5, 1.2, 0.1)
+    commit = Trajectory.hover(start, 0.0, 1.0)
+    goal = np.array([3.0, -2.0, 0.5])
+    t_s = 0.0
+    for _ in range(5):
+        res = plan(commit, t_s, goal, nbs, params, max_iterations=8, backend=backend)
+        costs = np.array(res.costs)
+        assert np.all(np.diff(costs) <= 0.0) and costs[-1] <= costs[0]
+        cost = atomica._cost(res.trajectory.ctrl, goal, LIM, atomica.snap_weight(params.m))
+        assert cost == pytest.approx(costs[-1], rel=1e-12)  # the true cost, not the majoriser
+        commit = commit.splice(res.trajectory, t_s)
+        t_s += params.h
+
+
+def test_qp_backend_uses_ipopt_for_a_commit_outside_the_polytope():
+    start = np.zeros(3)
+    params = PlannerParams(4, 1.5, 0.1)
+    goal = np.array([8.0, 3.0, 0.0])
+    commit = Trajectory.hover(start, 0.0, 1.0)
+    first = plan(commit, 0.0, goal, [], params, replace(LIM, rho=200.0), max_iterations=6)
+    commit = commit.splice(first.trajectory, 0.0)  # Ipopt plan: touches the balls
+    res = plan(commit, params.h, goal, [], params, max_iterations=3, backend="qp")
+    assert res.qp_iterations < res.iterations_run and res.iterations_accepted >= 1
+    assert_valid_plan(res, commit, params.h, [])
+
+
+def test_qp_solver_exception_is_caught_and_the_guess_returned(monkeypatch):
+    def boom(self, rows):
+        def call(**kwargs):
+            raise RuntimeError("qp exploded")
+
+        return call
+
+    monkeypatch.setattr(atomica._QPShape, "solver", boom)
+    monkeypatch.setattr(atomica, "_QP_CACHE", {})
+    commit = Trajectory.hover(np.array([0.0, 1.0, 2.0]), 0.0)
+    params = PlannerParams(3, 1.0, 0.1)
+    res = plan(commit, 0.0, np.ones(3), [], params, max_iterations=3, backend="qp")
+    assert res.status.startswith("solver_error") and "exploded" in res.status
+    np.testing.assert_array_equal(res.trajectory.ctrl, np.broadcast_to([0.0, 1, 2], (3, 8, 3)))
+    assert res.to_dict()["backend"] == "qp"
+
+
+def test_qp_deterministic_mode_is_reproducible_and_budget_mode_runs():
+    rng = np.random.default_rng(5)
+    nbs = moving_neighbours(rng, np.zeros(3), 2, 0.0)
+    commit = Trajectory.hover(np.zeros(3), 0.0)
+    args = (commit, 0.0, np.array([3.0, 0.0, 0.0]), nbs, PlannerParams(4, 1.2, 0.1))
+    a = plan(*args, max_iterations=3, backend="qp")
+    b = plan(*args, max_iterations=3, backend="qp")
+    np.testing.assert_array_equal(a.trajectory.ctrl, b.trajectory.ctrl)
+    tiny = plan(*args, compute_scale=1e-9, backend="qp")
+    assert tiny.status == "no_iteration_fits"
+    timed = plan(*args, backend="qp")
+    assert timed.status in {"converged", "budget"} and timed.iterations_accepted >= 1
