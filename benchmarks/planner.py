@@ -2,12 +2,15 @@
 
 Scenes: the own drone mid-flight (one earlier plan spliced onto its hover commit) among moving
 neighbours on their own random knot grids, all within interaction range. For every m in {2, 4, 7}
-and neighbours in {0, 1, 5, 11}: SCENES scenes x 2 replans in deterministic mode (up to 10 CCP
-iterations, i.e. to convergence). The baseline solves the first CCP subproblem of the same replan
-(same linearised constraints, same cost) with a `casadi.Opti` built from scratch per call, in raw
-physical units with control points and explicit equality constraints (Ipopt defaults, max_iter 200).
+and neighbours in {0, 1, 5, 11} and both backends ("ipopt", "qp"): SCENES scenes x 2 replans in
+deterministic mode (up to 10 CCP iterations, i.e. to convergence); each backend replans from its
+own earlier plan (a QP replan starts from a QP plan, as in a mission); same seeds, so nearly the
+same neighbours (they are placed and planned around the own commit). The baseline solves the
+first CCP subproblem of the first backend's replan (same linearised constraints, same cost) with
+a `casadi.Opti` built from scratch per call, in raw physical units with control points and
+explicit equality constraints (Ipopt defaults, max_iter 200); "ratio" is baseline / iteration.
 
-Run: python benchmarks/planner.py [--scenes 6]
+Run: python benchmarks/planner.py [--scenes 6] [--backends ipopt,qp]
 Last line: {"benchmark": "planner", "rows": [...]}. Times are thread CPU time.
 """
 
@@ -28,12 +31,16 @@ LIM = PlannerLimits()
 NP = DEGREE + 1
 
 
-def scene(rng: np.random.Generator, n_nb: int, params: PlannerParams):
-    """Own moving commit, goal and n_nb moving neighbours (all separated from the own commit)."""
+def scene(rng: np.random.Generator, n_nb: int, params: PlannerParams, backend: str = "ipopt"):
+    """Own moving commit, goal and n_nb moving neighbours (all separated from the own commit).
+
+    The own commit is planned with ``backend`` (a QP-backend replan starts from a QP plan);
+    the neighbours with Ipopt, so both backends see the same neighbours.
+    """
     start = np.zeros(3)
     goal = np.array([4.0, 0.0, 0.0])
     own = Trajectory.hover(start, 0.0, 1.0)
-    first = atomica.plan(own, 0.0, goal, [], params, LIM, max_iterations=3)
+    first = atomica.plan(own, 0.0, goal, [], params, LIM, max_iterations=3, backend=backend)
     own = own.splice(first.trajectory, 0.0)
     obstacles = [own]
     nbs = []
@@ -107,56 +114,64 @@ def naive_opti(commit, t_s, goal, nbs, params) -> tuple[float, str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=6, help="scenes per configuration")
+    parser.add_argument("--backends", default="ipopt,qp", help="comma-separated plan() backends")
     args = parser.parse_args()
+    backends = [b for b in args.backends.split(",") if b]
     rows = []
     print(
-        f"{'m':>2} {'nb':>3} {'iter ms med':>11} {'p90':>7} {'replan med':>10} {'p90':>7} "
-        f"{'it/replan':>9} {'baseline':>9} {'ratio':>6}  statuses"
+        f"{'backend':>7} {'m':>2} {'nb':>3} {'iter ms med':>11} {'p90':>7} {'replan med':>10} "
+        f"{'p90':>7} {'it/replan':>9} {'cost':>7} {'baseline':>9} {'ratio':>6}  statuses"
     )
     for m in (2, 4, 7):
         params = PlannerParams(m, 1.5, 0.1)
         for n_nb in (0, 1, 5, 11):
-            rng = np.random.default_rng(1000 * m + n_nb)
-            iters, replans, counts, base, statuses, bstat = [], [], [], [], {}, {}
-            for _ in range(args.scenes):
-                own, goal, nbs = scene(rng, n_nb, params)
-                t_s = params.h
-                for k in range(2):
-                    res = atomica.plan(own, t_s, goal, nbs, params, LIM, max_iterations=10)
-                    if res.build_time > 0:  # first use of this shape: time it again, compiled
-                        res = atomica.plan(own, t_s, goal, nbs, params, LIM, max_iterations=10)
-                    iters += list(res.iteration_times)
-                    replans.append(res.cpu_time)
-                    counts.append(res.iterations_run)
-                    statuses[res.status] = statuses.get(res.status, 0) + 1
-                    if k == 0:
-                        b_time, b_status = naive_opti(own, t_s, goal, nbs, params)
-                        base.append(b_time)
-                        bstat[b_status] = bstat.get(b_status, 0) + 1
-                    own = own.splice(res.trajectory, t_s)
-                    t_s += params.h
-            it = np.array(iters) * 1e3
-            rp = np.array(replans) * 1e3
-            bl = np.array(base) * 1e3
-            row = {
-                "m": m,
-                "neighbours": n_nb,
-                "iter_ms_median": round(float(np.median(it)), 3),
-                "iter_ms_p90": round(float(np.percentile(it, 90)), 3),
-                "replan_ms_median": round(float(np.median(rp)), 3),
-                "replan_ms_p90": round(float(np.percentile(rp, 90)), 3),
-                "iterations_per_replan": round(float(np.mean(counts)), 2),
-                "baseline_ms_median": round(float(np.median(bl)), 3),
-                "baseline_ratio": round(float(np.median(bl) / np.median(it)), 2),
-            }
-            rows.append(row)
-            print(
-                f"{m:>2} {n_nb:>3} {row['iter_ms_median']:>11.2f} {row['iter_ms_p90']:>7.2f} "
-                f"{row['replan_ms_median']:>10.2f} {row['replan_ms_p90']:>7.2f} "
-                f"{row['iterations_per_replan']:>9.2f} {row['baseline_ms_median']:>9.2f} "
-                f"{row['baseline_ratio']:>6.1f}  {statuses}",
-                flush=True,
-            )
+            base: list[float] = []
+            for backend in backends:
+                rng = np.random.default_rng(1000 * m + n_nb)  # same scenes for every backend
+                iters, replans, counts, final, statuses = [], [], [], [], {}
+                for _ in range(args.scenes):
+                    own, goal, nbs = scene(rng, n_nb, params, backend)
+                    t_s = params.h
+                    for k in range(2):
+                        kw = {"max_iterations": 10, "backend": backend}
+                        res = atomica.plan(own, t_s, goal, nbs, params, LIM, **kw)
+                        if res.build_time > 0:  # first use of this shape: time it again, compiled
+                            res = atomica.plan(own, t_s, goal, nbs, params, LIM, **kw)
+                        iters += list(res.iteration_times)
+                        replans.append(res.cpu_time)
+                        counts.append(res.iterations_run)
+                        final.append(res.costs[-1])
+                        statuses[res.status] = statuses.get(res.status, 0) + 1
+                        if k == 0 and backend == backends[0]:
+                            b_time, _ = naive_opti(own, t_s, goal, nbs, params)
+                            base.append(b_time)
+                        own = own.splice(res.trajectory, t_s)
+                        t_s += params.h
+                it = np.array(iters) * 1e3
+                rp = np.array(replans) * 1e3
+                bl = np.array(base) * 1e3
+                row = {
+                    "backend": backend,
+                    "m": m,
+                    "neighbours": n_nb,
+                    "iter_ms_median": round(float(np.median(it)), 3),
+                    "iter_ms_p90": round(float(np.percentile(it, 90)), 3),
+                    "replan_ms_median": round(float(np.median(rp)), 3),
+                    "replan_ms_p90": round(float(np.percentile(rp, 90)), 3),
+                    "iterations_per_replan": round(float(np.mean(counts)), 2),
+                    "final_cost_mean": round(float(np.mean(final)), 4),
+                    "baseline_ms_median": round(float(np.median(bl)), 3),
+                    "baseline_ratio": round(float(np.median(bl) / np.median(it)), 2),
+                }
+                rows.append(row)
+                print(
+                    f"{backend:>7} {m:>2} {n_nb:>3} {row['iter_ms_median']:>11.2f} "
+                    f"{row['iter_ms_p90']:>7.2f} {row['replan_ms_median']:>10.2f} "
+                    f"{row['replan_ms_p90']:>7.2f} {row['iterations_per_replan']:>9.2f} "
+                    f"{row['final_cost_mean']:>7.3f} {row['baseline_ms_median']:>9.2f} "
+                    f"{row['baseline_ratio']:>6.1f}  {statuses}",
+                    flush=True,
+                )
     print(json.dumps({"benchmark": "planner", "rows": rows}))
 
 
