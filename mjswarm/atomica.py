@@ -20,6 +20,21 @@ Numerics (why they look like this):
   otherwise deadlock face to face (exact swaps, circle scenarios).
 - One ``nlpsol`` per problem shape (m, neighbour slots, intervals per segment), cached per process;
   everything else is a parameter; unused interval slots are switched off through their bounds.
+
+QP backend (``plan(..., backend="qp")``), same variables, same verify-and-accept:
+- The terminal cost is replaced by its quadratic majoriser at the current iterate,
+  √(x² + ε²) <= √(x₀² + ε²) + (x² − x₀²) / (2√(x₀² + ε²)), tight at x₀: a majorise–minimise step,
+  so the true cost (which the accept test uses) still never rises.
+- Each ball ‖V_k‖ <= v_max, ‖A_k‖ <= a_max is replaced by an inscribed polytope of
+  POLYTOPE_FACETS = 92 facets (geodesic icosphere normals): sound, worst-case loss of speed or
+  acceleration POLYTOPE_LOSS = 2.8 % (along a facet normal; none at its vertices).
+- The QP is feasible at the current iterate only if that lies in the polytope: plans made by
+  the QP backend do, hover segments do, and the guess is made of the commit's own segments.
+  An iterate outside it (a commit planned by Ipopt) gets the Ipopt iteration instead.
+- Only 1–2 % of the ~4,000 polytope rows are ever active: the QP is solved by DAQP on a working
+  set of nearly tight rows, re-solved with every violated row added until the solution
+  satisfies all rows (then it is the full QP's optimum); about 2 ms per CCP iteration at m = 4
+  with 5 neighbours, against ~18 ms with Ipopt.
 """
 
 from __future__ import annotations
