@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from math import comb
 from typing import Any
@@ -640,8 +640,12 @@ def _qp_working_set(
     uba: np.ndarray,
     x0: np.ndarray,
     row_scale: np.ndarray,
+    values: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """Solve min ½xᵀHx + gᵀx s.t. lba <= A x <= uba by constraint generation.
+
+    ``values(x)`` = A x computed cheaply from the rows' structure (default: the dense product;
+    a large dense matvec here also wakes OpenBLAS threads, which is slow on a busy machine).
 
     Only 1–2 % of the polytope rows are ever active, so the QP is solved on a working set (rows
     nearly tight at x0) and re-solved with every row the solution violates added; a solution
@@ -650,7 +654,9 @@ def _qp_working_set(
     free rows so that a few cached conic instances serve every working set.
     """
     n_rows = a_mat.shape[0]
-    val = a_mat @ x0
+    if values is None:
+        values = a_mat.__matmul__
+    val = values(x0)
     slack = np.minimum(val - lba, uba - val)
     keep = slack <= KEEP_SLACK * row_scale
     for rnd in range(WS_ROUNDS + 1):
@@ -663,7 +669,7 @@ def _qp_working_set(
         z = np.asarray(sol["x"]).ravel()
         if idx.size == n_rows or not np.all(np.isfinite(z)):
             return sol
-        val = a_mat @ z
+        val = values(z)
         viol = np.maximum(lba - val, val - uba) > WS_TOL * row_scale
         if not np.any(viol & ~keep):
             return sol
@@ -789,6 +795,17 @@ def plan(
             (np.repeat(radius, POLYTOPE_FACETS), np.full(NP * iv.seg.size, limits.d_min / length))
         )
 
+        def row_values(x: np.ndarray) -> np.ndarray:
+            """A x from the structure: polytope rows n·(D z_d), separation rows a·(R A_s z)."""
+            zz = x.reshape(nz, 3, order="F")
+            poly = ((qshape.d_va @ zz) @ _POLY_N.T).ravel()
+            if not iv.seg.size:
+                return poly
+            own = np.einsum("qkn,nd->qkd", q_lin, zz)
+            return np.concatenate((poly, np.einsum("qkd,qd->qk", own, a_dir_cur[0]).ravel()))
+
+        a_dir_cur: list[np.ndarray] = [np.zeros((iv.seg.size, 3))]
+
     def z_of(ctrl: np.ndarray) -> np.ndarray:
         return (base.S_inv @ ((ctrl[free_l, free_k] - p0) / length)).ravel(order="F")
 
@@ -813,6 +830,7 @@ def plan(
         )  # (nz, 3)
         cur = poly_cur + poly_off
         uba[: qshape.n_poly] = (np.maximum(b_poly * (1.0 - POLY_SHRINK), cur) - poly_off).ravel()
+        a_dir_cur[0] = a_dir
         if iv.rmat.shape[0]:
             a_mat[qshape.n_poly :] = np.einsum("qkn,qd->qkdn", q_lin, a_dir).reshape(-1, 3 * nz)
             bound = (rhs + SEP_MARGIN) / length
@@ -821,7 +839,9 @@ def plan(
                 + np.einsum("qkd,qd->qk", nb_rel, a_dir)
                 - np.einsum("qkd,qd->qk", q_off, a_dir)
             ).ravel()
-        return _qp_working_set(qshape, hess, grad.ravel(order="F"), a_mat, lba, uba, x0, row_scale)
+        return _qp_working_set(
+            qshape, hess, grad.ravel(order="F"), a_mat, lba, uba, x0, row_scale, row_values
+        )
 
     current, cost_cur = guess, cost0
     costs = [cost0]

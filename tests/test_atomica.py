@@ -375,3 +375,24 @@ def test_qp_deterministic_mode_is_reproducible_and_budget_mode_runs():
     assert tiny.status == "no_iteration_fits"
     timed = plan(*args, backend="qp")
     assert timed.status in {"converged", "budget"} and timed.iterations_accepted >= 1
+
+
+def test_structured_qp_row_values_match_the_dense_rows(monkeypatch):
+    orig = atomica._qp_working_set
+    rng = np.random.default_rng(8)
+    checked = []
+
+    def check(qshape, hess, grad, a_mat, lba, uba, x0, row_scale, values=None):
+        x = rng.normal(size=x0.size)
+        np.testing.assert_allclose(values(x), a_mat @ x, rtol=1e-12, atol=1e-12)
+        checked.append(a_mat.shape[0])
+        return orig(qshape, hess, grad, a_mat, lba, uba, x0, row_scale, values)
+
+    monkeypatch.setattr(atomica, "_qp_working_set", check)
+    start = np.zeros(3)
+    nbs = moving_neighbours(rng, start, 2, 0.0)
+    for m in (2, 7):
+        commit = Trajectory.hover(start, 0.0, 1.0)
+        params = PlannerParams(m, 1.0, 0.1)
+        plan(commit, 0.0, np.array([2.0, 1, 0]), nbs, params, max_iterations=2, backend="qp")
+    assert len(checked) >= 2
