@@ -635,7 +635,7 @@ def _qp_working_set(
     qshape: _QPShape,
     hess: np.ndarray,
     grad: np.ndarray,
-    a_mat: np.ndarray,
+    a_blocks: Sequence[np.ndarray],
     lba: np.ndarray,
     uba: np.ndarray,
     x0: np.ndarray,
@@ -644,6 +644,7 @@ def _qp_working_set(
 ) -> dict[str, Any]:
     """Solve min ½xᵀHx + gᵀx s.t. lba <= A x <= uba by constraint generation.
 
+    A is the row-wise stack of ``a_blocks`` (not copied: the constant polytope block is shared).
     ``values(x)`` = A x computed cheaply from the rows' structure (default: the dense product;
     a large dense matvec here also wakes OpenBLAS threads, which is slow on a busy machine).
 
@@ -653,18 +654,25 @@ def _qp_working_set(
     WS_ROUNDS rounds the full QP is solved. Row sizes are padded to ROW_BUCKET multiples with
     free rows so that a few cached conic instances serve every working set.
     """
-    n_rows = a_mat.shape[0]
+    n_rows = sum(b.shape[0] for b in a_blocks)
+    starts = np.cumsum([0] + [b.shape[0] for b in a_blocks])
     if values is None:
-        values = a_mat.__matmul__
+
+        def values(x: np.ndarray) -> np.ndarray:
+            return np.concatenate([b @ x for b in a_blocks])
+
     val = values(x0)
     slack = np.minimum(val - lba, uba - val)
     keep = slack <= KEEP_SLACK * row_scale
     for rnd in range(WS_ROUNDS + 1):
         idx = np.flatnonzero(keep) if rnd < WS_ROUNDS else np.arange(n_rows)
         rows = max(ROW_BUCKET, -(-idx.size // ROW_BUCKET) * ROW_BUCKET)
-        a_ws = np.zeros((rows, a_mat.shape[1]))
+        a_ws = np.zeros((rows, x0.size))
         lo, hi = np.full(rows, -np.inf), np.full(rows, np.inf)
-        a_ws[: idx.size], lo[: idx.size], hi[: idx.size] = a_mat[idx], lba[idx], uba[idx]
+        lo[: idx.size], hi[: idx.size] = lba[idx], uba[idx]
+        split = np.searchsorted(idx, starts)
+        for b, o, i0, i1 in zip(a_blocks, starts, split[:-1], split[1:], strict=False):
+            a_ws[i0:i1] = b[idx[i0:i1] - o]
         sol = qshape.solver(rows)(h=hess, g=grad, a=a_ws, lba=lo, uba=hi, x0=x0)
         z = np.asarray(sol["x"]).ravel()
         if idx.size == n_rows or not np.all(np.isfinite(z)):
@@ -786,8 +794,7 @@ def plan(
         q_lin = np.einsum("qij,qjn->qin", iv.rmat, qshape.a_seg)  # (Q, 8, nz)
         q_off = np.einsum("qij,qjp,pd->qid", iv.rmat, qshape.f_seg, x_init)  # (Q, 8, 3)
         nb_rel = (iv.nb_ctrl - p0) / length  # (Q, 8, 3)
-        a_mat = np.empty((qshape.n_rows, 3 * nz))
-        a_mat[: qshape.n_poly] = qshape.a_poly
+        a_sep = np.empty((NP * iv.seg.size, 3 * nz))
         lba = np.full(qshape.n_rows, -np.inf)
         uba = np.full(qshape.n_rows, np.inf)
         g_goal = x_init.T @ qshape.f_last - fixed[0:3]  # (3,) x_last offset minus goal
@@ -832,15 +839,16 @@ def plan(
         uba[: qshape.n_poly] = (np.maximum(b_poly * (1.0 - POLY_SHRINK), cur) - poly_off).ravel()
         a_dir_cur[0] = a_dir
         if iv.rmat.shape[0]:
-            a_mat[qshape.n_poly :] = np.einsum("qkn,qd->qkdn", q_lin, a_dir).reshape(-1, 3 * nz)
+            a_sep[:] = np.einsum("qkn,qd->qkdn", q_lin, a_dir).reshape(-1, 3 * nz)
             bound = (rhs + SEP_MARGIN) / length
             lba[qshape.n_poly :] = (
                 bound[:, None]
                 + np.einsum("qkd,qd->qk", nb_rel, a_dir)
                 - np.einsum("qkd,qd->qk", q_off, a_dir)
             ).ravel()
+        blocks = (qshape.a_poly, a_sep)
         return _qp_working_set(
-            qshape, hess, grad.ravel(order="F"), a_mat, lba, uba, x0, row_scale, row_values
+            qshape, hess, grad.ravel(order="F"), blocks, lba, uba, x0, row_scale, row_values
         )
 
     current, cost_cur = guess, cost0

@@ -280,12 +280,13 @@ def test_working_set_solution_equals_the_full_qp(monkeypatch):
         lba = -rng.uniform(0.1, 1.0, 300)
         uba = rng.uniform(0.1, 1.0, 300)
         scale = np.ones(300)
+        blocks = [a_mat[:120], a_mat[120:]]  # the rows come in blocks, as in plan()
         ws = np.asarray(
-            atomica._qp_working_set(shape, hess, grad, a_mat, lba, uba, x0, scale)["x"]
+            atomica._qp_working_set(shape, hess, grad, blocks, lba, uba, x0, scale)["x"]
         ).ravel()
         monkeypatch.setattr(atomica, "WS_ROUNDS", 0)  # the full QP in one solve
         full = np.asarray(
-            atomica._qp_working_set(shape, hess, grad, a_mat, lba, uba, x0, scale)["x"]
+            atomica._qp_working_set(shape, hess, grad, [a_mat], lba, uba, x0, scale)["x"]
         ).ravel()
         monkeypatch.undo()
         np.testing.assert_allclose(ws, full, atol=1e-7)
@@ -382,11 +383,12 @@ def test_structured_qp_row_values_match_the_dense_rows(monkeypatch):
     rng = np.random.default_rng(8)
     checked = []
 
-    def check(qshape, hess, grad, a_mat, lba, uba, x0, row_scale, values=None):
+    def check(qshape, hess, grad, blocks, lba, uba, x0, row_scale, values=None):
         x = rng.normal(size=x0.size)
+        a_mat = np.concatenate(blocks)
         np.testing.assert_allclose(values(x), a_mat @ x, rtol=1e-12, atol=1e-12)
         checked.append(a_mat.shape[0])
-        return orig(qshape, hess, grad, a_mat, lba, uba, x0, row_scale, values)
+        return orig(qshape, hess, grad, blocks, lba, uba, x0, row_scale, values)
 
     monkeypatch.setattr(atomica, "_qp_working_set", check)
     start = np.zeros(3)
