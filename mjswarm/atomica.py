@@ -370,7 +370,9 @@ def _poly_rows(m: int, d_va: np.ndarray) -> np.ndarray:
 
 
 class _QPShape:
-    """One QP problem shape: constant matrices (snap Hessian, polytope rows) and the conic.
+    """One QP problem shape: constant matrices (snap Hessian, polytope rows, separation maps).
+
+    The conic instances depend only on m and the working-set size and are shared (_QP_SOLVERS).
 
     Variables are w = vec(z) (column-major: axis blocks of nz), the same free, jet-scaled
     variables as the Ipopt problem, in the same length unit L about p0.
