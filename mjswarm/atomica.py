@@ -50,7 +50,7 @@ import casadi as ca
 import numpy as np
 
 from mjswarm import bernstein
-from mjswarm.params import M_RANGE, PlannerLimits, PlannerParams
+from mjswarm.params import M_RANGE, PLANNER_BACKENDS, PlannerLimits, PlannerParams
 from mjswarm.trajectory import DEGREE, KNOT_TOL, Trajectory
 
 N = DEGREE
@@ -626,7 +626,7 @@ def _va_ok(ctrl: np.ndarray, h: float, limits: PlannerLimits) -> bool:
     return bool(v_ok and a_ok)
 
 
-BACKENDS = ("ipopt", "qp")
+BACKENDS = PLANNER_BACKENDS
 KEEP_SLACK = 0.1  # working set: rows with slack below this fraction of their scale at x0
 ROW_BUCKET = 32  # working-set sizes are rounded up to multiples of this (one conic per size)
 WS_ROUNDS = 4  # constraint-generation rounds before the full QP is solved

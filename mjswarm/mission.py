@@ -295,6 +295,7 @@ class _Mission:
             self.limits,
             compute_scale=self.sc.sim.compute_scale,
             max_iterations=self.sc.sim.deterministic_iterations,
+            backend=self.sc.sim.planner,
         )
         d.replans += 1
         d.iterations += res.iterations_run

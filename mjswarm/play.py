@@ -20,7 +20,7 @@ from pathlib import Path
 from mjswarm.cli import OneLineParser, bad_input
 from mjswarm.errors import ConfigError
 from mjswarm.mission import MissionResult, run_mission
-from mjswarm.params import ParamSet, load_param_file
+from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
 from mjswarm.scenario import Scenario, circle_scenario, load_scenario
 
 PROG = "python -m mjswarm.play"
@@ -31,22 +31,17 @@ def build_parser() -> OneLineParser:
     """The play command's flags."""
     p = OneLineParser(prog=PROG, description="Fly one mission in MuJoCo and report its outcome.")
     p.add_argument("scenario", nargs="?", type=Path, help="scenario YAML file")
-    p.add_argument(
-        "--circle", type=int, metavar="N", help="fly a random circle of N drones"
-    )
+    p.add_argument("--circle", type=int, metavar="N", help="fly a random circle of N drones")
     p.add_argument("--radius", type=float, default=10.0, help="circle radius, m (default 10)")
     p.add_argument("--params", type=Path, metavar="FILE", help="parameter file (one θ or per task)")
-    p.add_argument(
-        "--seed", type=int, help="seed (start jitter, circle layout)"
-    )
+    p.add_argument("--seed", type=int, help="seed (start jitter, circle layout)")
     rec = p.add_mutually_exclusive_group()
     rec.add_argument("--record", type=Path, metavar="PATH", help="write the recording here")
     rec.add_argument("--no-record", action="store_true", help="write no recording")
-    p.add_argument(
-        "--deterministic", type=int, metavar="K", help="K CCP iterations, no clock"
-    )
+    p.add_argument("--deterministic", type=int, metavar="K", help="K CCP iterations, no clock")
     p.add_argument("--compute-scale", type=float, help="planner budget multiplier (default 1.0)")
     p.add_argument("--wall-limit", type=float, metavar="S", help="wall-clock limit, s")
+    p.add_argument("--planner", choices=PLANNER_BACKENDS, help="ATOMICA subproblem solver")
     p.add_argument("--json", action="store_true", help="print one JSON object, nothing else")
     return p
 
@@ -77,6 +72,8 @@ def _options(sc: Scenario, args) -> Scenario:
         if not (math.isfinite(args.compute_scale) and args.compute_scale > 0):
             raise ConfigError(f"--compute-scale: expected a number > 0, got {args.compute_scale}")
         changes["compute_scale"] = args.compute_scale
+    if args.planner is not None:
+        changes["planner"] = args.planner
     if args.wall_limit is not None:
         if not (math.isfinite(args.wall_limit) and args.wall_limit > 0):
             raise ConfigError(f"--wall-limit: expected seconds > 0, got {args.wall_limit}")

@@ -34,6 +34,7 @@ from mjswarm.errors import ConfigError, read_yaml
 from mjswarm.params import (
     DEFAULT_PARAMS,
     N_BASE_TASKS,
+    PLANNER_BACKENDS,
     ParamSet,
     PlannerLimits,
     PlannerParams,
@@ -94,6 +95,7 @@ class SimOptions:
     protocol: Protocol = Protocol.DECENTRALIZED
     compute_scale: float = 1.0  # planner budget multiplier (1.0 = this machine is onboard)
     deterministic_iterations: int | None = None  # fixed CCP iterations, no clock (tests)
+    planner: str = PLANNER_BACKENDS[0]  # ATOMICA subproblem solver, one of PLANNER_BACKENDS
 
     def __post_init__(self) -> None:
         d = self.deterministic_iterations
@@ -109,6 +111,7 @@ class SimOptions:
             ("compute_scale", _positive(self.compute_scale), "a finite number > 0"),
             ("deterministic_iterations", d is None or _int_at_least(d, 1),
              "null or an integer ≥ 1"),
+            ("planner", self.planner in PLANNER_BACKENDS, " or ".join(PLANNER_BACKENDS)),
         )  # fmt: skip
         for name, ok, expected in checks:
             _require(ok, f"simulation.{name}", expected, getattr(self, name))

@@ -132,3 +132,14 @@ def test_per_task_set_missing_a_task_is_bad_input() -> None:
     partial = ParamSet(per_task={0: DEFAULT_PARAMS})
     with pytest.raises(ValueError, match="base task"):
         run_mission(base_task(1), partial)
+
+
+@pytest.mark.parametrize("scenario", [base_task(5), circle_scenario(12, radius=10.0, seed=0)])
+def test_qp_planner_backend_flies_safely(scenario: Scenario) -> None:
+    res = fly(scenario.with_options(planner="qp"), DEFAULT_PARAMS, check_invariant=True)
+    assert_safe_success(res, scenario)
+
+
+def test_unknown_planner_backend_is_bad_input() -> None:
+    with pytest.raises(ValueError, match="simulation.planner"):
+        base_task(0).with_options(planner="simplex")
