@@ -3,8 +3,9 @@
 Run: python benchmarks/mission.py [--record]
 
 Prints wall and CPU seconds, replans and CCP iterations per mission (budget mode: each replan may
-use δ_opt of thread CPU time), then one JSON line. With --record, each mission is also flown with a
-Rerun recording, and the recording's wall-time overhead and file size are reported.
+use δ_opt of thread CPU time), then one JSON line. With --record, the recording's cost is measured
+on a pair of identical missions (deterministic planner mode, so that both fly exactly the same):
+one with a Rerun recording and one without; the extra wall time and the file size are reported.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from pathlib import Path
 from mjswarm.mission import run_mission
 from mjswarm.params import DEFAULT_PARAMS
 from mjswarm.scenario import Scenario, base_task, circle_scenario
+
+DETERMINISTIC = 6  # CCP iterations per replan in the recording-overhead pair
 
 
 def fly(sc: Scenario, record: Path | None = None) -> dict:
@@ -51,11 +54,12 @@ def main() -> None:
     for sc in scenarios:
         row = fly(sc)
         if args.record:
+            det = sc.with_options(deterministic_iterations=DETERMINISTIC)
             with tempfile.TemporaryDirectory() as tmp:
                 path = Path(tmp) / "bench.rrd"
-                rec = fly(sc, path)
-                row["recorded_wall_s"] = rec["wall_s"]
-                row["record_overhead"] = round(rec["wall_s"] / row["wall_s"] - 1.0, 4)
+                plain, rec = fly(det), fly(det, path)
+                row["overhead_pair_wall_s"] = [plain["wall_s"], rec["wall_s"]]
+                row["record_overhead"] = round(rec["wall_s"] / plain["wall_s"] - 1.0, 4)
                 row["file_bytes"] = path.stat().st_size
         rows.append(row)
         tm = "—" if row["mission_time"] is None else f"{row['mission_time']:.2f}"
