@@ -105,7 +105,8 @@ def test_wall_clock_limit_ends_the_mission() -> None:
     sc = base_task(5)
     res = fly(sc, DEFAULT_PARAMS, wall_limit=0.5)
     assert not res.success and res.reason == "wall_limit"
-    assert res.wall_time < 5.0
+    assert res.mission_time is None
+    assert res.sim_time < 0.5 * sc.timeout(), "stopped by the wall clock, not the sim timeout"
 
 
 def test_same_seed_and_deterministic_mode_give_identical_results() -> None:
