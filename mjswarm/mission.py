@@ -69,6 +69,7 @@ class MissionResult:
     scenario: str
     n_drones: int
     seed: int
+    planner: str  # ATOMICA subproblem solver flown (ipopt | qp)
     success: bool
     reason: str | None  # collision | crash | deadlock | timeout | wall_limit | error
     detail: str  # one line on what happened
@@ -471,6 +472,7 @@ class _Mission:
             scenario=self.sc.name,
             n_drones=self.n,
             seed=self.sc.sim.seed,
+            planner=self.sc.sim.planner,
             success=success,
             reason=reason,
             detail=detail,

@@ -332,3 +332,11 @@ def test_cli_module_bad_size_exits_2_with_one_line():
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "--sizes" in proc.stderr
     assert proc.stdout == ""
+
+
+def test_planner_choice_reaches_every_mission():
+    sets = {"a": ParamSet(shared=DEFAULT_PARAMS)}
+    jobs = evaluate.plan_jobs(sets, sizes=(2, 3), scenarios=1, trials=1, seed=0, planner="qp")
+    assert {job.scenario().sim.planner for job in jobs} == {"qp"}
+    default = evaluate.plan_jobs(sets, sizes=(2,), scenarios=1, trials=1, seed=0)
+    assert default[0].scenario().sim.planner == "ipopt"

@@ -37,3 +37,11 @@ def test_unknown_objective_names_the_argument():
         resolve("nonsense")
     with pytest.raises(ValueError, match="objective"):
         resolve("tuning.synthetic:missing")
+
+
+@pytest.mark.parametrize(("objective", "planner"), [("mission", "ipopt"), ("mission-qp", "qp")])
+def test_mission_objectives_fly_the_base_task_with_their_planner(objective, planner):
+    rec = run_spec(spec(objective, task=0))
+    assert rec.status == "ok", rec.reason
+    assert rec.result["planner"] == planner and rec.result["scenario"] == "task0"
+    assert rec.mission_time > 0 and rec.cpu_s > 0

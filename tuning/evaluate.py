@@ -37,7 +37,7 @@ import numpy as np
 
 from mjswarm.cli import OneLineParser, bad_input
 from mjswarm.errors import ConfigError
-from mjswarm.params import ParamSet, load_param_file
+from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
 from tuning.executor import EXECUTORS, Executor, make_executor
 from tuning.objective import EvalRecord, EvalSpec
 
@@ -101,13 +101,14 @@ class MissionJob:
     scenario_seed: int  # seed of circle_scenario
     seed: int  # mission seed (start jitter)
     deterministic: int | None = None  # fixed CCP iterations per replan (tests); None = CPU budget
+    planner: str = "ipopt"  # ATOMICA subproblem solver (mjswarm.params.PLANNER_BACKENDS)
     record_path: str | None = None  # .rrd path or None
     wall_limit: float | None = None  # s of wall clock for the mission; None = scenario default
 
     def scenario(self) -> Any:
         """The scenario this job flies, mission seed set (:class:`mjswarm.scenario.Scenario`)."""
         scenario = make_scenario(self.size, self.scenario_seed, self.deterministic)
-        return scenario.with_options(seed=self.seed)
+        return scenario.with_options(seed=self.seed, planner=self.planner)
 
 
 def make_scenario(size: int, seed: int, deterministic: int | None = None) -> Any:
@@ -159,6 +160,7 @@ def plan_jobs(
     seed: int = 0,
     *,
     deterministic: int | None = None,
+    planner: str = "ipopt",
     record_dir: str | Path | None = None,
     wall_limit: float | None = None,
 ) -> list[MissionJob]:
@@ -222,6 +224,7 @@ def plan_jobs(
                             scenario_seed=s_seed,
                             seed=mission_seed(seed, size, k, j),
                             deterministic=deterministic,
+                            planner=planner,
                             record_path=record,
                             wall_limit=wall_limit,
                         )
@@ -526,6 +529,8 @@ def parser(prog: str = "python -m tuning.evaluate") -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one summary JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--deterministic", type=int, help=argparse.SUPPRESS)  # fixed CCP iterations
+    p.add_argument("--planner", choices=PLANNER_BACKENDS, default=PLANNER_BACKENDS[0],
+                   help="ATOMICA subproblem solver")  # fmt: skip
     return p
 
 
@@ -561,6 +566,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.trials,
             args.seed,
             deterministic=args.deterministic,
+            planner=args.planner,
             record_dir=args.record_dir,
             wall_limit=args.wall_limit,
         )
@@ -598,6 +604,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "trials": args.trials,
         "seed": args.seed,
         "deterministic": args.deterministic,
+        "planner": args.planner,
         "missions": len(rows),
         "successes": sum(r.success for r in rows),
         "failures": {s: sum(r.status == s for r in rows) for s in ("failed", "crashed", "hung")},

@@ -27,11 +27,14 @@ from mjswarm.params import PlannerParams
 STATUSES = ("ok", "failed", "crashed", "hung")  # final statuses of an evaluation
 
 OBJECTIVES: dict[str, str] = {
-    "mission": "tuning.objective:evaluate_mission",
+    "mission": "tuning.objective:evaluate_mission",  # base-task missions, Ipopt planner
+    "mission-qp": "tuning.objective:evaluate_mission_qp",  # the same with the QP planner backend
     "synthetic": "tuning.synthetic:evaluate",
     "synthetic-noisy": "tuning.synthetic:evaluate_noisy",
     "synthetic-fail": "tuning.synthetic:evaluate_with_failures",
 }
+
+_MISSION_TARGETS = {OBJECTIVES["mission"], OBJECTIVES["mission-qp"]}  # take a wall-clock limit
 
 
 @dataclass(frozen=True)
@@ -107,15 +110,26 @@ def evaluate_mission(
     seed: int,
     record_path: str | Path | None,
     wall_limit: float | None = None,
+    planner: str = "ipopt",
 ) -> dict[str, Any]:
     """One real mission of base task ``task`` with every drone at θ (MissionResult dict)."""
     from mjswarm.mission import run_mission  # lazy: tuning imports without MuJoCo
     from mjswarm.scenario import base_task
 
-    result = run_mission(
-        base_task(task), params, seed, record_path=record_path, wall_limit=wall_limit
-    )
+    scenario = base_task(task).with_options(planner=planner)
+    result = run_mission(scenario, params, seed, record_path=record_path, wall_limit=wall_limit)
     return result.to_dict()
+
+
+def evaluate_mission_qp(
+    params: PlannerParams,
+    task: int,
+    seed: int,
+    record_path: str | Path | None,
+    wall_limit: float | None = None,
+) -> dict[str, Any]:
+    """:func:`evaluate_mission` with the QP planner backend (objective ``mission-qp``)."""
+    return evaluate_mission(params, task, seed, record_path, wall_limit, planner="qp")
 
 
 def run_spec(spec: EvalSpec) -> EvalRecord:
@@ -126,7 +140,7 @@ def run_spec(spec: EvalSpec) -> EvalRecord:
         args = (spec.planner_params, spec.task, spec.seed, spec.record_path)
         if spec.payload is not None:
             raw = func(spec.payload)
-        elif OBJECTIVES.get(spec.objective, spec.objective) == OBJECTIVES["mission"]:
+        elif OBJECTIVES.get(spec.objective, spec.objective) in _MISSION_TARGETS:
             raw = func(*args, wall_limit=spec.wall_limit)
         else:
             raw = func(*args)
