@@ -17,10 +17,8 @@ drone with start == goal in the ground plane is a point that crosses every path 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -30,6 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from mjswarm.cli import OneLineParser, bad_input
 from mjswarm.errors import ConfigError, read_yaml
 from mjswarm.params import (
     DEFAULT_PARAMS,
@@ -720,7 +719,8 @@ def _describe(sc: Scenario) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m mjswarm.scenario``: ``check FILE...`` or ``circle N [--radius R] [--seed S]``."""
-    parser = argparse.ArgumentParser(prog="python -m mjswarm.scenario", description=__doc__)
+    prog = "python -m mjswarm.scenario"
+    parser = OneLineParser(prog=prog, description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     check = sub.add_parser("check", help="validate scenario files, print crossings and tasks")
     check.add_argument("files", nargs="+", type=Path)
@@ -748,8 +748,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"wrote {args.output}")
         return 0
     except ValueError as err:  # ConfigError included
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        return bad_input(prog, str(err))
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ back-right, M3 back-left, M4 front-left; wrench vector ``[T, Mx, My, Mz]`` in N 
 
 from __future__ import annotations
 
-import argparse
 import functools
 import math
 from dataclasses import dataclass, field
@@ -20,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from mjswarm.cli import OneLineParser, bad_input
 from mjswarm.errors import ConfigError, read_yaml
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -340,7 +340,8 @@ def vehicle_mjcf(
 
 def main(argv: list[str] | None = None) -> int:
     """CLI: ``--write`` regenerates models/cf2.xml, ``--check`` verifies it is up to date."""
-    parser = argparse.ArgumentParser(prog="python -m mjswarm.vehicle", description=__doc__)
+    prog = "python -m mjswarm.vehicle"
+    parser = OneLineParser(prog=prog, description=__doc__)
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--write", action="store_true", help="regenerate models/cf2.xml")
     group.add_argument("--check", action="store_true", help="exit 1 if models/cf2.xml is stale")
@@ -348,8 +349,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         text = vehicle_mjcf(load_vehicle(DEFAULT_VEHICLE_FILE))
     except ConfigError as err:
-        print(f"error: {err}")
-        return 2
+        return bad_input(prog, str(err))
     if args.write:
         DEFAULT_MJCF_FILE.write_text(text)
         print(f"wrote {DEFAULT_MJCF_FILE}")

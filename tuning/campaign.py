@@ -16,7 +16,6 @@ import argparse
 import json
 import math
 import os
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -27,7 +26,7 @@ import numpy as np
 import torch
 from botorch.optim import optimize_acqf_mixed
 
-from mjswarm.cli import OneLineParser
+from mjswarm.cli import OneLineParser, bad_input
 from mjswarm.errors import ConfigError
 from mjswarm.params import N_BASE_TASKS, ParamSet, PlannerParams, write_param_file
 from tuning.executor import EXECUTORS, Executor, make_executor
@@ -584,8 +583,7 @@ def main(approach: Approach, argv: Sequence[str] | None = None) -> int:
         png = campaign.write_outputs(summary, out)
         summary["parameter_file"], summary["plot"] = str(out), str(png)
     except (ConfigError, ValueError) as err:
-        sys.stderr.write(f"{prog}: error: {str(err).splitlines()[0]}\n")
-        return 2
+        return bad_input(prog, str(err).splitlines()[0])
     finally:
         if executor is not None:
             executor.close()
