@@ -41,7 +41,7 @@ DEADLOCK_PROGRESS = 0.05  # m, progress that counts (decrease of the best distan
 PROGRESS_PERIOD = 0.25  # s, how often the progress history is sampled
 TRACKING_ALARM = 0.3  # m, tracking error counted as a resync event
 MAX_TILT_COS = 0.0  # cos of the tilt beyond which the drone has crashed (90°)
-REFERENCE_BLOCK = 50  # physics steps of reference sampled at once per drone
+REFERENCE_BLOCK = 250  # physics steps of reference sampled at once per drone (0.5 s)
 PLAN_POINTS = 24  # samples of each plan kept for the recording
 WALL_CHECK_STEPS = 250  # physics steps between wall-clock checks
 
@@ -207,7 +207,10 @@ class _Mission:
                 self.collision_size,
                 scenario.recording.rate_hz,
             )
-        self.ref = np.zeros((5, self.n, 3))
+        self.ref = np.zeros((5, self.n, 3))  # position..snap of every commit now, filled in place
+        # Validated once: it views self.ref, which only ever holds samples of valid trajectories.
+        self.reference = Reference(*self.ref, np.zeros(self.n))
+        assert np.shares_memory(self.reference.snap, self.ref), "Reference must view self.ref"
         self.ref_block = np.zeros((5, self.n, REFERENCE_BLOCK, 3))
         self.ref_origin = np.full(self.n, -(10**9), dtype=int)  # step at block index 0
         self.iu = np.triu_indices(self.n, 1)
@@ -219,7 +222,6 @@ class _Mission:
     # ------------------------------------------------------------------ main loop
     def run(self) -> MissionResult:
         """Step until every drone arrived or a failure ends the mission."""
-        yaw = np.zeros(self.n)
         step = 0
         self._reference(step)
         self._observe(step, self.swarm.state(), self.swarm.last_thrusts)
@@ -227,7 +229,7 @@ class _Mission:
             self.t = step * self.dt
             self._events()
             self._reference(step)
-            thrusts = self.swarm.step(Reference(*self.ref, yaw))
+            thrusts = self.swarm.step(self.reference)
             step += 1
             self.t = step * self.dt
             state = self.swarm.state()
