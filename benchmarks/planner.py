@@ -70,8 +70,8 @@ def naive_opti(commit, t_s, goal, nbs, params) -> tuple[float, str]:
     t0 = time.thread_time()
     m, h = params.m, params.h
     guess = atomica.guess_ctrl(commit, t_s, m, h)
-    iv = atomica._intervals(nbs, t_s, m, h, guess[0, 0], LIM)
-    a_dir, rhs = atomica._linearise(guess, iv, LIM.d_min)
+    iv = atomica.problem.intervals(nbs, t_s, m, h, guess[0, 0], LIM)
+    a_dir, rhs = atomica.problem.linearise(guess, iv, LIM.d_min)
     opti = ca.Opti()
     xs = [opti.variable(NP, 3) for _ in range(m)]
     for k in range(3):
@@ -95,7 +95,7 @@ def naive_opti(commit, t_s, goal, nbs, params) -> tuple[float, str]:
     for q in range(iv.rmat.shape[0]):
         own = ca.mtimes(iv.rmat[q], xs[int(iv.seg[q])]) - iv.nb_ctrl[q]
         opti.subject_to(ca.mtimes(own, a_dir[q][:, None]) >= rhs[q])
-    hs = ca.DM(atomica._SNAP_H)
+    hs = ca.DM(atomica.problem.SNAP_H)
     energy = sum(ca.sum1(ca.sum2(x * ca.mtimes(hs, x))) for x in xs)
     e = xs[-1][DEGREE, :].T - goal
     cost = LIM.rho * (ca.sqrt(ca.sumsqr(e) + LIM.eps**2) - LIM.eps)

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from mjswarm import atomica, separation
+from mjswarm.compute import resolve_profile
 from mjswarm.control import Reference
 from mjswarm.params import ParamSet, PlannerParams
 from mjswarm.record import write_recording
@@ -44,6 +45,7 @@ MAX_TILT_COS = 0.0  # cos of the tilt beyond which the drone has crashed (90°)
 REFERENCE_BLOCK = 250  # physics steps of reference sampled at once per drone (0.5 s)
 PLAN_POINTS = 24  # samples of each plan kept for the recording
 WALL_CHECK_STEPS = 250  # physics steps between wall-clock checks
+HOST_FIELDS = ("wall_time", "cpu_time")  # MissionResult fields measured on the host machine
 
 
 @dataclass(frozen=True)
@@ -59,7 +61,8 @@ class DroneStats:
     accepted_iterations: int  # CCP iterations accepted
     starvation: int  # replans that accepted no iteration
     resyncs: int  # tracking-error alarms (> TRACKING_ALARM); the commit is kept, see _tracking
-    cpu_time: float  # s, planner CPU time
+    compute_time: float  # s, planner compute charged by the compute model
+    cpu_time: float  # s, planner thread CPU time measured on the host (not part of the outcome)
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,8 @@ class MissionResult:
     n_drones: int
     seed: int
     planner: str  # ATOMICA subproblem solver flown (ipopt | qp)
+    compute: str  # compute model of the budget (modelled | measured)
+    compute_profile: str  # compute profile that charged the iterations (its name)
     success: bool
     reason: str | None  # collision | crash | deadlock | timeout | wall_limit | error
     detail: str  # one line on what happened
@@ -77,8 +82,9 @@ class MissionResult:
     arrival_times: tuple[float | None, ...]  # s per drone
     min_separation: float  # m, smallest centre distance flown (inf for one drone)
     sim_time: float  # s, sim time at the end
-    wall_time: float  # s
-    cpu_time: float  # s, planner CPU time of all drones
+    wall_time: float  # s of wall clock (host measurement)
+    compute_time: float  # s, planner compute charged for all drones (compute model)
+    cpu_time: float  # s, planner thread CPU time of all drones (host measurement)
     replans: int
     rejected_plans: int
     ccp_iterations: int
@@ -95,6 +101,19 @@ class MissionResult:
             out["min_separation"] = None
         out["arrival_times"] = list(self.arrival_times)
         out["drones"] = [asdict(d) for d in self.drones]
+        return out
+
+    def outcome(self) -> dict[str, Any]:
+        """:meth:`to_dict` without the host measurements (HOST_FIELDS): what the flight was.
+
+        In modelled compute mode this is a function of (scenario, θ, seed) alone: identical in
+        any process, executor and machine with the same library versions.
+        """
+        out = self.to_dict()
+        for key in HOST_FIELDS:
+            out.pop(key)
+        for drone in out["drones"]:
+            drone.pop("cpu_time")
         return out
 
 
@@ -127,6 +146,7 @@ class _Drone:
     starvation: int = 0
     resyncs: int = 0
     cpu: float = 0.0
+    compute: float = 0.0  # s charged by the compute model
     alarm: bool = False  # tracking error currently above TRACKING_ALARM
 
 
@@ -186,6 +206,7 @@ class _Mission:
             for i, p in enumerate(drone_params)
         ]
         self.versions = np.zeros(self.n, dtype=int)
+        self.profile = resolve_profile(scenario.sim.compute_profile)
         self.timeout = scenario.timeout()
         self.wall_limit = scenario.sim.wall_limit if wall_limit is None else float(wall_limit)
         self.check_invariant = check_invariant
@@ -299,11 +320,14 @@ class _Mission:
             compute_scale=self.sc.sim.compute_scale,
             max_iterations=self.sc.sim.deterministic_iterations,
             backend=self.sc.sim.planner,
+            compute=self.sc.sim.compute,
+            profile=self.profile,
         )
         d.replans += 1
         d.iterations += res.iterations_run
         d.accepted += res.iterations_accepted
         d.cpu += res.cpu_time
+        d.compute += res.compute_time
         changed = res.iterations_accepted > 0
         if not changed:
             d.starvation += 1
@@ -466,6 +490,7 @@ class _Mission:
                 accepted_iterations=d.accepted,
                 starvation=d.starvation,
                 resyncs=d.resyncs,
+                compute_time=d.compute,
                 cpu_time=d.cpu,
             )
             for i, d in enumerate(ds)
@@ -475,6 +500,8 @@ class _Mission:
             n_drones=self.n,
             seed=self.sc.sim.seed,
             planner=self.sc.sim.planner,
+            compute=self.sc.sim.compute.value,
+            compute_profile=self.profile.name,
             success=success,
             reason=reason,
             detail=detail,
@@ -483,6 +510,7 @@ class _Mission:
             min_separation=self.min_sep,
             sim_time=self.t,
             wall_time=time.monotonic() - self.wall_start,
+            compute_time=sum(d.compute for d in ds),
             cpu_time=sum(d.cpu for d in ds),
             replans=sum(d.replans for d in ds),
             rejected_plans=sum(d.rejected for d in ds),

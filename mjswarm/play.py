@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mjswarm.cli import OneLineParser, bad_input
+from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.mission import MissionResult, run_mission
 from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
@@ -39,7 +40,24 @@ def build_parser() -> OneLineParser:
     rec.add_argument("--record", type=Path, metavar="PATH", help="write the recording here")
     rec.add_argument("--no-record", action="store_true", help="write no recording")
     p.add_argument("--deterministic", type=int, metavar="K", help="K CCP iterations, no clock")
-    p.add_argument("--compute-scale", type=float, help="planner budget multiplier (default 1.0)")
+    p.add_argument(
+        "--compute",
+        choices=[c.value for c in ComputeMode],
+        help="how CCP iterations are charged: modelled (default: from a compute profile, no "
+        "clock, the same result on any machine) or measured (this machine's CPU time)",
+    )
+    p.add_argument(
+        "--compute-profile",
+        metavar="NAME|FILE",
+        help="compute profile of the modelled budget (default: the shipped 'default'; write "
+        "one for this computer with python -m mjswarm.calibrate)",
+    )
+    p.add_argument(
+        "--compute-scale",
+        type=float,
+        help="speed of the onboard computer relative to the profile (measured: to this "
+        "machine); the budget is delta_opt x scale (default 1.0)",
+    )
     p.add_argument("--wall-limit", type=float, metavar="S", help="wall-clock limit, s")
     p.add_argument("--planner", choices=PLANNER_BACKENDS, help="ATOMICA subproblem solver")
     p.add_argument("--json", action="store_true", help="print one JSON object, nothing else")
@@ -74,6 +92,14 @@ def _options(sc: Scenario, args) -> Scenario:
         changes["compute_scale"] = args.compute_scale
     if args.planner is not None:
         changes["planner"] = args.planner
+    if args.compute is not None:
+        changes["compute"] = args.compute
+    if args.compute_profile is not None:
+        try:
+            resolve_profile(args.compute_profile)
+        except ConfigError as err:
+            raise ConfigError(f"--compute-profile: {err}") from None
+        changes["compute_profile"] = args.compute_profile
     if args.wall_limit is not None:
         if not (math.isfinite(args.wall_limit) and args.wall_limit > 0):
             raise ConfigError(f"--wall-limit: expected seconds > 0, got {args.wall_limit}")
@@ -104,7 +130,8 @@ def summary(result: MissionResult, record: Path | None) -> str:
         f"{r.scenario}: {r.n_drones} drone(s), seed {r.seed}",
         head,
         f"min separation {sep}, sim {r.sim_time:.2f} s, wall {r.wall_time:.1f} s, "
-        f"planner CPU {r.cpu_time:.1f} s",
+        f"planner compute {r.compute_time:.2f} s ({r.compute}, profile {r.compute_profile}), "
+        f"host CPU {r.cpu_time:.1f} s",
         f"replans {r.replans}, rejected {r.rejected_plans}, CCP iterations {r.ccp_iterations} "
         f"({r.accepted_iterations} accepted), starved {r.starvation}, resyncs {r.resyncs}",
         "drone  task  m    T[s]   δ[s]   arrival[s]  replans  rejected  cpu[s]",

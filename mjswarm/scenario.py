@@ -29,6 +29,7 @@ import numpy as np
 import yaml
 
 from mjswarm.cli import OneLineParser, bad_input
+from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError, read_yaml
 from mjswarm.params import (
     DEFAULT_PARAMS,
@@ -92,9 +93,11 @@ class SimOptions:
     motor_lag: bool = False  # first-order motor dynamics (τ ≈ 0.03 s)
     start_jitter: float = 0.0  # m, uniform random offset of starts in x and y, 0 = off
     protocol: Protocol = Protocol.DECENTRALIZED
-    compute_scale: float = 1.0  # planner budget multiplier (1.0 = this machine is onboard)
+    compute_scale: float = 1.0  # onboard speed relative to the profile: budget = δ_opt × this
     deterministic_iterations: int | None = None  # fixed CCP iterations, no clock (tests)
     planner: str = PLANNER_BACKENDS[0]  # ATOMICA subproblem solver, one of PLANNER_BACKENDS
+    compute: ComputeMode = ComputeMode.MODELLED  # how CCP iterations are charged (DESIGN §6.1)
+    compute_profile: str | None = None  # profile name or file (None: the shipped default)
 
     def __post_init__(self) -> None:
         d = self.deterministic_iterations
@@ -111,10 +114,16 @@ class SimOptions:
             ("deterministic_iterations", d is None or _int_at_least(d, 1),
              "null or an integer ≥ 1"),
             ("planner", self.planner in PLANNER_BACKENDS, " or ".join(PLANNER_BACKENDS)),
+            ("compute", any(self.compute == c.value for c in ComputeMode),
+             " or ".join(c.value for c in ComputeMode)),
+            ("compute_profile", self.compute_profile is None
+             or (isinstance(self.compute_profile, str) and bool(self.compute_profile.strip())),
+             "null, a profile name or a file path"),
         )  # fmt: skip
         for name, ok, expected in checks:
             _require(ok, f"simulation.{name}", expected, getattr(self, name))
         object.__setattr__(self, "protocol", Protocol(self.protocol))
+        object.__setattr__(self, "compute", ComputeMode(self.compute))
         for name in ("timeout", "wall_limit", "start_jitter", "compute_scale"):
             value = getattr(self, name)
             if value is not None:
@@ -328,6 +337,8 @@ class Scenario:
         }
         if "protocol" in sim:
             sim["protocol"] = self.sim.protocol.value
+        if "compute" in sim:
+            sim["compute"] = self.sim.compute.value
         if sim:
             out["simulation"] = sim
         if self.recording != RecordingOptions():
@@ -368,6 +379,18 @@ def _options(raw: Any, where: str, kind: type, prefix: str) -> Any:
         return kind(**raw)
     except ConfigError as err:
         raise ConfigError(f"{where}: {err}") from None
+
+
+def _profile_spec(spec: str, base_dir: Path | None, where: str) -> str:
+    """A compute-profile name, or its file relative to the scenario file; checked now."""
+    if "/" in spec or spec.endswith((".yaml", ".yml")):
+        path = Path(spec)
+        spec = str(path if path.is_absolute() else (base_dir or Path.cwd()) / path)
+    try:
+        resolve_profile(spec)
+    except ConfigError as err:
+        raise ConfigError(f"{where}: simulation.compute_profile: {err}") from None
+    return spec
 
 
 def parse_scenario(raw: object, where: str, base_dir: Path | None = None) -> Scenario:
@@ -425,6 +448,10 @@ def parse_scenario(raw: object, where: str, base_dir: Path | None = None) -> Sce
         limits = PlannerLimits(**{k: float(v) for k, v in raw["limits"].items()})
 
     sim = _options(raw.get("simulation"), where, SimOptions, "simulation")
+    if sim.compute_profile is not None:
+        sim = dataclasses.replace(
+            sim, compute_profile=_profile_spec(sim.compute_profile, base_dir, where)
+        )
     recording = _options(raw.get("recording"), where, RecordingOptions, "recording")
     return Scenario(
         name=name,

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mjswarm import atomica, bernstein
-from mjswarm.atomica import PlanResult, plan
+from mjswarm.atomica import PlanResult, ipopt, plan, problem, qp
 from mjswarm.params import PlannerLimits, PlannerParams
 from mjswarm.trajectory import Trajectory
 
@@ -221,8 +221,8 @@ def test_solver_exception_is_caught_and_the_guess_returned(monkeypatch):
 
         return call
 
-    monkeypatch.setattr(atomica._Shape, "solver", boom)
-    monkeypatch.setattr(atomica, "_CACHE", {})
+    monkeypatch.setattr(ipopt.IpoptShape, "solver", boom)
+    atomica.clear_cache()
     commit = Trajectory.hover(np.array([0.0, 1.0, 2.0]), 0.0)
     res = plan(commit, 0.0, np.ones(3), [], PlannerParams(3, 1.0, 0.1), max_iterations=3)
     assert res.status.startswith("solver_error") and "exploded" in res.status
@@ -269,7 +269,7 @@ def test_ball_polytope_is_inscribed_and_its_loss_is_as_stated():
 
 def test_working_set_solution_equals_the_full_qp(monkeypatch):
     rng = np.random.default_rng(3)
-    shape, _ = atomica._qp_shape(3, ())
+    shape, _ = atomica.BACKENDS["qp"].shape(3, ())
     n = shape.n_x
     for _ in range(5):
         q = rng.normal(size=(n, n))
@@ -282,11 +282,11 @@ def test_working_set_solution_equals_the_full_qp(monkeypatch):
         scale = np.ones(300)
         blocks = [a_mat[:120], a_mat[120:]]  # the rows come in blocks, as in plan()
         ws = np.asarray(
-            atomica._qp_working_set(shape, hess, grad, blocks, lba, uba, x0, scale)["x"]
+            qp.qp_working_set(shape, hess, grad, blocks, lba, uba, x0, scale)["x"]
         ).ravel()
-        monkeypatch.setattr(atomica, "WS_ROUNDS", 0)  # the full QP in one solve
+        monkeypatch.setattr(qp, "WS_ROUNDS", 0)  # the full QP in one solve
         full = np.asarray(
-            atomica._qp_working_set(shape, hess, grad, [a_mat], lba, uba, x0, scale)["x"]
+            qp.qp_working_set(shape, hess, grad, [a_mat], lba, uba, x0, scale)["x"]
         ).ravel()
         monkeypatch.undo()
         np.testing.assert_allclose(ws, full, atol=1e-7)
@@ -329,7 +329,7 @@ def test_cost_never_rises_over_replans(backend):
         res = plan(commit, t_s, goal, nbs, params, max_iterations=8, backend=backend)
         costs = np.array(res.costs)
         assert np.all(np.diff(costs) <= 0.0) and costs[-1] <= costs[0]
-        cost = atomica._cost(res.trajectory.ctrl, goal, LIM, atomica.snap_weight(params.m))
+        cost = problem.cost(res.trajectory.ctrl, goal, LIM, atomica.snap_weight(params.m))
         assert cost == pytest.approx(costs[-1], rel=1e-12)  # the true cost, not the majoriser
         commit = commit.splice(res.trajectory, t_s)
         t_s += params.h
@@ -354,8 +354,8 @@ def test_qp_solver_exception_is_caught_and_the_guess_returned(monkeypatch):
 
         return call
 
-    monkeypatch.setattr(atomica._QPShape, "solver", boom)
-    monkeypatch.setattr(atomica, "_QP_CACHE", {})
+    monkeypatch.setattr(qp.QPShape, "solver", boom)
+    atomica.clear_cache()
     commit = Trajectory.hover(np.array([0.0, 1.0, 2.0]), 0.0)
     params = PlannerParams(3, 1.0, 0.1)
     res = plan(commit, 0.0, np.ones(3), [], params, max_iterations=3, backend="qp")
@@ -379,18 +379,18 @@ def test_qp_deterministic_mode_is_reproducible_and_budget_mode_runs():
 
 
 def test_structured_qp_row_values_match_the_dense_rows(monkeypatch):
-    orig = atomica._qp_working_set
+    orig = qp.qp_working_set
     rng = np.random.default_rng(8)
     checked = []
 
-    def check(qshape, hess, grad, blocks, lba, uba, x0, row_scale, values=None):
+    def check(qshape, hess, grad, blocks, lba, uba, x0, row_scale, values=None, work=None):
         x = rng.normal(size=x0.size)
         a_mat = np.concatenate(blocks)
         np.testing.assert_allclose(values(x), a_mat @ x, rtol=1e-12, atol=1e-12)
         checked.append(a_mat.shape[0])
-        return orig(qshape, hess, grad, blocks, lba, uba, x0, row_scale, values)
+        return orig(qshape, hess, grad, blocks, lba, uba, x0, row_scale, values, work)
 
-    monkeypatch.setattr(atomica, "_qp_working_set", check)
+    monkeypatch.setattr(qp, "qp_working_set", check)
     start = np.zeros(3)
     nbs = moving_neighbours(rng, start, 2, 0.0)
     for m in (2, 7):

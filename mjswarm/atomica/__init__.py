@@ -1,0 +1,50 @@
+"""ATOMICA planner: one drone, one replan, by an anytime convex–concave procedure (DESIGN §5).
+
+The package is laid out as the problem apart from its solvers:
+
+- ``problem``: the subproblem stated once (free variables, scaling, neighbour intervals,
+  hull-closest-point linearisation with the 3-D sidestep rule, cost, verification);
+- ``backend``: the protocol every subproblem solver implements and the work record it reports
+  for the compute model;
+- ``ipopt``, ``qp``: the two backends (Ipopt on the exact problem; DAQP on a polytope QP);
+- ``ccp``: the backend-agnostic CCP loop and its budget (``plan``, ``PlanResult``).
+
+Public API: ``plan``, ``PlanResult``, ``BACKENDS``, ``guess_ctrl``, ``snap_weight``,
+``clear_cache``.
+"""
+
+from __future__ import annotations
+
+from mjswarm.atomica.backend import Backend, SolverWork
+from mjswarm.atomica.ccp import Budget, PlanResult, plan
+from mjswarm.atomica.ipopt import IpoptBackend
+from mjswarm.atomica.problem import SIDESTEP_ANGLE, guess_ctrl, snap_weight
+from mjswarm.atomica.qp import POLYTOPE_FACETS, POLYTOPE_LOSS, QPBackend, ball_polytope
+from mjswarm.params import PLANNER_BACKENDS
+
+_IPOPT = IpoptBackend()
+BACKENDS: dict[str, Backend] = {"ipopt": _IPOPT, "qp": QPBackend(_IPOPT)}
+assert tuple(BACKENDS) == PLANNER_BACKENDS, "params.PLANNER_BACKENDS names the registry"
+
+
+def clear_cache() -> None:
+    """Forget every compiled solver (tests, memory)."""
+    for backend in BACKENDS.values():
+        backend.clear()
+
+
+__all__ = [
+    "BACKENDS",
+    "POLYTOPE_FACETS",
+    "POLYTOPE_LOSS",
+    "SIDESTEP_ANGLE",
+    "Backend",
+    "Budget",
+    "PlanResult",
+    "SolverWork",
+    "ball_polytope",
+    "clear_cache",
+    "guess_ctrl",
+    "plan",
+    "snap_weight",
+]

@@ -1,0 +1,464 @@
+"""The ATOMICA subproblem, stated once: variables, scaling, constraints, cost and verification.
+
+Minimise ρ(√(‖p(t_s+T) − goal‖² + ε²) − ε) + Ĵ_snap over [t_s, t_s + T] subject to separation d_min
+from every neighbour for all t (horizon and hover extension), ‖v‖ <= v_max, ‖a‖ <= a_max, the
+committed position, velocity and acceleration at t_s, C³ continuity and terminal rest (DESIGN §5).
+
+Ĵ_snap is the snap energy normalised by that of a rest-to-rest unit move over the horizon:
+Ĵ = ∫‖snap‖² dt · T⁷ / S₇, so a rest-to-rest move of D metres over the horizon costs D² (m²),
+independently of (m, T); ρ (m) then trades metres of terminal distance against it.
+
+Numerics (why they look like this):
+- The curve is parametrised by its free control points only (a local, sparse basis): the initial
+  state, C³ continuity and terminal rest hold by construction, to machine precision.
+- Lengths are in units of L = v_max·T about the start point, time in units of h: solvers see O(1).
+- Each neighbour constraint is the hull-closest-point half-space of DESIGN §5.2 on every common
+  interval, so every iterate is collision-free for all t and the cost never rises. Where a plane
+  tilted by SIDESTEP_ANGLE still separates the hulls by d_min, the tilted plane is used instead
+  (both properties still hold: the current iterate satisfies it and it separates by d_min); see
+  :func:`sidestep_directions` for the rule, which breaks the symmetry of head-on encounters.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cache
+from math import comb
+from typing import Any
+
+import numpy as np
+
+from mjswarm import bernstein
+from mjswarm.params import M_RANGE, PlannerLimits, PlannerParams
+from mjswarm.trajectory import DEGREE, KNOT_TOL, Trajectory
+
+N = DEGREE
+NP = DEGREE + 1
+REL_TOL = 1e-3  # relative cost decrease below which the CCP has converged
+ABS_TOL = 1e-6  # absolute cost decrease below which the CCP has converged
+SEP_MARGIN = 1e-6  # m, solved-for extra separation so that verification holds exactly
+BOUND_MARGIN = 1e-6  # relative tightening of the v/a bounds in the solve
+VERIFY_TOL = 1e-9  # verification slack (m, relative for v/a)
+GAP_TOL = 1e-6  # m, largest position jump accepted between segments of an input trajectory
+SIDESTEP_ANGLE = math.radians(30.0)  # rad, tilt of separating planes (0 = off)
+N_FIXED_P = 9 + 9  # goal(3), rho/L, eps/L, c_snap, s_v, s_a, objective scale, x_init(3,3)
+
+# --------------------------------------------------------------------------- constant algebra
+SNAP_H = bernstein.energy_matrix(N, 4, 1.0) / (840.0**2)  # D4ᵀ G D4: snap energy, h = 1 units
+_REST = np.array([0.0] * 4 + [1.0] * 4)
+_SNAP_NORM = float(_REST @ SNAP_H @ _REST)  # S₇ / 840²: rest-to-rest unit move, one segment
+
+
+def snap_weight(m: int) -> float:
+    """Weight c with Ĵ = c · Σ_segments Σ_axes Pᵀ (D4ᵀ G D4) P (m equal segments)."""
+    return float(m) ** 7 / _SNAP_NORM
+
+
+@dataclass(frozen=True, eq=False)
+class Layout:
+    """The free variables of an m-segment plan and the maps between them and control points.
+
+    Attributes:
+        m: segments.
+        A: (8m, nz) per-axis map from the jet-scaled free variables to all control points.
+        F: (8m, 3) per-axis map from the three fixed initial control points.
+        free: (segment, k) of each free control point, in variable order.
+        S_inv: (nz, nz) inverse of the jet scaling (free control points -> variables).
+        v_rows: (segment, k) of the velocity control points that involve free points.
+        a_rows: (segment, k) of the acceleration control points that involve free points.
+    """
+
+    m: int
+    A: np.ndarray
+    F: np.ndarray
+    free: tuple[tuple[int, int], ...]
+    S_inv: np.ndarray
+    v_rows: tuple[tuple[int, int], ...]
+    a_rows: tuple[tuple[int, int], ...]
+
+    @property
+    def nz(self) -> int:
+        """Free variables per axis."""
+        return self.A.shape[1]
+
+
+@cache
+def layout(m: int) -> Layout:
+    """The (cached) free-variable layout of an m-segment plan."""
+    a_mat, f_mat, free = _free_layout(m)
+    v_rows, a_rows = _va_rows(m)
+    s_inv = np.linalg.inv(_jet_scaling(m))
+    return Layout(m, a_mat, f_mat, tuple(free), s_inv, tuple(v_rows), tuple(a_rows))
+
+
+def _free_layout(m: int) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]]]:
+    """Per-axis map X (m·8,) = A z + F x_init for the free control points z.
+
+    Free: segment 0 control points 3..7; middle segments 4..7; last segment one point (4..7
+    equal: terminal rest). Segment l+1's points 0..3 follow from segment l's 4..7 by C³
+    continuity written as control-point differences (equal durations, no h factors).
+    """
+    free: list[tuple[int, int]] = [(0, k) for k in range(3, NP)]
+    for seg in range(1, m - 1):
+        free += [(seg, k) for k in range(4, NP)]
+    free.append((m - 1, N))
+    nz = len(free)
+    coef = np.zeros((m, NP, nz + 3))
+    for k in range(3):
+        coef[0, k, nz + k] = 1.0
+    idx = {fk: i for i, fk in enumerate(free)}
+    for seg in range(m):
+        if seg > 0:
+            p4, p5, p6, p7 = (coef[seg - 1, k] for k in range(4, 8))
+            coef[seg, 0] = p7
+            coef[seg, 1] = 2 * p7 - p6
+            coef[seg, 2] = 4 * p7 - 4 * p6 + p5
+            coef[seg, 3] = 8 * p7 - 12 * p6 + 6 * p5 - p4
+        for k in range(NP):
+            if (seg, k) in idx:
+                coef[seg, k, idx[(seg, k)]] = 1.0
+        if seg == m - 1:
+            for k in range(4, N):
+                coef[seg, k] = coef[seg, N]
+    flat = coef.reshape(m * NP, nz + 3)
+    return flat[:, :nz] @ _jet_scaling(m), flat[:, nz:], free
+
+
+def _jet_scaling(m: int) -> np.ndarray:
+    """Per-axis change of variables z = S w: each free group as its end point and scaled jet.
+
+    A group P_{8−n}..P_7 is written through q_r = ∇^r P_7 = w_r · s^r with s = 1/(7m), the
+    size of one control-point step at v_max over the horizon in units of L. Raw control points
+    make Ipopt see differences of 1e−4 between O(1) numbers (80+ iterations at m = 7); this
+    makes every variable O(1) (about 11 iterations).
+    """
+    s = 1.0 / (N * m)
+
+    def block(n: int) -> np.ndarray:
+        b = np.zeros((n, n))
+        for row in range(n):
+            j = N - (NP - n + row)  # backward offset from P_7
+            for r in range(j + 1):
+                b[row, r] = (-1) ** r * comb(j, r) * s**r
+        return b
+
+    blocks = [block(5)] + [block(4) for _ in range(m - 2)] + [np.eye(1)]
+    size = sum(b.shape[0] for b in blocks)
+    out = np.zeros((size, size))
+    i = 0
+    for b in blocks:
+        out[i : i + b.shape[0], i : i + b.shape[0]] = b
+        i += b.shape[0]
+    return out
+
+
+def _va_rows(m: int) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """(segment, k) of the velocity and acceleration control points that involve free points."""
+    v = [
+        (s, k)
+        for s in range(m)
+        for k in range(N)
+        if not (s == 0 and k < 2) and not (s == m - 1 and k >= 4)
+    ]
+    a = [
+        (s, k)
+        for s in range(m)
+        for k in range(N - 1)
+        if not (s == 0 and k < 1) and not (s == m - 1 and k >= 4)
+    ]
+    return v, a
+
+
+# --------------------------------------------------------------------------- neighbour intervals
+@dataclass
+class Intervals:
+    """Neighbour constraint intervals laid out in solver slots."""
+
+    seg: np.ndarray  # (Q,) own segment of each slot interval
+    rmat: np.ndarray  # (Q, 8, 8) own restriction matrices
+    nb_ctrl: np.ndarray  # (Q, 8, 3) m, neighbour control points
+    pattern: tuple[tuple[int, ...], ...]  # intervals per own segment, per neighbour slot
+
+    @property
+    def slots(self) -> int:
+        """Neighbours that add constraints."""
+        return len(self.pattern)
+
+
+def intervals(
+    neighbours: Sequence[Trajectory],
+    t_s: float,
+    m: int,
+    h: float,
+    p0: np.ndarray,
+    limits: PlannerLimits,
+) -> Intervals:
+    """Common intervals with every neighbour, culled, laid out as (slot, segment, k) in order."""
+    t_hor = t_s + m * h
+    own_knots = t_s + h * np.arange(m + 1)
+    per_nb = []
+    for nb in neighbours:
+        t_hi = max(t_hor, nb.t_end)
+        ks = np.concatenate((own_knots, nb.knots, [t_hi]))
+        ks = np.unique(ks[(ks >= t_s - KNOT_TOL) & (ks <= t_hi + KNOT_TOL)])
+        ks = ks[np.concatenate(([True], np.diff(ks) > 1e-7))]
+        ks[0], ks[-1] = t_s, t_hi
+        a, b = ks[:-1], ks[1:]
+        q = nb.pieces_on(ks)
+        # Cull: the own curve stays within v_max·(t − t_s) of p0 (and hovers after the horizon).
+        reach = limits.v_max * (np.minimum(b, t_hor) - t_s) + limits.d_min
+        dist = np.linalg.norm(bernstein.hull_closest_points(q - p0), axis=1)
+        if not np.any(dist <= reach + 1e-9):
+            continue  # culled: it cannot come within d_min during the horizon
+        mid = 0.5 * (a + b)
+        seg = np.clip(np.floor((mid - t_s) / h).astype(int), 0, m - 1)
+        u0 = np.clip((a - t_s) / h - seg, 0.0, 1.0)
+        u1 = np.clip((b - t_s) / h - seg, 0.0, 1.0)
+        per_nb.append((seg, u0, u1, q))
+    if not per_nb:
+        z = np.zeros((0,), dtype=int)
+        return Intervals(z, np.zeros((0, NP, NP)), np.zeros((0, NP, 3)), ())
+    pats = [tuple(int(c) for c in np.bincount(seg, minlength=m)) for seg, *_ in per_nb]
+    order = sorted(range(len(per_nb)), key=lambda j: pats[j])  # canonical slot order
+    segs = np.concatenate([per_nb[j][0] for j in order])
+    u0s = np.concatenate([per_nb[j][1] for j in order])
+    u1s = np.concatenate([per_nb[j][2] for j in order])
+    qs = np.concatenate([per_nb[j][3] for j in order])
+    rmat = bernstein.restriction_matrices(N, u0s, u1s)
+    return Intervals(segs, rmat, qs, tuple(pats[j] for j in order))
+
+
+# --------------------------------------------------------------------------- linearisation
+def sidestep_directions(a_dir: np.ndarray) -> np.ndarray:
+    """(Q, 3) separating normals turned by SIDESTEP_ANGLE about the world z axis (right-hand rule).
+
+    Any such direction keeps the current iterate feasible wherever the tilted plane still
+    separates by d_min (checked by the caller); the tilt breaks head-on symmetry.
+    """
+    cs, sn = math.cos(SIDESTEP_ANGLE), math.sin(SIDESTEP_ANGLE)
+    out = np.stack(
+        (
+            cs * a_dir[:, 0] + sn * a_dir[:, 1],
+            -sn * a_dir[:, 0] + cs * a_dir[:, 1],
+            a_dir[:, 2],
+        ),
+        axis=1,
+    )
+    return out
+
+
+def linearise(
+    ctrl: np.ndarray, iv: Intervals, d_min: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Hull-closest-point half-spaces at iterate ``ctrl`` (m, 8, 3): a (Q, 3), rhs (Q,) m."""
+    own = np.einsum("qij,qjd->qid", iv.rmat, ctrl[iv.seg])
+    rel = own - iv.nb_ctrl
+    c = bernstein.hull_closest_points(rel)
+    norm = np.linalg.norm(c, axis=1)
+    safe = norm > 1e-12
+    a_dir = np.zeros_like(c)
+    a_dir[safe] = c[safe] / norm[safe, None]
+    a_dir[~safe, 0] = 1.0
+    support = np.einsum("qkd,qd->qk", rel, a_dir).min(axis=1)
+    if SIDESTEP_ANGLE > 0.0:
+        tilted = sidestep_directions(a_dir)
+        t_support = np.einsum("qkd,qd->qk", rel, tilted).min(axis=1)
+        use = t_support >= d_min
+        a_dir[use], support[use] = tilted[use], t_support[use]
+    return a_dir, np.minimum(d_min, support)
+
+
+def separation(ctrl: np.ndarray, iv: Intervals, a_dir: np.ndarray) -> np.ndarray:
+    """(Q,) m, smallest signed distance of the relative control points along each normal."""
+    own = np.einsum("qij,qjd->qid", iv.rmat, ctrl[iv.seg])
+    return np.einsum("qkd,qd->qk", own - iv.nb_ctrl, a_dir).min(axis=1)
+
+
+def va_ok(ctrl: np.ndarray, h: float, limits: PlannerLimits) -> bool:
+    """True if every velocity and acceleration control point is within v_max / a_max."""
+    v = bernstein.derivative_ctrl(ctrl, 1, h)
+    a = bernstein.derivative_ctrl(ctrl, 2, h)
+    v_ok = np.max(np.linalg.norm(v, axis=-1)) <= limits.v_max * (1 + VERIFY_TOL) + 1e-12
+    a_ok = np.max(np.linalg.norm(a, axis=-1)) <= limits.a_max * (1 + VERIFY_TOL) + 1e-12
+    return bool(v_ok and a_ok)
+
+
+def cost(ctrl: np.ndarray, goal: np.ndarray, limits: PlannerLimits, c_snap: float) -> float:
+    """The true cost (m²-like units) of a plan's control points (m, 8, 3)."""
+    e = ctrl[-1, -1] - goal
+    term = limits.rho * (math.sqrt(float(e @ e) + limits.eps**2) - limits.eps)
+    energy = float(np.einsum("sid,ij,sjd->", ctrl, SNAP_H, ctrl))
+    return term + c_snap * energy
+
+
+def guess_ctrl(commit: Trajectory, t_s: float, m: int, h: float) -> np.ndarray:
+    """Exact guess (m, 8, 3) m: the commit on the own grid t_s + k·h, hovering past its end.
+
+    Raises ValueError naming ``commit`` if a commit knot inside the horizon is off the grid
+    (the guess would not be one polynomial per segment).
+    """
+    breaks = t_s + h * np.arange(m + 1)
+    inner = commit.knots[(commit.knots > t_s + 1e-7) & (commit.knots < breaks[-1] - 1e-7)]
+    if inner.size:
+        off = np.abs((inner - t_s) / h - np.round((inner - t_s) / h)) * h
+        # A knot off the grid only matters if the commit is not constant there.
+        bad = inner[off > 1e-7]
+        if bad.size:
+            d = commit.sample(np.concatenate((bad - 1e-9, bad + 1e-9)), order=3)
+            left, right = np.split(d, 2, axis=1)
+            if np.max(np.abs(left - right)[1:]) > 1e-6 or np.max(np.abs(d[1:])) > 1e-9:
+                raise ValueError(f"commit: knot at {bad[0]:.6f} s is not on the own grid (h={h})")
+    return commit.pieces_on(breaks)
+
+
+# --------------------------------------------------------------------------- one replan's problem
+@dataclass(eq=False)
+class Subproblem:
+    """One replan's convex subproblem in scaled units, shared by every backend.
+
+    Attributes:
+        layout: the free variables of m segments.
+        h: s, segment duration.
+        goal: (3,) m.
+        limits: v_max, a_max, d_min, ρ, ε.
+        c_snap: snap-energy weight.
+        guess: (m, 8, 3) m, the exact guess (the commit on the own grid).
+        p0: (3,) m, origin of the scaled coordinates (the plan's start point).
+        length: m, length unit L = v_max·T.
+        fixed: (N_FIXED_P,) the fixed parameters in scaled units (fixed[8]: objective scale).
+        x_init: (3, 3) scaled initial control points (points × axes).
+        iv: the neighbour intervals.
+    """
+
+    layout: Layout
+    h: float
+    goal: np.ndarray
+    limits: PlannerLimits
+    c_snap: float
+    guess: np.ndarray
+    p0: np.ndarray
+    length: float
+    fixed: np.ndarray
+    x_init: np.ndarray
+    iv: Intervals
+
+    @property
+    def m(self) -> int:
+        """Segments."""
+        return self.layout.m
+
+    @property
+    def n_intervals(self) -> int:
+        """Neighbour constraint intervals (each adds NP rows)."""
+        return int(self.iv.seg.size)
+
+    def z_of(self, ctrl: np.ndarray) -> np.ndarray:
+        """Scaled free variables (3 nz,), column-major by axis, of control points (m, 8, 3)."""
+        lay = self.layout
+        free_l = np.array([s for s, _ in lay.free])
+        free_k = np.array([k for _, k in lay.free])
+        return (lay.S_inv @ ((ctrl[free_l, free_k] - self.p0) / self.length)).ravel(order="F")
+
+    def ctrl_of(self, zv: np.ndarray) -> np.ndarray:
+        """Control points (m, 8, 3) m of scaled free variables; the initial state bit-exact."""
+        lay = self.layout
+        zz = zv.reshape(lay.nz, 3, order="F")
+        xs = lay.A @ zz + lay.F @ self.x_init
+        out = self.p0 + self.length * xs.reshape(lay.m, NP, 3)
+        out[0, :3] = self.guess[0, :3]
+        return out
+
+    def cost(self, ctrl: np.ndarray) -> float:
+        """The true cost of control points (m, 8, 3)."""
+        return cost(ctrl, self.goal, self.limits, self.c_snap)
+
+    def separated(self, ctrl: np.ndarray, a_dir: np.ndarray, rhs: np.ndarray) -> bool:
+        """True if ``ctrl`` satisfies every linearised separation constraint (a, rhs)."""
+        if not self.iv.rmat.shape[0]:
+            return True
+        return bool(np.all(separation(ctrl, self.iv, a_dir) >= rhs - VERIFY_TOL))
+
+
+def subproblem(
+    commit: Trajectory,
+    t_s: float,
+    goal: np.ndarray,
+    neighbours: Sequence[Trajectory],
+    params: PlannerParams,
+    limits: PlannerLimits,
+) -> Subproblem:
+    """State the subproblem of one replan: guess, scaling and neighbour intervals."""
+    m, horizon = params.m, params.T
+    h = horizon / m
+    guess = guess_ctrl(commit, t_s, m, h)
+    c_snap = snap_weight(m)
+    p0 = guess[0, 0].copy()
+    iv = intervals(neighbours, t_s, m, h, p0, limits)
+    length = max(limits.v_max * horizon, 1e-3)  # m, length unit
+    fixed = np.empty(N_FIXED_P)
+    fixed[0:3] = (goal - p0) / length
+    fixed[3] = limits.rho / length
+    fixed[4] = limits.eps / length
+    fixed[5] = c_snap
+    fixed[6] = (N * length / (limits.v_max * h)) ** 2 / (1.0 - BOUND_MARGIN) ** 2
+    fixed[7] = (N * (N - 1) * length / (limits.a_max * h * h)) ** 2 / (1.0 - BOUND_MARGIN) ** 2
+    fixed[8] = 1.0
+    x_init = (guess[0, :3] - p0) / length  # (3 points, 3 axes)
+    fixed[9:18] = x_init.ravel(order="F")  # column-major (points × axes) for ca.reshape
+    return Subproblem(layout(m), h, goal, limits, c_snap, guess, p0, length, fixed, x_init, iv)
+
+
+# --------------------------------------------------------------------------- input validation
+def _check_traj(traj: Any, name: str) -> None:
+    if not isinstance(traj, Trajectory):
+        raise ValueError(f"{name}: expected a Trajectory, got {type(traj).__name__}")
+    gap = traj.continuity_gap()
+    if gap > GAP_TOL:
+        raise ValueError(f"{name}: trajectory has a gap of {gap:.3g} m between segments")
+
+
+def check_inputs(
+    commit: Any,
+    t_s: Any,
+    goal: Any,
+    neighbours: Any,
+    params: Any,
+    limits: Any,
+    compute_scale: Any,
+    max_iterations: Any,
+) -> np.ndarray:
+    """Validate plan()'s arguments (ValueError naming the argument); returns the goal (3,)."""
+    _check_traj(commit, "commit")
+    if isinstance(t_s, bool) or not isinstance(t_s, int | float) or not math.isfinite(t_s):
+        raise ValueError(f"t_s: expected a finite time (s), got {t_s!r}")
+    g = np.asarray(goal, dtype=float) if goal is not None else np.array([np.nan])
+    if g.shape != (3,) or not np.all(np.isfinite(g)):
+        raise ValueError(f"goal: expected a finite (3,) position (m), got {goal!r}")
+    if not isinstance(params, PlannerParams):
+        raise ValueError(f"params: expected PlannerParams, got {type(params).__name__}")
+    if not M_RANGE[0] <= params.m <= M_RANGE[1]:
+        raise ValueError(f"params.m: expected {M_RANGE[0]}..{M_RANGE[1]}, got {params.m}")
+    if not isinstance(limits, PlannerLimits):
+        raise ValueError(f"limits: expected PlannerLimits, got {type(limits).__name__}")
+    for field in ("v_max", "a_max", "d_min", "rho", "eps"):
+        v = getattr(limits, field)
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise ValueError(f"limits.{field}: expected a finite number > 0, got {v!r}")
+    ok = isinstance(compute_scale, int | float) and not isinstance(compute_scale, bool)
+    if not ok or not math.isfinite(compute_scale) or compute_scale <= 0:
+        raise ValueError(f"compute_scale: expected a finite number > 0, got {compute_scale!r}")
+    if max_iterations is not None and (
+        isinstance(max_iterations, bool)
+        or not isinstance(max_iterations, int)
+        or max_iterations < 0
+    ):
+        raise ValueError(
+            f"max_iterations: expected an integer >= 0 or None, got {max_iterations!r}"
+        )
+    if isinstance(neighbours, Trajectory) or not isinstance(neighbours, Sequence):
+        raise ValueError("neighbours: expected a sequence of Trajectory")
+    for j, nb in enumerate(neighbours):
+        _check_traj(nb, f"neighbours[{j}]")
+    return g

@@ -1,0 +1,355 @@
+"""QP backend: the subproblem as a convex QP on an inscribed polytope, solved by DAQP (CasADi).
+
+Same variables and the same verify-and-accept as the Ipopt backend (the loop verifies every
+candidate against the exact problem):
+- The terminal cost is replaced by its quadratic majoriser at the current iterate,
+  √(x² + ε²) <= √(x₀² + ε²) + (x² − x₀²) / (2√(x₀² + ε²)), tight at x₀: a majorise–minimise step,
+  so the true cost (which the accept test uses) still never rises.
+- Each ball ‖V_k‖ <= v_max, ‖A_k‖ <= a_max is replaced by an inscribed polytope of
+  POLYTOPE_FACETS = 92 facets (geodesic icosphere normals): sound, worst-case loss of speed or
+  acceleration POLYTOPE_LOSS = 2.8 % (along a facet normal; none at its vertices).
+- The QP is feasible at the current iterate only if that lies in the polytope: plans made by
+  the QP backend do, hover segments do, and the guess is made of the commit's own segments.
+  An iterate outside it (a commit planned by Ipopt) gets an Ipopt iteration instead.
+- Only 1–2 % of the ~4,000 polytope rows are ever active: the QP is solved by DAQP on a working
+  set of nearly tight rows, re-solved with every violated row added until the solution
+  satisfies all rows (then it is the full QP's optimum).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from mjswarm.atomica.backend import SolverWork, Step
+from mjswarm.atomica.ipopt import IpoptBackend, IpoptSession, Pattern
+from mjswarm.atomica.problem import NP, SEP_MARGIN, SNAP_H, N, Subproblem, layout
+
+
+def ball_polytope(frequency: int = 3) -> tuple[np.ndarray, float]:
+    """Inner polytope of the unit ball: facet normals (F, 3) and offset r, {x: n·x <= r}.
+
+    The normals are the vertices of a geodesic icosphere (each icosahedron face split into
+    frequency² triangles; frequency 3: 92 facets). r is the largest offset with every vertex
+    of the polytope inside the unit sphere (the vertices of {n·x <= 1} are the polar points of
+    the facets of the normals' hull), so the polytope is inscribed: sound. The speed reachable
+    along a direction d is r / max_i(n_i·d): 1 at the polytope's vertices, r along a facet
+    normal; the worst-case loss 1 − r is POLYTOPE_LOSS (2.8 % at frequency 3).
+    """
+    from scipy.spatial import ConvexHull  # noqa: PLC0415 - one-off, at import time only
+
+    gr = (1.0 + math.sqrt(5.0)) / 2.0
+    ico = []
+    for a in (-1.0, 1.0):
+        for b in (-1.0, 1.0):
+            ico += [[0.0, a, b * gr], [a, b * gr, 0.0], [b * gr, 0.0, a]]
+    v = np.array(ico) / math.hypot(1.0, gr)
+    pts = []
+    for tri in ConvexHull(v).simplices:
+        pa, pb, pc = v[tri]
+        for i in range(frequency + 1):
+            for j in range(frequency + 1 - i):
+                p = (i * pa + j * pb + (frequency - i - j) * pc) / frequency
+                pts.append(p / np.linalg.norm(p))
+    normals = np.unique(np.round(np.array(pts), 12), axis=0)
+    hull = ConvexHull(normals)
+    return normals, float(np.min(-hull.equations[:, 3]))
+
+
+POLY_N, POLY_R = ball_polytope()
+POLYTOPE_FACETS = POLY_N.shape[0]
+POLYTOPE_LOSS = 1.0 - POLY_R  # worst-case relative speed/acceleration loss of the QP backend
+POLY_TOL = 1e-8  # relative: an iterate counts as inside the polytope up to this violation
+POLY_SHRINK = 1e-8  # relative tightening of the polytope in the QP (solver tolerance)
+# DAQP (dual active set, dense): fastest accurate plugin measured here on the working-set QPs
+# (qpOASES dense ~1.7x slower, qpOASES sparse ~4x, qrqp/HiGHS/OSQP slower or inaccurate).
+QP_SOLVER = "daqp"
+QP_OPTS: dict[str, Any] = {
+    "daqp": {"primal_tol": 1e-12},
+    "error_on_fail": False,
+    "print_time": False,
+}
+KEEP_SLACK = 0.1  # working set: rows with slack below this fraction of their scale at x0
+ROW_BUCKET = 32  # working-set sizes are rounded up to multiples of this (one conic per size)
+WS_ROUNDS = 4  # constraint-generation rounds before the full QP is solved
+WS_TOL = 1e-10  # relative (to the row scale) violation that sends a row into the working set
+
+_QP_SOLVERS: dict[tuple[int, int], Any] = {}  # (m, working-set rows) -> conic
+_POLY_ROWS: dict[int, np.ndarray] = {}
+
+
+def _poly_rows(m: int, d_va: np.ndarray) -> np.ndarray:
+    """Constant polytope rows (R·F, 3 nz) for m: facet n of row r is n ⊗ d_va[r] (axis blocks)."""
+    if m not in _POLY_ROWS:
+        rows = np.einsum("fd,ri->rfdi", POLY_N, d_va)  # (R, F, 3, nz)
+        _POLY_ROWS[m] = rows.reshape(-1, 3 * d_va.shape[1])
+    return _POLY_ROWS[m]
+
+
+class QPShape:
+    """One QP problem shape: constant matrices (snap Hessian, polytope rows, separation maps).
+
+    The conic instances depend only on m and the working-set size and are shared (_QP_SOLVERS).
+
+    Variables are w = vec(z) (column-major: axis blocks of nz), the same free, jet-scaled
+    variables as the Ipopt problem, in the same length unit L about p0.
+    """
+
+    def __init__(self, m: int, pattern: Pattern) -> None:
+        self.m, self.pattern = m, pattern
+        lay = self.layout = layout(m)
+        nz = self.nz = lay.nz
+        self.seg_of_int = np.array(
+            [seg for counts in pattern for seg in range(m) for _ in range(counts[seg])], dtype=int
+        )
+        self.n_int = self.seg_of_int.size
+        a3 = lay.A.reshape(m, NP, nz)
+        f3 = lay.F.reshape(m, NP, 3)
+        hb = np.einsum("sij,jk,skl->il", a3.transpose(0, 2, 1), SNAP_H, a3)  # Σ A_sᵀ H A_s
+        self.q_snap = 0.5 * (hb + hb.T)  # (nz, nz)
+        self.g_snap = np.einsum("sij,jk,skl->il", a3.transpose(0, 2, 1), SNAP_H, f3)  # (nz, 3)
+        self.a_last, self.f_last = a3[-1, N], f3[-1, N]  # x_last = a_last·z + f_last·x_init
+        # Velocity / acceleration differences of the scaled control points: D z + E x_init.
+        dv = np.array([a3[s, k + 1] - a3[s, k] for s, k in lay.v_rows])
+        ev = np.array([f3[s, k + 1] - f3[s, k] for s, k in lay.v_rows])
+        da = np.array([a3[s, k + 2] - 2 * a3[s, k + 1] + a3[s, k] for s, k in lay.a_rows])
+        ea = np.array([f3[s, k + 2] - 2 * f3[s, k + 1] + f3[s, k] for s, k in lay.a_rows])
+        self.d_va = np.concatenate((dv, da))  # (R, nz)
+        self.e_va = np.concatenate((ev, ea))  # (R, 3)
+        self.n_v = dv.shape[0]
+        self.n_va = self.d_va.shape[0]
+        # Polytope rows: facet n on row r: Σ_d n_d (d_va[r]·z_d) <= b_r − n·(e_va[r] @ x_init).
+        self.a_poly = _poly_rows(m, self.d_va)  # (R·F, 3 nz), shared by every shape of this m
+        self.n_poly = self.a_poly.shape[0]
+        # Separation rows: (R_q A_s)[k]·z_d weighted by a_d; R_q varies, A_s is constant.
+        self.a_seg = a3[self.seg_of_int]  # (Q, 8, nz)
+        self.f_seg = f3[self.seg_of_int]  # (Q, 8, 3)
+        self.n_rows = self.n_poly + NP * self.n_int
+        self.n_x = 3 * nz
+
+    def solver(self, rows: int) -> Any:
+        """The cached conic instance for a working set of ``rows`` constraint rows."""
+        key = (self.m, rows)
+        if key not in _QP_SOLVERS:
+            nx = self.n_x
+            sp = {"h": ca.Sparsity.dense(nx, nx), "a": ca.Sparsity.dense(rows, nx)}
+            _QP_SOLVERS[key] = ca.conic(f"atomica_qp_{self.m}_{rows}", QP_SOLVER, sp, QP_OPTS)
+        return _QP_SOLVERS[key]
+
+    def poly_values(self, x_cur: np.ndarray) -> np.ndarray:
+        """(R, F) facet values n·(D z_d) (scaled units) of an iterate's free variables (nz, 3)."""
+        return np.einsum("ri,id,fd->rf", self.d_va, x_cur, POLY_N)
+
+    def poly_offsets(self, x_init: np.ndarray) -> np.ndarray:
+        """(R, F) constant parts n·(E x_init) of the facet rows."""
+        return np.einsum("ri,id,fd->rf", self.e_va, x_init, POLY_N)
+
+
+def qp_working_set(
+    qshape: QPShape,
+    hess: np.ndarray,
+    grad: np.ndarray,
+    a_blocks: Sequence[np.ndarray],
+    lba: np.ndarray,
+    uba: np.ndarray,
+    x0: np.ndarray,
+    row_scale: np.ndarray,
+    values: Callable[[np.ndarray], np.ndarray] | None = None,
+    work: SolverWork | None = None,
+) -> dict[str, Any]:
+    """Solve min ½xᵀHx + gᵀx s.t. lba <= A x <= uba by constraint generation.
+
+    A is the row-wise stack of ``a_blocks`` (not copied: the constant polytope block is shared).
+    ``values(x)`` = A x computed cheaply from the rows' structure (default: the dense product;
+    a large dense matvec here also wakes OpenBLAS threads, which is slow on a busy machine).
+    Each DAQP solve is counted in ``work`` (rows × variables², variables³).
+
+    Only 1–2 % of the polytope rows are ever active, so the QP is solved on a working set (rows
+    nearly tight at x0) and re-solved with every row the solution violates added; a solution
+    that satisfies every row is the optimum of the full QP (it solves a relaxation). After
+    WS_ROUNDS rounds the full QP is solved. Row sizes are padded to ROW_BUCKET multiples with
+    free rows so that a few cached conic instances serve every working set.
+    """
+    n_rows = sum(b.shape[0] for b in a_blocks)
+    starts = np.cumsum([0] + [b.shape[0] for b in a_blocks])
+    if values is None:
+
+        def values(x: np.ndarray) -> np.ndarray:
+            return np.concatenate([b @ x for b in a_blocks])
+
+    val = values(x0)
+    slack = np.minimum(val - lba, uba - val)
+    keep = slack <= KEEP_SLACK * row_scale
+    for rnd in range(WS_ROUNDS + 1):
+        idx = np.flatnonzero(keep) if rnd < WS_ROUNDS else np.arange(n_rows)
+        rows = max(ROW_BUCKET, -(-idx.size // ROW_BUCKET) * ROW_BUCKET)
+        a_ws = np.zeros((rows, x0.size))
+        lo, hi = np.full(rows, -np.inf), np.full(rows, np.inf)
+        lo[: idx.size], hi[: idx.size] = lba[idx], uba[idx]
+        split = np.searchsorted(idx, starts)
+        for b, o, i0, i1 in zip(a_blocks, starts, split[:-1], split[1:], strict=False):
+            a_ws[i0:i1] = b[idx[i0:i1] - o]
+        sol = qshape.solver(rows)(h=hess, g=grad, a=a_ws, lba=lo, uba=hi, x0=x0)
+        if work is not None:
+            work.solves += 1
+            work.qp_row_work += float(rows) * x0.size**2
+            work.qp_var_work += float(x0.size) ** 3
+        z = np.asarray(sol["x"]).ravel()
+        if idx.size == n_rows or not np.all(np.isfinite(z)):
+            return sol
+        val = values(z)
+        viol = np.maximum(lba - val, val - uba) > WS_TOL * row_scale
+        if not np.any(viol & ~keep):
+            return sol
+        keep |= viol
+    return sol
+
+
+class QPSession:
+    """The QP on one replan's subproblem, with an Ipopt iteration for iterates off the polytope."""
+
+    def __init__(self, sub: Subproblem, qshape: QPShape, ipopt: IpoptBackend) -> None:
+        self.sub, self.qshape, self.ipopt = sub, qshape, ipopt
+        self.fallback: IpoptSession | None = None
+        fixed, nz, iv = sub.fixed, qshape.nz, sub.iv
+        # Polytope bounds b (R, F) in scaled units, inscribed in the tightened balls.
+        self.radius = np.concatenate(
+            (
+                np.full(qshape.n_v, 1.0 / math.sqrt(fixed[6])),
+                np.full(qshape.n_va - qshape.n_v, 1.0 / math.sqrt(fixed[7])),
+            )
+        )
+        self.b_poly = np.broadcast_to(
+            (POLY_R * self.radius)[:, None], (qshape.n_va, POLYTOPE_FACETS)
+        )
+        self.poly_off = qshape.poly_offsets(sub.x_init)
+        self.q_lin = np.einsum("qij,qjn->qin", iv.rmat, qshape.a_seg)  # (Q, 8, nz)
+        self.q_off = np.einsum("qij,qjp,pd->qid", iv.rmat, qshape.f_seg, sub.x_init)  # (Q, 8, 3)
+        self.nb_rel = (iv.nb_ctrl - sub.p0) / sub.length  # (Q, 8, 3)
+        self.a_sep = np.empty((NP * iv.seg.size, 3 * nz))
+        self.lba = np.full(qshape.n_rows, -np.inf)
+        self.uba = np.full(qshape.n_rows, np.inf)
+        self.g_goal = sub.x_init.T @ qshape.f_last - fixed[0:3]  # (3,) x_last offset - goal
+        self.row_scale = np.concatenate(
+            (
+                np.repeat(self.radius, POLYTOPE_FACETS),
+                np.full(NP * iv.seg.size, sub.limits.d_min / sub.length),
+            )
+        )
+        self.a_dir = np.zeros((iv.seg.size, 3))
+
+    def step(self, x0: np.ndarray, a_dir: np.ndarray, rhs: np.ndarray) -> Step:
+        """The QP at x0 if x0 lies in the polytope, else an Ipopt iteration."""
+        poly_cur = self.qshape.poly_values(x0.reshape(self.qshape.nz, 3, order="F"))
+        if np.all(poly_cur + self.poly_off <= self.b_poly * (1.0 + POLY_TOL)):
+            step = Step(iter(()), SolverWork("qp", self.sub.n_intervals))
+            step.candidates = self._solve(x0, a_dir, rhs, poly_cur, step.work)
+            return step
+        build = 0.0
+        if self.fallback is None:
+            shape, build = self.ipopt.shape(self.sub.m, self.sub.iv.pattern)
+            self.fallback = IpoptSession(self.sub, shape)
+        step = self.fallback.step(x0, a_dir, rhs)
+        step.work.build_time = build
+        return step
+
+    def accepted(self, step: Step) -> None:
+        """An accepted Ipopt iteration warm-starts the next Ipopt one; a QP iteration resets it."""
+        if self.fallback is not None:
+            if step.work.backend == "qp":
+                self.fallback.lam = None
+            else:
+                self.fallback.accepted(step)
+
+    def _row_values(self, x: np.ndarray) -> np.ndarray:
+        """A x from the structure: polytope rows n·(D z_d), separation rows a·(R A_s z)."""
+        zz = x.reshape(self.qshape.nz, 3, order="F")
+        poly = ((self.qshape.d_va @ zz) @ POLY_N.T).ravel()
+        if not self.sub.iv.seg.size:
+            return poly
+        own = np.einsum("qkn,nd->qkd", self.q_lin, zz)
+        return np.concatenate((poly, np.einsum("qkd,qd->qk", own, self.a_dir).ravel()))
+
+    def _solve(
+        self,
+        x0: np.ndarray,
+        a_dir: np.ndarray,
+        rhs: np.ndarray,
+        poly_cur: np.ndarray,
+        work: SolverWork,
+    ) -> Iterator[np.ndarray]:
+        """One convex QP: snap energy + majorised terminal cost, polytope v/a, separation."""
+        qs, sub = self.qshape, self.sub
+        fixed, nz, c_snap, scale = sub.fixed, qs.nz, sub.c_snap, sub.fixed[8]
+        zz = x0.reshape(nz, 3, order="F")
+        e0 = qs.a_last @ zz + self.g_goal  # (3,) scaled terminal error of the current iterate
+        s0 = math.sqrt(float(e0 @ e0) + fixed[4] ** 2)
+        w = fixed[3] / (2.0 * s0)  # majoriser: ρ_l (‖e‖² − ‖e0‖²) / (2 s0) + const
+        hz = 2.0 * scale * (c_snap * qs.q_snap + w * np.outer(qs.a_last, qs.a_last))
+        hess = np.kron(np.eye(3), hz)
+        grad = 2.0 * scale * (
+            c_snap * (qs.g_snap @ sub.x_init) + w * np.outer(qs.a_last, self.g_goal)
+        )  # (nz, 3)
+        cur = poly_cur + self.poly_off
+        self.uba[: qs.n_poly] = (
+            np.maximum(self.b_poly * (1.0 - POLY_SHRINK), cur) - self.poly_off
+        ).ravel()
+        self.a_dir = a_dir
+        iv = sub.iv
+        if iv.rmat.shape[0]:
+            self.a_sep[:] = np.einsum("qkn,qd->qkdn", self.q_lin, a_dir).reshape(-1, 3 * nz)
+            bound = (rhs + SEP_MARGIN) / sub.length
+            self.lba[qs.n_poly :] = (
+                bound[:, None]
+                + np.einsum("qkd,qd->qk", self.nb_rel, a_dir)
+                - np.einsum("qkd,qd->qk", self.q_off, a_dir)
+            ).ravel()
+        blocks = (qs.a_poly, self.a_sep)
+        sol = qp_working_set(
+            qs,
+            hess,
+            grad.ravel(order="F"),
+            blocks,
+            self.lba,
+            self.uba,
+            x0,
+            self.row_scale,
+            self._row_values,
+            work,
+        )
+        yield np.asarray(sol["x"]).ravel()
+
+
+class QPBackend:
+    """DAQP on the polytope QP, Ipopt iterations where the iterate is off the polytope."""
+
+    name = "qp"
+
+    def __init__(self, ipopt: IpoptBackend) -> None:
+        self.ipopt = ipopt
+        self._cache: dict[tuple[int, Pattern], QPShape] = {}
+
+    def shape(self, m: int, pattern: Pattern) -> tuple[QPShape, float]:
+        """The cached QP shape for m and the interval pattern; s of build time."""
+        key = (m, pattern)
+        if key in self._cache:
+            return self._cache[key], 0.0
+        t0 = time.thread_time()
+        shape = QPShape(m, pattern)
+        self._cache[key] = shape
+        return shape, time.thread_time() - t0
+
+    def open(self, sub: Subproblem) -> tuple[QPSession, float]:
+        """A session on ``sub``; s spent building its shape."""
+        qshape, build = self.shape(sub.m, sub.iv.pattern)
+        return QPSession(sub, qshape, self.ipopt), build
+
+    def clear(self) -> None:
+        """Forget every QP shape and conic instance."""
+        self._cache.clear()
+        _QP_SOLVERS.clear()

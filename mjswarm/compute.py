@@ -1,0 +1,210 @@
+"""The compute model: what one CCP iteration costs the onboard computer (DESIGN §5.7, §6.1).
+
+A mission charges every CCP iteration against the planner's budget δ_opt·compute_scale:
+
+- ``modelled`` (default): the charge is computed from what the solver did (a
+  :class:`~mjswarm.atomica.backend.SolverWork` record: solver calls, inner iterations, rows,
+  intervals) with the coefficients of a compute profile. No clock is read, so a mission is a
+  function of (scenario, θ, seed) alone: bit-identical in any process, executor or machine with
+  the same library versions.
+- ``measured``: the charge is the iteration's thread CPU time (physics in the loop; depends on
+  the machine and its load).
+
+A profile (``models/compute/<name>.yaml``) holds, per backend, seconds per unit of each work
+feature, the machine and the date it was calibrated on. ``python -m mjswarm.calibrate`` measures
+a computer and writes one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+from functools import lru_cache
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from mjswarm.errors import ConfigError, read_yaml
+
+if TYPE_CHECKING:
+    from mjswarm.atomica.backend import SolverWork
+
+PROFILES_DIR = Path(__file__).resolve().parent.parent / "models" / "compute"
+DEFAULT_PROFILE = "default"
+
+
+class ComputeMode(StrEnum):
+    """How a CCP iteration is charged against the budget."""
+
+    MODELLED = "modelled"
+    MEASURED = "measured"
+
+
+# Work features of one CCP iteration, per backend: coefficient name -> (SolverWork attribute, unit
+# of the coefficient). "iteration" is 1 per CCP iteration (linearise, verify, bookkeeping).
+FEATURES: dict[str, dict[str, tuple[str | None, str]]] = {
+    "ipopt": {
+        "iteration": (None, "s per CCP iteration"),
+        "interval": ("intervals", "s per neighbour interval"),
+        "solve": ("solves", "s per Ipopt call"),
+        "inner": ("inner_iterations", "s per Ipopt iteration"),
+        "inner_row": ("inner_row_iterations", "s per Ipopt iteration and constraint row"),
+        "inner_var": ("inner_var_iterations", "s per Ipopt iteration and variable"),
+    },
+    "qp": {
+        "iteration": (None, "s per CCP iteration"),
+        "interval": ("intervals", "s per neighbour interval"),
+        "solve": ("solves", "s per DAQP call (working-set round)"),
+        "row_work": ("qp_row_work", "s per row × variable² of a DAQP call"),
+        "var_work": ("qp_var_work", "s per variable³ of a DAQP call"),
+    },
+}
+
+
+@dataclass(frozen=True)
+class ComputeProfile:
+    """Coefficients of the cost of a CCP iteration on one computer.
+
+    Attributes:
+        name: the profile's name (its file stem).
+        machine: what it was calibrated on.
+        calibrated: the date of the calibration (ISO).
+        coefficients: backend -> feature -> s per unit (see FEATURES) on the calibration
+            machine, all finite and >= 0.
+        speedup: how many times faster than the calibration machine the profiled computer is
+            (charges are the calibrated costs divided by it).
+    """
+
+    name: str
+    machine: str
+    calibrated: str
+    coefficients: dict[str, dict[str, float]]
+    speedup: float = 1.0
+
+    def features(self, work: SolverWork) -> dict[str, float]:
+        """The work record as feature values of its backend."""
+        return {
+            key: 1.0 if attr is None else float(getattr(work, attr))
+            for key, (attr, _) in FEATURES[work.backend].items()
+        }
+
+    def charge(self, work: SolverWork) -> float:
+        """S of compute charged for one CCP iteration that did ``work``."""
+        coef = self.coefficients[work.backend]
+        return sum(coef[k] * v for k, v in self.features(work).items()) / self.speedup
+
+    def minimum(self, backend: str, intervals: int) -> float:
+        """s, a lower bound of any CCP iteration's charge (one solver call of no work).
+
+        For the QP backend the bound covers its Ipopt iterations too (iterates off the polytope).
+        """
+        names = ("ipopt", "qp") if backend == "qp" else (backend,)
+        least = min(
+            self.coefficients[b]["iteration"]
+            + self.coefficients[b]["interval"] * intervals
+            + self.coefficients[b]["solve"]
+            for b in names
+        )
+        return least / self.speedup
+
+    def to_dict(self) -> dict[str, Any]:
+        """The profile file's mapping."""
+        return {
+            "name": self.name,
+            "machine": self.machine,
+            "calibrated": self.calibrated,
+            "speedup": self.speedup,
+            **{b: dict(c) for b, c in self.coefficients.items()},
+        }
+
+
+def parse_profile(raw: Any, where: str, name: str) -> ComputeProfile:
+    """Validate a profile mapping (parsed YAML); every problem raises ConfigError naming it."""
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{where}: expected a mapping with machine, calibrated, ipopt, qp")
+    allowed = {"name", "machine", "calibrated", "speedup", *FEATURES}
+    unknown = sorted(map(str, set(raw) - allowed))
+    if unknown:
+        raise ConfigError(f"{where}: unknown field(s) {unknown}; expected {sorted(allowed)}")
+    for key in ("machine", "calibrated"):
+        if not isinstance(raw.get(key), str | int) or isinstance(raw.get(key), bool):
+            raise ConfigError(f"{where}: {key}: expected a text, got {raw.get(key)!r}")
+    coefficients: dict[str, dict[str, float]] = {}
+    for backend, feats in FEATURES.items():
+        section = raw.get(backend)
+        if not isinstance(section, dict):
+            raise ConfigError(f"{where}: {backend}: expected a mapping of coefficients")
+        extra = sorted(map(str, set(section) - set(feats)))
+        if extra:
+            raise ConfigError(f"{where}: {backend}: unknown coefficient(s) {extra}")
+        coefficients[backend] = {}
+        for key, (_, unit) in feats.items():
+            if key not in section:
+                raise ConfigError(f"{where}: {backend}.{key}: missing coefficient ({unit})")
+            value = section[key]
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not ok or not math.isfinite(value) or value < 0:
+                raise ConfigError(
+                    f"{where}: {backend}.{key}: expected a finite number >= 0 ({unit}), "
+                    f"got {value!r}"
+                )
+            coefficients[backend][key] = float(value)
+        if not any(coefficients[backend].values()):
+            raise ConfigError(f"{where}: {backend}: every coefficient is 0 (nothing is charged)")
+    speedup = raw.get("speedup", 1.0)
+    ok = isinstance(speedup, int | float) and not isinstance(speedup, bool)
+    if not ok or not math.isfinite(speedup) or speedup <= 0:
+        raise ConfigError(f"{where}: speedup: expected a finite number > 0, got {speedup!r}")
+    return ComputeProfile(
+        str(raw.get("name", name)),
+        str(raw["machine"]),
+        str(raw["calibrated"]),
+        coefficients,
+        float(speedup),
+    )
+
+
+def load_profile(path: str | Path) -> ComputeProfile:
+    """Read and validate a profile file; problems raise ConfigError naming the file."""
+    path = Path(path)
+    return parse_profile(read_yaml(path, "compute profile"), str(path), path.stem)
+
+
+@lru_cache(maxsize=8)
+def _load_cached(path: str) -> ComputeProfile:
+    return load_profile(path)
+
+
+def resolve_profile(spec: str | Path | None) -> ComputeProfile:
+    """The profile named by ``spec``.
+
+    None → the shipped default; a bare name → the shipped profile of that name
+    (models/compute/NAME.yaml); anything else → a file path.
+    """
+    if spec is None:
+        spec = DEFAULT_PROFILE
+    text = str(spec)
+    if "/" not in text and "\\" not in text and not text.endswith((".yaml", ".yml")):
+        path = PROFILES_DIR / f"{text}.yaml"
+        if not path.is_file():
+            have = sorted(p.stem for p in PROFILES_DIR.glob("*.yaml"))
+            raise ConfigError(f"compute profile {text!r}: no such shipped profile (have {have})")
+        return _load_cached(str(path))
+    return _load_cached(str(Path(text).resolve()))
+
+
+def write_profile(path: str | Path, profile: ComputeProfile, comment: str = "") -> None:
+    """Write ``profile`` as YAML, one coefficient per line with its unit."""
+    path = Path(path)
+    lines = [f"# {c}" for c in comment.splitlines()]
+    lines += [
+        f"name: {profile.name!r}",
+        f"machine: {profile.machine!r}",
+        f"calibrated: {profile.calibrated!r}",
+        f"speedup: {profile.speedup:g}  # onboard computer / calibration machine, speed ratio",
+    ]
+    for backend, feats in FEATURES.items():
+        lines.append(f"{backend}:")
+        for key, (_, unit) in feats.items():
+            lines.append(f"  {key}: {profile.coefficients[backend][key]:.6e}  # {unit}")
+    path.write_text("\n".join(lines) + "\n")
