@@ -16,7 +16,8 @@ Numerics (why they look like this):
   interval, so every iterate is collision-free for all t and the cost never rises. Where a plane
   tilted by SIDESTEP_ANGLE still separates the hulls by d_min, the tilted plane is used instead
   (both properties still hold: the current iterate satisfies it and it separates by d_min); see
-  :func:`sidestep_directions` for the rule, which breaks the symmetry of head-on encounters.
+  :func:`sidestep_directions` for the rule, which breaks the symmetry of head-on encounters in
+  every direction, vertical ones included.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ BOUND_MARGIN = 1e-6  # relative tightening of the v/a bounds in the solve
 VERIFY_TOL = 1e-9  # verification slack (m, relative for v/a)
 GAP_TOL = 1e-6  # m, largest position jump accepted between segments of an input trajectory
 SIDESTEP_ANGLE = math.radians(30.0)  # rad, tilt of separating planes (0 = off)
+VERTICAL_SIN = math.sin(math.radians(15.0))  # below this horizontal share a direction is vertical
 N_FIXED_P = 9 + 9  # goal(3), rho/L, eps/L, c_snap, s_v, s_a, objective scale, x_init(3,3)
 
 # --------------------------------------------------------------------------- constant algebra
@@ -232,10 +234,15 @@ def intervals(
 
 # --------------------------------------------------------------------------- linearisation
 def sidestep_directions(a_dir: np.ndarray) -> np.ndarray:
-    """(Q, 3) separating normals turned by SIDESTEP_ANGLE about the world z axis (right-hand rule).
+    """(Q, 3) separating normals tilted by SIDESTEP_ANGLE: the right-hand rule in 3-D.
 
-    Any such direction keeps the current iterate feasible wherever the tilted plane still
-    separates by d_min (checked by the caller); the tilt breaks head-on symmetry.
+    The tilt must be odd (a → f(a) with f(−a) = −f(a)) so that the two drones of a pair, which
+    see opposite normals, tilt one common plane and pass on opposite sides, and it must move
+    every direction. A mostly horizontal normal turns about the world z axis, to its right (the
+    rule of the road); a near-vertical one (horizontal share below VERTICAL_SIN: one drone above
+    the other) tilts towards sign(a_z)·x, so the upper drone is pushed towards +x and the lower
+    one towards −x. Any such direction keeps the current iterate feasible wherever the tilted
+    plane still separates by d_min (checked by the caller).
     """
     cs, sn = math.cos(SIDESTEP_ANGLE), math.sin(SIDESTEP_ANGLE)
     out = np.stack(
@@ -246,6 +253,14 @@ def sidestep_directions(a_dir: np.ndarray) -> np.ndarray:
         ),
         axis=1,
     )
+    vertical = np.hypot(a_dir[:, 0], a_dir[:, 1]) < VERTICAL_SIN
+    if np.any(vertical):
+        av = a_dir[vertical]
+        toward = np.zeros_like(av)
+        toward[:, 0] = np.where(av[:, 2] >= 0.0, 1.0, -1.0)
+        toward -= np.einsum("qd,qd->q", toward, av)[:, None] * av  # ⊥ a
+        toward /= np.linalg.norm(toward, axis=1)[:, None]
+        out[vertical] = cs * av + sn * toward
     return out
 
 
