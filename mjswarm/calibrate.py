@@ -5,7 +5,8 @@ iteration from what its solver did; this command measures what that work costs h
 encounters for both backends over m = 2…7 and 0…11 neighbours (neighbours on crossing courses
 around the planning drone, each with a moving commit of its own), records every CCP iteration's
 work features and thread CPU time, and fits the profile's non-negative coefficients by least
-squares on relative error (so that the ratio modelled/measured is close to 1 at every size).
+squares on relative error, then centres them so that the median ratio modelled/measured is 1
+(measured times have a long tail on a busy machine; the median is the robust centre).
 
 Examples::
 
@@ -130,6 +131,7 @@ def fit(data: Sequence[Sample]) -> dict[str, dict[str, float]]:
         x = np.array([[s.features[k] for k in feats] for s in rows])
         t = np.array([s.measured for s in rows])
         coef, _ = nnls(x / t[:, None], np.ones(len(rows)))
+        coef /= float(np.median(x @ coef / t))  # centre the ratios: median modelled/measured 1
         out[backend] = {k: float(c) for k, c in zip(feats, coef, strict=True)}
     return out
 

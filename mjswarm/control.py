@@ -15,6 +15,7 @@ priorities roll/pitch > collective thrust > yaw.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -132,6 +133,12 @@ class Gains:
     kOmega: tuple[float, float, float] = (46.64, 46.64, 46.64)  # 1/s, angular velocity
     max_tilt: float = math.radians(45.0)  # rad, tilt limit of the desired thrust direction
     min_vertical_acc: float = 0.3 * GRAVITY  # m/s², floor on the desired vertical specific force
+    # Feed-forward limits: references with more jerk or snap than the rotors can produce (full
+    # differential thrust gives |Ω̇| ≈ 2·thrust_max·arm/J ≈ 590 rad/s², snap ≈ |Ω̇|·g ≈ 5,800
+    # m/s⁴ for the default vehicle) saturate the motors through Ω̇d and lose tracking altogether
+    # (plans of h < 0.1 s: jerk 250 m/s³, snap 17,000 m/s⁴). Beyond these, the feedback tracks.
+    max_ff_jerk: float = 150.0  # m/s³, magnitude of the reference jerk fed forward into Ωd
+    max_ff_snap: float = 3000.0  # m/s⁴, magnitude of the reference snap fed forward into Ω̇d
 
     def __post_init__(self) -> None:
         for name in ("kx", "kv", "kR", "kOmega"):
@@ -142,6 +149,10 @@ class Gains:
             raise ValueError(
                 f"gains.max_tilt: expected a number in (0, π/2) rad, got {self.max_tilt}"
             )
+        for name in ("max_ff_jerk", "max_ff_snap"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"gains.{name}: expected a finite number > 0, got {value!r}")
         if not 0.0 < self.min_vertical_acc < GRAVITY:
             raise ValueError(
                 f"gains.min_vertical_acc: expected a number in (0, {GRAVITY}) m/s², "
@@ -439,6 +450,18 @@ class SE3Controller:
             ]
         )
 
+    def _limit_feedforward(self, ref: Reference) -> Reference:
+        """``ref`` with jerk and snap scaled down to the gains' feed-forward limits (if over)."""
+        jerk, snap = ref.jerk, ref.snap
+        j2 = np.einsum("nd,nd->n", jerk, jerk)
+        s2 = np.einsum("nd,nd->n", snap, snap)
+        jmax, smax = self.gains.max_ff_jerk, self.gains.max_ff_snap
+        if j2.max() <= jmax * jmax and s2.max() <= smax * smax:
+            return ref
+        jerk = jerk * np.minimum(1.0, jmax / np.sqrt(np.maximum(j2, 1e-300)))[:, None]
+        snap = snap * np.minimum(1.0, smax / np.sqrt(np.maximum(s2, 1e-300)))[:, None]
+        return dataclasses.replace(ref, jerk=jerk, snap=snap)
+
     @property
     def last_wrench(self) -> np.ndarray:
         """Desired [T, Mx, My, Mz] of the last call, before saturation; (N, 4) N and N·m."""
@@ -467,6 +490,7 @@ class SE3Controller:
         n = self.n
         if ref.pos.shape[0] != n:
             raise ValueError(f"ref: expected a reference for {n} drones, got {ref.pos.shape[0]}")
+        ref = self._limit_feedforward(ref)
         if self.compiled:
             wrench, f = self._wrench, np.empty((n, 4))
             saturated = _se3_kernel(

@@ -40,6 +40,11 @@ ARRIVAL_SPEED = 0.1  # m/s, speed below which an arrival counts
 DEADLOCK_WINDOW = 5.0  # s, a window with no progress by any drone still en route is a deadlock
 DEADLOCK_PROGRESS = 0.05  # m, progress that counts (decrease of the best distance to goal)
 PROGRESS_PERIOD = 0.25  # s, how often the progress history is sampled
+STALL_WINDOW = 2.0  # s, a drone en route that gained < STALL_PROGRESS in it takes a detour
+STALL_PROGRESS = 0.1  # m, progress that ends a stall (decrease of the best distance to goal)
+DETOUR_LAYERS = (0.6, -0.6, 0.0)  # m, altitude offset of a detour goal, by drone index mod 3
+DETOUR_END = 1.0  # m, horizontal distance to the goal below which a detour ends (or half its start)
+ALTITUDE_BAND = (0.5, 3.0)  # m, detour goals stay at these altitudes
 TRACKING_ALARM = 0.3  # m, tracking error counted as a resync event
 MAX_TILT_COS = 0.0  # cos of the tilt beyond which the drone has crashed (90°)
 REFERENCE_BLOCK = 250  # physics steps of reference sampled at once per drone (0.5 s)
@@ -61,6 +66,7 @@ class DroneStats:
     accepted_iterations: int  # CCP iterations accepted
     starvation: int  # replans that accepted no iteration
     resyncs: int  # tracking-error alarms (> TRACKING_ALARM); the commit is kept, see _tracking
+    detours: int  # standoffs left by a detour to another altitude layer (see _standoffs)
     compute_time: float  # s, planner compute charged by the compute model
     cpu_time: float  # s, planner thread CPU time measured on the host (not part of the outcome)
 
@@ -91,6 +97,7 @@ class MissionResult:
     accepted_iterations: int
     starvation: int
     resyncs: int
+    detours: int  # standoffs left by a detour to another altitude layer
     invariant_violations: int  # commit pairs found closer than d_min (checked if asked)
     drones: tuple[DroneStats, ...] = field(default=())
 
@@ -147,6 +154,9 @@ class _Drone:
     resyncs: int = 0
     cpu: float = 0.0
     compute: float = 0.0  # s charged by the compute model
+    detour: np.ndarray | None = None  # (3,) m, goal of a detour in progress (None: none)
+    detour_end: float = 0.0  # m, horizontal distance to the goal at which the detour ends
+    detours: int = 0
     alarm: bool = False  # tracking error currently above TRACKING_ALARM
 
 
@@ -207,13 +217,14 @@ class _Mission:
         ]
         self.versions = np.zeros(self.n, dtype=int)
         self.profile = resolve_profile(scenario.sim.compute_profile)
-        self.timeout = scenario.timeout()
+        self.timeout = scenario.timeout(min(p.T for p in drone_params))
         self.wall_limit = scenario.sim.wall_limit if wall_limit is None else float(wall_limit)
         self.check_invariant = check_invariant
         self.invariant_violations = 0
         self.collision_size = 2.0 * float(self.swarm.vehicle.collision_half_size[0])
         self.min_sep = math.inf
         self.best_dist = np.linalg.norm(starts - scenario.goals, axis=1)
+        self.last_pos = starts  # (N, 3) m, latest measured positions
         self.progress: list[tuple[float, np.ndarray]] = []
         self.record_path = Path(record_path) if record_path is not None else None
         self.trace: TraceBuffer | None = None
@@ -313,7 +324,7 @@ class _Mission:
         res = atomica.plan(
             d.commit,
             t_s,
-            d.goal,
+            d.goal if d.detour is None else d.detour,
             neighbours,
             p,
             self.limits,
@@ -412,6 +423,7 @@ class _Mission:
         goals = self.sc.goals
         dist = np.linalg.norm(state.pos - goals, axis=1)
         self.best_dist = np.minimum(self.best_dist, dist)
+        self.last_pos = state.pos
         speed = np.linalg.norm(state.vel, axis=1)
         for i in np.flatnonzero((dist < ARRIVAL_RADIUS) & (speed < ARRIVAL_SPEED)):
             d = self.drones[i]
@@ -441,12 +453,47 @@ class _Mission:
         self.progress.append((self.t, self.best_dist.copy()))
         while self.progress and self.t - self.progress[0][0] > DEADLOCK_WINDOW + 1e-9:
             self.progress.pop(0)
+        self._standoffs()
         t_old, old = self.progress[0]
         if self.t - t_old < DEADLOCK_WINDOW - PROGRESS_PERIOD:
             return False
         en_route = np.array([d.arrival is None for d in self.drones])
         gained = old - self.best_dist
         return bool(np.all(gained[en_route] < DEADLOCK_PROGRESS))
+
+    def _standoffs(self) -> None:
+        """Detour drones stalled in a standoff to another altitude layer; end detours past it.
+
+        A drone en route that gained less than STALL_PROGRESS in STALL_WINDOW (its own progress,
+        decentralized) plans towards its goal shifted by DETOUR_LAYERS[i mod 3] in altitude until
+        it is within DETOUR_END (or half the distance at the detour's start) of the goal
+        horizontally. Layers 0.6 m apart let drones of a many-way standoff pass over each other,
+        which the sidestep tilt alone does not untangle. Only the cost changes: separation stays
+        guaranteed by the commit invariant.
+        """
+        horizontal = np.linalg.norm((self.sc.goals - self.last_pos)[:, :2], axis=1)
+        for i, d in enumerate(self.drones):
+            if d.detour is not None and horizontal[i] < d.detour_end:
+                d.detour = None
+                self._event(i, EventKind.DETOUR, "detour ended")
+        t_old, old = next(
+            ((t, b) for t, b in self.progress if self.t - t <= STALL_WINDOW + 1e-9),
+            self.progress[-1],
+        )
+        if self.n < 2 or self.t - t_old < STALL_WINDOW - PROGRESS_PERIOD:
+            return
+        for i in np.flatnonzero(old - self.best_dist < STALL_PROGRESS):
+            d = self.drones[i]
+            if d.arrival is not None or d.detour is not None or horizontal[i] < DETOUR_END:
+                continue
+            layer = DETOUR_LAYERS[i % len(DETOUR_LAYERS)]
+            if layer == 0.0:
+                continue
+            d.detour = d.goal.copy()
+            d.detour[2] = np.clip(d.goal[2] + layer, *ALTITUDE_BAND)
+            d.detour_end = max(DETOUR_END, 0.5 * horizontal[i])
+            d.detours += 1
+            self._event(int(i), EventKind.DETOUR, f"stalled: detour at {layer:+.1f} m")
 
     def _wall_exceeded(self) -> bool:
         return time.monotonic() - self.wall_start > self.wall_limit
@@ -490,6 +537,7 @@ class _Mission:
                 accepted_iterations=d.accepted,
                 starvation=d.starvation,
                 resyncs=d.resyncs,
+                detours=d.detours,
                 compute_time=d.compute,
                 cpu_time=d.cpu,
             )
@@ -518,6 +566,7 @@ class _Mission:
             accepted_iterations=sum(d.accepted for d in ds),
             starvation=sum(d.starvation for d in ds),
             resyncs=sum(d.resyncs for d in ds),
+            detours=sum(d.detours for d in ds),
             invariant_violations=self.invariant_violations,
             drones=stats,
         )

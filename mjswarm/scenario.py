@@ -252,12 +252,20 @@ class Scenario:
         """Number of drones N."""
         return int(self.starts.shape[0])
 
-    def timeout(self) -> float:
-        """Sim-time limit (s): ``sim.timeout`` or 3 × (longest straight path / v_max) + 10 s."""
+    def timeout(self, horizon: float | None = None) -> float:
+        """Sim-time limit (s): ``sim.timeout`` or 3 × (longest straight path / v) + 10 s.
+
+        v is v_max, or, for a planning horizon T (s, the shortest flown), min(v_max, a_max·T/2):
+        every plan ends at rest within its horizon, so a short horizon caps the cruise speed
+        (a drone must be able to stop within T) and the limit must leave room for it.
+        """
         if self.sim.timeout is not None:
             return float(self.sim.timeout)
         longest = float(np.max(np.linalg.norm(self.goals - self.starts, axis=1)))
-        return TIMEOUT_FACTOR * longest / self.limits.v_max + TIMEOUT_CONSTANT
+        speed = self.limits.v_max
+        if horizon is not None:
+            speed = min(speed, 0.5 * self.limits.a_max * float(horizon))
+        return TIMEOUT_FACTOR * longest / speed + TIMEOUT_CONSTANT
 
     def tasks(self) -> np.ndarray:
         """(N,) int: base task of each drone from its straight-path crossings (DESIGN §7)."""

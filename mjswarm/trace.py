@@ -46,6 +46,7 @@ class EventKind(StrEnum):
     ARRIVAL = "arrival"
     REJECTED_PLAN = "rejected_plan"
     RESYNC = "resync"
+    DETOUR = "detour"
     FAILURE = "failure"
     INFO = "info"
 

@@ -1,16 +1,23 @@
-name: default
-machine: 'placeholder'
+# The shipped compute profile: the testbed's "onboard computer" (DESIGN §6.1).
+# Coefficients: python -m mjswarm.calibrate on the development machine (2 cores, shared), fitted on
+# 913 CCP iterations (m = 2..7, 0..11 neighbours, both backends); benchmarks/compute.py checks them.
+# speedup 3: the onboard computer is 3x faster than that machine (about the machine of the first
+# measurements, DESIGN §5.5: Ipopt m = 4 / 5 neighbours 18 ms vs 54 ms here), so that a drone alone
+# reaches its goal at every theta of the paper's domain, delta_opt = 0.01 s included (tests).
+name: 'default'
+machine: '2-core x86_64 cloud VM, no GPU (the mjswarm development machine)'
 calibrated: '2026-12-16'
+speedup: 3  # onboard computer / calibration machine, speed ratio
 ipopt:
-  iteration: 2.0e-4
-  interval: 1.0e-5
-  solve: 5.0e-4
-  inner: 2.0e-4
-  inner_row: 1.0e-6
-  inner_var: 1.0e-6
+  iteration: 0.000000e+00  # s per CCP iteration
+  interval: 5.216994e-05  # s per neighbour interval
+  solve: 1.779029e-03  # s per Ipopt call
+  inner: 0.000000e+00  # s per Ipopt iteration
+  inner_row: 6.049050e-06  # s per Ipopt iteration and constraint row
+  inner_var: 0.000000e+00  # s per Ipopt iteration and variable
 qp:
-  iteration: 2.0e-4
-  interval: 1.0e-5
-  solve: 1.0e-4
-  row_work: 1.0e-9
-  var_work: 1.0e-9
+  iteration: 4.330144e-04  # s per CCP iteration
+  interval: 1.271370e-05  # s per neighbour interval
+  solve: 6.489712e-04  # s per DAQP call (working-set round)
+  row_work: 1.323177e-09  # s per row × variable² of a DAQP call
+  var_work: 1.127270e-09  # s per variable³ of a DAQP call
