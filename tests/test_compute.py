@@ -54,7 +54,8 @@ def test_profile_round_trips_through_its_file(tmp_path: Path) -> None:
     path = tmp_path / "p.yaml"
     write_profile(path, PROFILE, "a comment")
     back = load_profile(path)
-    assert back.coefficients == pytest.approx(PROFILE.coefficients)
+    for backend, coef in PROFILE.coefficients.items():
+        assert back.coefficients[backend] == pytest.approx(coef, rel=1e-6)
     assert back.speedup == PROFILE.speedup and back.machine == PROFILE.machine
 
 
