@@ -1,6 +1,7 @@
 """Soak: hundreds of missions from hard scenario families the tests do not use, at default θ.
 
-Run: python benchmarks/soak.py [--missions N] [--workers W] [--measured N] [--families a,b]
+Run: python benchmarks/soak.py [--missions N] [--limit ipopt=N] [--workers W] [--measured N]
+     python benchmarks/soak.py --summarise soak.jsonl   (the table of a partial or finished run)
 
 Families (mjswarm/encounters.py): random circles (2–24 drones, r 3–15 m), antipodal circles
 (every path through the centre), random 3-D boxes (altitudes 0.5–3 m), swaps, rotations and
@@ -21,6 +22,12 @@ import math
 import sys
 import time
 from collections import defaultdict
+from pathlib import Path
+
+# `python benchmarks/soak.py` puts this folder first on sys.path, where benchmarks/tuning.py would
+# shadow the tuning package: drop it.
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
 from mjswarm.atomica import BACKENDS
 from mjswarm.encounters import FAMILIES
@@ -31,71 +38,31 @@ from tuning.objective import EvalSpec
 SEED0 = 1000  # soak seeds start here (tests use seeds below)
 
 
-def jobs(families: list[str], per_family: int, measured: int) -> list[dict]:
-    """Modelled jobs for every family, seed and backend; the first ``measured`` seeds measured."""
+def jobs(families: list[str], per_family: dict[str, int], measured: int) -> list[dict]:
+    """Modelled jobs for every family, seed and backend; the first ``measured`` seeds measured.
+
+    Measured jobs come first (they are the subset), then seed by seed across families.
+    """
     out = []
-    for fam in families:
-        for k in range(per_family):
-            for backend in BACKENDS:
-                base = {"family": fam, "seed": SEED0 + k, "backend": backend, "wall_limit": 900.0}
-                out.append({**base, "compute": "modelled"})
-                if k < measured:
-                    out.append({**base, "compute": "measured"})
+    for backend, count in per_family.items():
+        for k in range(min(measured, count)):
+            for fam in families:
+                out.append({"family": fam, "seed": SEED0 + k, "backend": backend,
+                            "compute": "measured", "wall_limit": 1800.0})  # fmt: skip
+    for k in range(max(per_family.values())):
+        for backend, count in per_family.items():
+            if k < count:
+                for fam in families:
+                    out.append({"family": fam, "seed": SEED0 + k, "backend": backend,
+                                "compute": "modelled", "wall_limit": 1800.0})  # fmt: skip
     return out
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--missions", type=int, default=300, help="modelled missions per backend")
-    p.add_argument("--measured", type=int, default=2, help="measured-mode seeds per family")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--executor", default="local", choices=("inprocess", "local", "ray"))
-    p.add_argument("--families", default=",".join(FAMILIES))
-    p.add_argument("--out", help="write every mission's row as JSON lines here")
-    args = p.parse_args()
-    families = args.families.split(",")
-    per_family = max(1, math.ceil(args.missions / len(families)))
-    todo = jobs(families, per_family, args.measured)
-    specs = [
-        EvalSpec(i, {"m": 4, "T": 1.5, "delta_opt": 0.1}, 0, j["seed"],
-                 objective="mjswarm.encounters:fly", payload=j)
-        for i, j in enumerate(todo)
-    ]  # fmt: skip
-    t0 = time.monotonic()
-    done = [0]
-
-    def progress(rec) -> None:
-        done[0] += 1
-        if done[0] % 20 == 0 or done[0] == len(specs):
-            el = time.monotonic() - t0
-            print(f"  {done[0]}/{len(specs)} missions, {el:.0f} s", file=sys.stderr, flush=True)
-
-    ex = make_executor(args.executor, args.workers)
-    try:
-        records = ex.run(specs, progress)
-    finally:
-        ex.close()
-    d_min = PlannerLimits().d_min
+def summarise(lines: list[dict]) -> list[dict]:
+    """Print the table of mission rows by family, backend and compute mode; return its rows."""
     groups: dict[tuple, list] = defaultdict(list)
-    lines = []
-    for job, rec in zip(todo, records, strict=True):
-        res = rec.result or {}
-        row = {
-            **job,
-            "status": rec.status,
-            "success": rec.success,
-            "reason": res.get("reason") if rec.result else rec.reason,
-            "min_separation": res.get("min_separation"),
-            "mission_time": res.get("mission_time"),
-            "straight_time": res.get("straight_time"),
-            "drones": res.get("n_drones"),
-            "scenario": res.get("scenario"),
-        }
-        lines.append(row)
-        groups[(job["family"], job["backend"], job["compute"])].append(row)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.writelines(json.dumps(r) + "\n" for r in lines)
+    for row in lines:
+        groups[(row["family"], row["backend"], row["compute"])].append(row)
     rows = []
     print(f"{'family':<10} {'backend':<6} {'compute':<9} {'n':>4} {'succ':>5} {'dead':>5} "
           f"{'coll':>5} {'other':>5} {'min sep':>8} {'T/T0':>6}")  # fmt: skip
@@ -121,7 +88,80 @@ def main() -> None:
         ratio = "-" if row["time_ratio"] is None else f"{row['time_ratio']:.2f}"
         print(f"{fam:<10} {backend:<6} {compute:<9} {len(rs):>4} {n_ok:>5} {dead:>5} {coll:>5} "
               f"{len(rs) - n_ok - dead - coll:>5} {sep:>8} {ratio:>6}")  # fmt: skip
-    print(f"d_min {d_min} m; {len(specs)} missions in {time.monotonic() - t0:.0f} s wall")
+    others = [r for r in lines if not r["success"] and r["reason"] not in ("deadlock", "collision")]
+    for r in others:
+        print(f"  other failure: {r['scenario']} {r['backend']} {r['compute']}: {r['reason']}")
+    return rows
+
+
+def row_of(job: dict, rec) -> dict:
+    """One mission's row from its job and evaluation record."""
+    res = rec.result or {}
+    return {
+        **job,
+        "status": rec.status,
+        "success": rec.success,
+        "reason": res.get("reason") if rec.result else rec.reason,
+        "min_separation": res.get("min_separation"),
+        "mission_time": res.get("mission_time"),
+        "straight_time": res.get("straight_time"),
+        "drones": res.get("n_drones"),
+        "scenario": res.get("scenario"),
+        "detours": res.get("detours"),
+        "wall_s": rec.wall_s,
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--missions", type=int, default=300, help="modelled missions per backend")
+    p.add_argument("--limit", action="append", default=[], metavar="BACKEND=N",
+                   help="fewer modelled missions for one backend (e.g. ipopt=60)")  # fmt: skip
+    p.add_argument("--measured", type=int, default=2, help="measured-mode seeds per family")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--executor", default="local", choices=("inprocess", "local", "ray"))
+    p.add_argument("--families", default=",".join(FAMILIES))
+    p.add_argument("--out", default="soak.jsonl", help="mission rows, appended as they finish")
+    p.add_argument("--summarise", metavar="JSONL", help="only print the table of a rows file")
+    args = p.parse_args()
+    if args.summarise:
+        with open(args.summarise) as fh:
+            rows = summarise([json.loads(line) for line in fh if line.strip()])
+        print(json.dumps({"benchmark": "soak", "rows": rows}))
+        return
+    families = args.families.split(",")
+    per = {b: max(1, math.ceil(args.missions / len(families))) for b in BACKENDS}
+    for item in args.limit:
+        name, _, count = item.partition("=")
+        per[name] = max(1, math.ceil(int(count) / len(families)))
+    todo = jobs(families, per, args.measured)
+    specs = [
+        EvalSpec(i, {"m": 4, "T": 1.5, "delta_opt": 0.1}, 0, j["seed"],
+                 objective="mjswarm.encounters:fly", payload=j)
+        for i, j in enumerate(todo)
+    ]  # fmt: skip
+    t0 = time.monotonic()
+    lines: list[dict] = []
+    out = open(args.out, "a")  # noqa: SIM115 - appended to as missions finish
+
+    def done(rec) -> None:
+        row = row_of(todo[rec.index], rec)
+        lines.append(row)
+        out.write(json.dumps(row) + "\n")
+        out.flush()
+        if len(lines) % 10 == 0 or len(lines) == len(specs):
+            el = time.monotonic() - t0
+            print(f"  {len(lines)}/{len(specs)} missions, {el:.0f} s", file=sys.stderr, flush=True)
+
+    ex = make_executor(args.executor, args.workers)
+    try:
+        ex.run(specs, done)
+    finally:
+        ex.close()
+        out.close()
+    rows = summarise(lines)
+    print(f"d_min {PlannerLimits().d_min} m; {len(specs)} missions in "
+          f"{time.monotonic() - t0:.0f} s wall")  # fmt: skip
     print(json.dumps({"benchmark": "soak", "rows": rows}))
 
 
