@@ -19,7 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from mjswarm.params import PlannerLimits
+from mjswarm.params import DEFAULT_BACKEND, PlannerLimits
 from mjswarm.scenario import Scenario, SimOptions, circle_scenario
 
 ALTITUDE = (0.5, 3.0)  # m, the band of 3-D layouts
@@ -195,7 +195,7 @@ def fly(job: dict) -> dict:
 
     sc = draw(job["family"], int(job["seed"]))
     options = {k: job[k] for k in ("compute", "compute_scale") if k in job}
-    sc = sc.with_options(planner=job.get("backend", "ipopt"), **options)
+    sc = sc.with_options(planner=job.get("backend", DEFAULT_BACKEND), **options)
     result = run_mission(sc, wall_limit=job.get("wall_limit")).to_dict()
     result["straight_time"] = straight_time(sc)
     result["family"] = job["family"]

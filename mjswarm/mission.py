@@ -518,6 +518,7 @@ class _Mission:
                 cpu_time=res.cpu_time,
                 rejected=rejected,
                 status=res.status,
+                compute_time=res.compute_time,
             )
         )
 

@@ -29,9 +29,11 @@ M_RANGE: tuple[int, int] = (2, 7)  # segments per plan, inclusive
 T_RANGE: tuple[float, float] = (0.3, 2.0)  # s, planning horizon
 DELTA_RANGE: tuple[float, float] = (0.01, 0.2)  # s, compute budget per replan
 N_BASE_TASKS: int = 6  # base tasks 0..5 (DESIGN §7)
-# ATOMICA subproblem solvers: "ipopt" (default: exact v/a balls) or "qp" (DAQP on a 92-facet
-# inscribed polytope of the balls: ~10× faster per CCP iteration, ≤ 2.8 % conservative).
+# ATOMICA subproblem solvers: "ipopt" (the exact v/a balls: the reference) or "qp" (DAQP on a
+# 92-facet inscribed polytope of the balls: ~10× cheaper per CCP iteration, ≤ 2.8 % conservative).
 PLANNER_BACKENDS: tuple[str, ...] = ("ipopt", "qp")
+# The default, chosen by benchmarks/soak.py (success rate first, then mission time; README).
+DEFAULT_BACKEND: str = "qp"
 
 
 @dataclass(frozen=True)

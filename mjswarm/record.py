@@ -19,7 +19,7 @@ Entity tree (N drones, `dNN` = zero-padded drone index)::
     plots/separation/{min,d_min,contact}     swarm separation against d_min, m
     plots/distance_to_goal/dNN, plots/speed/dNN, plots/tracking_error/dNN   m, m/s, m
     plots/thrust/dNN            four series, N per rotor
-    plots/planner/{iterations,accepted,cpu_time_ms}/dNN, plots/planner/rejected_total
+    plots/planner/{iterations,accepted,compute_ms,cpu_time_ms}/dNN, plots/planner/rejected_total
     events                      text log: arrivals, rejected plans, resyncs, failures
     mission/result, mission/scenario   static text documents (JSON / markdown)
 """
@@ -118,6 +118,9 @@ def recording_blueprint(trace: MissionTrace) -> rrb.Blueprint:
                 origin="plots/planner",
                 contents=["$origin/iterations/**", "$origin/accepted/**"],
                 name="CCP iterations (run, accepted)",
+            ),
+            rrb.TimeSeriesView(
+                origin="plots/planner/compute_ms", name="compute charged per replan (ms)"
             ),
             rrb.TimeSeriesView(origin="plots/planner/cpu_time_ms", name="CPU time per replan (ms)"),
             rrb.TimeSeriesView(origin="plots/planner/rejected_total", name="rejected plans"),
@@ -370,6 +373,7 @@ def _send_plans(rec: rr.RecordingStream, trace: MissionTrace) -> None:
             ("iterations", [p.iterations for p in mine], f"{d} run", "circle"),
             ("accepted", [p.accepted for p in mine], f"{d} accepted", "cross"),
             ("cpu_time_ms", [1e3 * p.cpu_time for p in mine], d, "circle"),
+            ("compute_ms", [1e3 * p.compute_time for p in mine], d, "circle"),
         ):
             rec.log(
                 f"plots/planner/{group}/{d}",

@@ -32,6 +32,7 @@ from mjswarm.cli import OneLineParser, bad_input
 from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError, read_yaml
 from mjswarm.params import (
+    DEFAULT_BACKEND,
     DEFAULT_PARAMS,
     N_BASE_TASKS,
     PLANNER_BACKENDS,
@@ -95,7 +96,7 @@ class SimOptions:
     protocol: Protocol = Protocol.DECENTRALIZED
     compute_scale: float = 1.0  # onboard speed relative to the profile: budget = δ_opt × this
     deterministic_iterations: int | None = None  # fixed CCP iterations, no clock (tests)
-    planner: str = PLANNER_BACKENDS[0]  # ATOMICA subproblem solver, one of PLANNER_BACKENDS
+    planner: str = DEFAULT_BACKEND  # ATOMICA subproblem solver, one of PLANNER_BACKENDS
     compute: ComputeMode = ComputeMode.MODELLED  # how CCP iterations are charged (DESIGN §6.1)
     compute_profile: str | None = None  # profile name or file (None: the shipped default)
 

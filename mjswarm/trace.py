@@ -60,10 +60,11 @@ class PlanRecord:
     points: np.ndarray  # (P, 3) m, the plan sampled from its start t_s to t_s + T
     iterations: int  # CCP iterations run
     accepted: int  # CCP iterations accepted
-    cpu_time: float  # s, planner wall time of this replan
+    cpu_time: float  # s, planner thread CPU time of this replan (host measurement)
     rejected: bool  # discarded by the commit check
     status: str  # solver / planner status text
     step: int | None = None  # physics step index of the commit; None: derived from the trace
+    compute_time: float = 0.0  # s, compute charged to this replan by the compute model
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.time):

@@ -224,7 +224,8 @@ def test_solver_exception_is_caught_and_the_guess_returned(monkeypatch):
     monkeypatch.setattr(ipopt.IpoptShape, "solver", boom)
     atomica.clear_cache()
     commit = Trajectory.hover(np.array([0.0, 1.0, 2.0]), 0.0)
-    res = plan(commit, 0.0, np.ones(3), [], PlannerParams(3, 1.0, 0.1), max_iterations=3)
+    res = plan(commit, 0.0, np.ones(3), [], PlannerParams(3, 1.0, 0.1), max_iterations=3,
+               backend="ipopt")  # fmt: skip
     assert res.status.startswith("solver_error") and "exploded" in res.status
     np.testing.assert_array_equal(res.trajectory.ctrl, np.broadcast_to([0.0, 1, 2], (3, 8, 3)))
 
@@ -340,7 +341,8 @@ def test_qp_backend_uses_ipopt_for_a_commit_outside_the_polytope():
     params = PlannerParams(4, 1.5, 0.1)
     goal = np.array([8.0, 3.0, 0.0])
     commit = Trajectory.hover(start, 0.0, 1.0)
-    first = plan(commit, 0.0, goal, [], params, replace(LIM, rho=200.0), max_iterations=6)
+    first = plan(commit, 0.0, goal, [], params, replace(LIM, rho=200.0), max_iterations=6,
+                 backend="ipopt")  # fmt: skip
     commit = commit.splice(first.trajectory, 0.0)  # Ipopt plan: touches the balls
     res = plan(commit, params.h, goal, [], params, max_iterations=3, backend="qp")
     assert res.qp_iterations < res.iterations_run and res.iterations_accepted >= 1

@@ -27,14 +27,16 @@ from mjswarm.params import PlannerParams
 STATUSES = ("ok", "failed", "crashed", "hung")  # final statuses of an evaluation
 
 OBJECTIVES: dict[str, str] = {
-    "mission": "tuning.objective:evaluate_mission",  # base-task missions, Ipopt planner
-    "mission-qp": "tuning.objective:evaluate_mission_qp",  # the same with the QP planner backend
+    "mission": "tuning.objective:evaluate_mission",  # base-task missions, default backend
+    "mission-qp": "tuning.objective:evaluate_mission_qp",  # the same with the QP backend
+    "mission-ipopt": "tuning.objective:evaluate_mission_ipopt",  # ... with the Ipopt backend
     "synthetic": "tuning.synthetic:evaluate",
     "synthetic-noisy": "tuning.synthetic:evaluate_noisy",
     "synthetic-fail": "tuning.synthetic:evaluate_with_failures",
 }
 
-_MISSION_TARGETS = {OBJECTIVES["mission"], OBJECTIVES["mission-qp"]}  # take a wall-clock limit
+# Objectives that take a wall-clock limit.
+_MISSION_TARGETS = {OBJECTIVES[k] for k in ("mission", "mission-qp", "mission-ipopt")}
 
 
 @dataclass(frozen=True)
@@ -110,13 +112,18 @@ def evaluate_mission(
     seed: int,
     record_path: str | Path | None,
     wall_limit: float | None = None,
-    planner: str = "ipopt",
+    planner: str | None = None,
 ) -> dict[str, Any]:
-    """One real mission of base task ``task`` with every drone at θ (MissionResult dict)."""
+    """One real mission of base task ``task`` with every drone at θ (MissionResult dict).
+
+    ``planner``: the ATOMICA backend (None: the scenario's default, DEFAULT_BACKEND).
+    """
     from mjswarm.mission import run_mission  # lazy: tuning imports without MuJoCo
     from mjswarm.scenario import base_task
 
-    scenario = base_task(task).with_options(planner=planner)
+    scenario = base_task(task)
+    if planner is not None:
+        scenario = scenario.with_options(planner=planner)
     result = run_mission(scenario, params, seed, record_path=record_path, wall_limit=wall_limit)
     return result.to_dict()
 
@@ -130,6 +137,17 @@ def evaluate_mission_qp(
 ) -> dict[str, Any]:
     """:func:`evaluate_mission` with the QP planner backend (objective ``mission-qp``)."""
     return evaluate_mission(params, task, seed, record_path, wall_limit, planner="qp")
+
+
+def evaluate_mission_ipopt(
+    params: PlannerParams,
+    task: int,
+    seed: int,
+    record_path: str | Path | None,
+    wall_limit: float | None = None,
+) -> dict[str, Any]:
+    """:func:`evaluate_mission` with the Ipopt planner backend (objective ``mission-ipopt``)."""
+    return evaluate_mission(params, task, seed, record_path, wall_limit, planner="ipopt")
 
 
 def run_spec(spec: EvalSpec) -> EvalRecord:

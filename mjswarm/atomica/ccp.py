@@ -28,7 +28,7 @@ from mjswarm.atomica.problem import (
     va_ok,
 )
 from mjswarm.compute import ComputeMode, ComputeProfile, resolve_profile
-from mjswarm.params import PlannerLimits, PlannerParams
+from mjswarm.params import DEFAULT_BACKEND, PlannerLimits, PlannerParams
 from mjswarm.trajectory import Trajectory
 
 
@@ -64,7 +64,7 @@ class PlanResult:
     neighbours_used: int = 0
     build_time: float = 0.0
     iteration_times: tuple[float, ...] = ()
-    backend: str = "ipopt"
+    backend: str = DEFAULT_BACKEND
     qp_iterations: int = 0
     compute_time: float = 0.0
     iteration_charges: tuple[float, ...] = ()
@@ -144,7 +144,7 @@ def plan(
     *,
     compute_scale: float = 1.0,
     max_iterations: int | None = None,
-    backend: str = "ipopt",
+    backend: str = DEFAULT_BACKEND,
     compute: str = ComputeMode.MODELLED,
     profile: ComputeProfile | None = None,
 ) -> PlanResult:
@@ -161,9 +161,9 @@ def plan(
         limits: v_max, a_max, d_min, ρ, ε.
         compute_scale: budget multiplier: the budget is δ_opt·compute_scale s of compute.
         max_iterations: deterministic mode: at most this many CCP iterations, no budget.
-        backend: a name in BACKENDS: "ipopt" (the exact subproblem) or "qp" (a QP on an
-            inscribed polytope of the v/a balls; iterates off the polytope get an Ipopt
-            iteration, see PlanResult.qp_iterations).
+        backend: a name in BACKENDS (default DEFAULT_BACKEND): "ipopt" (the exact subproblem,
+            the reference) or "qp" (a QP on an inscribed polytope of the v/a balls; iterates
+            off the polytope get an Ipopt iteration, see PlanResult.qp_iterations).
         compute: "modelled" (charges from the profile, no clock) or "measured" (thread CPU).
         profile: the compute profile (None: the shipped default).
 
