@@ -6,23 +6,30 @@ Examples::
     python -m mjswarm.play scenarios/circle12.yaml --params scenarios/per_task_params.yaml
     python -m mjswarm.play --circle 8 --radius 10 --seed 3 --json --no-record
 
-Exit status: 0 when the mission ran (also when it failed as a flight), 2 on bad input.
+Exit status: 0 when the mission ran (also when it failed as a flight), 2 on bad input (checked,
+recording path included, before anything flies), 3 when the mission ran and its result was printed
+but the recording could not be written (it is then kept in the temporary folder the message names).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import shutil
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from mjswarm.cli import OneLineParser, bad_input
+from mjswarm.cli import OneLineParser, bad_input, check_outputs, publish, write_failed
 from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError
-from mjswarm.mission import MissionResult, run_mission
 from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
 from mjswarm.scenario import Scenario, circle_scenario, load_scenario
+
+if TYPE_CHECKING:  # the mission (MuJoCo, CasADi) is imported only once the input is checked
+    from mjswarm.mission import MissionResult
 
 PROG = "python -m mjswarm.play"
 RECORDINGS_DIR = Path("recordings")  # default output folder, relative to the working directory
@@ -155,16 +162,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         sc = _options(_scenario(args), args)
         params: ParamSet | None = load_param_file(args.params) if args.params else None
         record = _record_path(sc, args)
-        result = run_mission(sc, params, record_path=record)
+        check_outputs([("--record", record)], inputs=[args.scenario, args.params])
     except ConfigError as err:
         return bad_input(PROG, str(err))
+    from mjswarm.mission import run_mission
+
+    staging = None if record is None else Path(tempfile.mkdtemp(prefix="mjswarm-play-"))
+    staged = None if staging is None else staging / record.name
+    try:
+        result = run_mission(sc, params, record_path=staged)
+    except OSError as err:  # the recording failed inside the mission, which then has no result
+        return write_failed(PROG, "the recording", staged, err, "the mission result is lost")
+    status, written = 0, record
+    if staged is not None:
+        try:
+            publish(staged, record)
+            shutil.rmtree(staging, ignore_errors=True)
+        except OSError as err:
+            status = write_failed(PROG, "the recording", record, err, f"it is kept at {staged}")
+            written = None
     if args.json:
         out = result.to_dict()
-        out["recording"] = None if record is None else str(record)
+        out["recording"] = None if written is None else str(written)
         print(json.dumps(out))
     else:
-        print(summary(result, record))
-    return 0
+        print(summary(result, written))
+    return status
 
 
 if __name__ == "__main__":
