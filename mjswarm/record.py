@@ -6,7 +6,8 @@ mission result into a complete, self-contained file. Everything is written colum
 `rr.RecordingStream`; the wall-clock `log_time`/`log_tick` timelines are off and the recording id is
 derived from the content, so the same mission gives the same file.
 
-Timelines: `sim_time` (duration, s) and `step` (sequence, physics step index).
+Timelines: `sim_time` (duration, s) and `step` (sequence, physics step index); the default blueprint
+opens the recording on `sim_time`.
 
 Entity tree (N drones, `dNN` = zero-padded drone index)::
 
@@ -137,7 +138,7 @@ def recording_blueprint(trace: MissionTrace) -> rrb.Blueprint:
             plots,
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline="sim_time"),  # opens on seconds, not steps
         collapse_panels=False,
     )
 

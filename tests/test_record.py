@@ -249,6 +249,16 @@ def test_recording_contains_a_default_blueprint(rrd: Path) -> None:
     assert len(RrdReader(rrd).blueprints()) == 1
 
 
+def test_default_blueprint_opens_on_the_sim_time_timeline(rrd: Path) -> None:
+    reader = RrdReader(rrd)
+    timelines, column = [], "TimePanelBlueprint:timeline"
+    for chunk in reader.stream(store=reader.blueprints()[0]).to_chunks():
+        batch = chunk.to_record_batch()
+        if chunk.entity_path == "/time_panel" and column in batch.schema.names:
+            timelines += batch.column(column).to_pylist()
+    assert timelines == [["sim_time"]]
+
+
 def test_per_sample_series_have_one_row_per_recorded_sample(rrd: Path, mission) -> None:
     trace, _ = mission
     entities = [("/plots/separation/min", "Scalars:scalars")]
