@@ -54,3 +54,48 @@ def test_worker_death_is_a_failure_and_the_pool_recovers(pool):
     assert [r.status for r in records] == ["ok", "crashed", "ok", "ok"]
     assert "worker died" in records[1].reason
     assert all(r.status == "ok" for r in pool.run(specs("synthetic")))
+
+
+RAY_LISTENERS = """
+import json, psutil
+from tuning.executor import RayExecutor
+from tuning.objective import EvalSpec
+ex = RayExecutor(workers=1)
+spec = EvalSpec(index=0, params={"m": 3, "T": 1.0, "delta_opt": 0.05}, task=0, seed=0,
+                objective="synthetic")
+status = ex.run([spec])[0].status
+tree = [psutil.Process(), *psutil.Process().children(recursive=True)]
+addrs = []
+for proc in tree:
+    try:
+        conns = proc.net_connections(kind="inet")
+    except psutil.Error:
+        continue
+    addrs += [c.laddr.ip for c in conns if c.status == psutil.CONN_LISTEN]
+ex.close()
+print(json.dumps({"status": status, "listen": addrs}))
+"""
+
+
+@pytest.mark.slow
+def test_local_ray_listens_on_loopback_only(tmp_path) -> None:
+    pytest.importorskip("ray")
+    import ipaddress
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    env = {**os.environ, "PYTHONPATH": str(root), "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", None)
+    proc = subprocess.run(
+        [sys.executable, "-c", RAY_LISTENERS], cwd=tmp_path, env=env, capture_output=True,
+        text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["status"] == "ok"
+    assert out["listen"], "no listening socket found: the check would prove nothing"
+    assert all(ipaddress.ip_address(a.removeprefix("::ffff:")).is_loopback for a in out["listen"])

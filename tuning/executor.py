@@ -6,10 +6,15 @@ campaign stores it immediately) and returns the records in spec order. A spec th
 worker or exceeds its wall-clock limit comes back as a ``crashed`` / ``hung`` record; the executor
 keeps going. Records depend only on the specs, so all executors give the same answers for the same
 deterministic objective.
+
+A local Ray instance (no ``address``) listens on loopback only: its dashboard is off, and Ray binds
+its servers (GCS, raylet, object manager, workers, runtime-env agent) to the node address, which is
+127.0.0.1 when multi-node clustering is off (:data:`RAY_LOCAL_ONLY`, set before ``import ray``).
 """
 
 from __future__ import annotations
 
+import ipaddress
 import multiprocessing as mp
 import os
 import signal
@@ -23,6 +28,7 @@ from tuning.objective import EvalRecord, EvalSpec, failure_record, run_spec
 
 OnDone = Callable[[EvalRecord], None]
 EXECUTORS = ("inprocess", "local", "ray")
+RAY_LOCAL_ONLY = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}  # Ray: no clustering, node IP loopback
 
 
 class Executor(Protocol):
@@ -197,6 +203,8 @@ class RayExecutor:
     """Evaluations as Ray tasks on a cluster (``address``) or a local ``workers``-CPU instance."""
 
     def __init__(self, workers: int | None = None, address: str | None = None) -> None:
+        if not address:
+            os.environ.update(RAY_LOCAL_ONLY)  # read when ray is imported, inherited by its nodes
         try:
             import ray
         except ImportError:
@@ -209,7 +217,13 @@ class RayExecutor:
             if address:
                 ray.init(address=address, **kwargs)
             else:
-                ray.init(num_cpus=self.workers, **kwargs)
+                node = ray.util.get_node_ip_address()
+                if not ipaddress.ip_address(node).is_loopback:
+                    raise ValueError(
+                        f"executor: a local Ray instance would listen on {node}; ray was imported "
+                        "before the executor: set RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 first"
+                    )
+                ray.init(num_cpus=self.workers, dashboard_host=node, **kwargs)
         self._remote = ray.remote(num_cpus=1, max_retries=0)(run_spec)
 
     def run(self, specs: Sequence[EvalSpec], on_done: OnDone | None = None) -> list[EvalRecord]:
