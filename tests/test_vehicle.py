@@ -105,3 +105,57 @@ def test_bad_vehicle_file_raises_config_error_naming_field(tmp_path, changes, fi
 def test_unreadable_vehicle_file_raises_config_error(tmp_path):
     with pytest.raises(ConfigError, match="cannot read"):
         load_vehicle(tmp_path / "nope.yaml")
+
+
+SCENE_FILE = DEFAULT_MJCF_FILE.parent / "scene.xml"
+
+
+def _body_geoms(model, body: int) -> list[tuple]:
+    ids = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body]
+    return [
+        (
+            mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g),
+            int(model.geom_type[g]),
+            tuple(model.geom_size[g]),
+            tuple(model.geom_pos[g]),
+            tuple(model.geom_quat[g]),
+            int(model.geom_contype[g]),
+            int(model.geom_conaffinity[g]),
+        )
+        for g in ids
+    ]
+
+
+def test_scene_holds_exactly_the_vehicle_of_cf2_xml():
+    scene = mujoco.MjModel.from_xml_path(str(SCENE_FILE))
+    vehicle = mujoco.MjModel.from_xml_path(str(DEFAULT_MJCF_FILE))
+    body = mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_BODY, "cf2")
+    assert body == 1 and scene.nbody == vehicle.nbody
+    assert scene.body_mass[body] == vehicle.body_mass[1]
+    np.testing.assert_array_equal(scene.body_inertia[body], vehicle.body_inertia[1])
+    np.testing.assert_array_equal(scene.body_ipos[body], vehicle.body_ipos[1])
+    assert _body_geoms(scene, body) == _body_geoms(vehicle, 1)
+    np.testing.assert_array_equal(scene.actuator_gear, vehicle.actuator_gear)
+    np.testing.assert_array_equal(scene.actuator_ctrlrange, vehicle.actuator_ctrlrange)
+    assert scene.opt.timestep == vehicle.opt.timestep
+
+
+def test_scene_adds_floor_light_and_a_camera_on_the_vehicle():
+    scene = mujoco.MjModel.from_xml_path(str(SCENE_FILE))
+    floor = mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    assert floor >= 0 and scene.geom_type[floor] == mujoco.mjtGeom.mjGEOM_PLANE
+    assert scene.nlight >= 1 and scene.ncam == 1
+    assert scene.cam_mode[0] == mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODY
+    assert scene.cam_targetbodyid[0] == mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_BODY, "cf2")
+
+
+def test_vehicle_rests_on_the_scene_floor_and_stays_in_view():
+    scene = mujoco.MjModel.from_xml_path(str(SCENE_FILE))
+    data = mujoco.MjData(scene)
+    box = mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_GEOM, "collision")
+    floor_z = scene.geom_pos[mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_GEOM, "floor")][2]
+    mujoco.mj_forward(scene, data)
+    assert data.geom_xpos[box][2] - scene.geom_size[box][2] == pytest.approx(floor_z, abs=1e-9)
+    for _ in range(1000):  # 2 s unpowered: it lies on the floor, it does not fall through
+        mujoco.mj_step(scene, data)
+    assert abs(data.qpos[2]) < 0.01 and np.linalg.norm(data.qpos[:2]) < 0.01
