@@ -165,7 +165,7 @@ def _check_nodes(loader: yaml.SafeLoader, root: yaml.Node, source: str) -> None:
         if node.tag not in _PLAIN_TAGS and not merge_key:
             raise ConfigError(f"{source}: {field}: tag {node.tag!r} is not allowed ({line})")
         if depth > MAX_YAML_DEPTH:
-            raise ConfigError(f"{source}: {field}: nested more than {MAX_YAML_DEPTH} deep ({line})")
+            raise ConfigError(f"{source}: nested more than {MAX_YAML_DEPTH} deep ({line})")
         if isinstance(node, yaml.ScalarNode):
             _check_scalar(loader, node, source, field, line)
             sizes[id(node)] = 1

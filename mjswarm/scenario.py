@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mjswarm.cli import OneLineParser, bad_input
+from mjswarm.cli import OneLineParser, bad_input, check_outputs
 from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError, read_yaml
 from mjswarm.params import (
@@ -763,6 +763,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             for f in args.files:
                 print(_describe(load_scenario(f)))
             return 0
+        check_outputs([("--output", args.output)])
         sc = circle_scenario(args.n, args.radius, args.seed, args.altitude)
         if args.output is None:
             print(_describe(sc))

@@ -26,14 +26,20 @@ import numpy as np
 import torch
 from botorch.optim import optimize_acqf_mixed
 
-from mjswarm.cli import OneLineParser, bad_input
+from mjswarm.cli import (
+    DefaultsHelpFormatter,
+    OneLineParser,
+    bad_input,
+    check_outputs,
+    write_failed,
+)
 from mjswarm.errors import ConfigError
 from mjswarm.params import N_BASE_TASKS, ParamSet, PlannerParams, write_param_file
 from tuning.executor import EXECUTORS, Executor, make_executor
 from tuning.model import DTYPE, MultiTaskModel
 from tuning.objective import OBJECTIVES, EvalRecord, EvalSpec, penalty_from, resolve, reward
 from tuning.space import DIM, M_ENCODED, decode, encode, initial_design
-from tuning.store import StoredEval, Study
+from tuning.store import StoredEval, Study, check_storage
 
 SEED_STRIDE = 100_000  # evaluation seed = seed·SEED_STRIDE + evaluation index
 STUDIES_DIR = Path(__file__).resolve().parent / "studies"  # default storage folder (git-ignored)
@@ -500,7 +506,7 @@ def parser(prog: str, approach: str) -> argparse.ArgumentParser:
     p = OneLineParser(
         prog=prog,
         description=f"{approach} multi-task BO of ATOMICA's θ = (m, T, δ_opt)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     p.add_argument("--study", required=True, help="study name (resumes if it exists)")
     p.add_argument("--storage", type=Path, help="SQLite file (default tuning/studies/<study>.db)")
@@ -568,6 +574,11 @@ def main(approach: Approach, argv: Sequence[str] | None = None) -> int:
         )
         storage = args.storage or STUDIES_DIR / f"{args.study}.db"
         out = args.out or storage.parent / f"{args.study}.yaml"
+        check_outputs(
+            files=[("--storage", storage), ("--out", out), ("plot", out.with_suffix(".png"))],
+            dirs=[("--record-dir", args.record_dir)],
+        )
+        check_storage(storage)
         executor = make_executor(args.executor, args.workers, args.address)
         campaign = Campaign(
             approach,
@@ -580,18 +591,24 @@ def main(approach: Approach, argv: Sequence[str] | None = None) -> int:
             progress=not args.quiet,
         )
         summary = campaign.run()
-        png = campaign.write_outputs(summary, out)
-        summary["parameter_file"], summary["plot"] = str(out), str(png)
     except (ConfigError, ValueError) as err:
         return bad_input(prog, str(err).splitlines()[0])
     finally:
         if executor is not None:
             executor.close()
+    status = 0
+    try:
+        png = campaign.write_outputs(summary, out)
+        summary["parameter_file"], summary["plot"] = str(out), str(png)
+    except OSError as err:  # the evaluations are in the study; rerunning writes the files
+        summary["parameter_file"] = summary["plot"] = None
+        path = err.filename or out
+        status = write_failed(prog, "the parameter file or plot", path, err, "the study has it all")
     if args.json:
         print(json.dumps(summary))
     else:
         _print_table(summary)
-    return 0
+    return status
 
 
 def _print_table(summary: dict[str, Any]) -> None:
@@ -614,4 +631,5 @@ def _print_table(summary: dict[str, Any]) -> None:
         f"evaluations {summary['evaluations']} (failures {summary['failures']}), CPU s: "
         f"evaluations {summary['eval_cpu_s']:.1f}, optimiser {summary['optimiser_cpu_s']:.1f}"
     )
-    console.print(f"parameter file {summary['parameter_file']}, plot {summary['plot']}")
+    if summary["parameter_file"] is not None:
+        console.print(f"parameter file {summary['parameter_file']}, plot {summary['plot']}")

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.cli import OneLineParser, bad_input
+from mjswarm.cli import OneLineParser, bad_input, check_outputs, write_failed
 from mjswarm.errors import ConfigError
 from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
 from tuning.executor import EXECUTORS, Executor, make_executor
@@ -73,6 +73,12 @@ CSV_FIELDS = (
     "replans",
     "rejected_plans",
 )
+OUTPUT_FILES = {  # files written to the --out folder
+    "csv": "results.csv",
+    "missions": "missions.jsonl",
+    "table": "table.md",
+    "plot": "mission_time.png",
+}
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
 
@@ -474,12 +480,7 @@ def write_outputs(out: Path, rows: Sequence[MissionRow], header: str = "") -> di
     """Write results.csv, missions.jsonl, table.md and mission_time.png to ``out``; their paths."""
     out.mkdir(parents=True, exist_ok=True)
     cells = summarise(rows)
-    paths = {
-        "csv": out / "results.csv",
-        "missions": out / "missions.jsonl",
-        "table": out / "table.md",
-        "plot": out / "mission_time.png",
-    }
+    paths = {key: out / name for key, name in OUTPUT_FILES.items()}
     write_csv(paths["csv"], rows)
     write_missions(paths["missions"], rows)
     paths["table"].write_text(format_table(cells, header))
@@ -570,9 +571,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             record_dir=args.record_dir,
             wall_limit=args.wall_limit,
         )
-        if args.record_dir is not None:
-            args.record_dir.mkdir(parents=True, exist_ok=True)
-        args.out.mkdir(parents=True, exist_ok=True)
+        check_outputs(
+            files=[("--out", args.out / name) for name in OUTPUT_FILES.values()],
+            dirs=[("--out", args.out), ("--record-dir", args.record_dir)],
+            inputs=[path for _, path in pairs],
+        )
         kind = args.executor or ("inprocess" if args.workers == 1 else "local")
         executor = make_executor(kind, args.workers, args.address)
     except (ConfigError, ValueError, OSError) as err:
@@ -595,7 +598,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             else f" Deterministic planner: {args.deterministic} CCP iterations."
         )
     )
-    paths = write_outputs(args.out, rows, header)
+    status = 0
+    try:
+        paths = write_outputs(args.out, rows, header)
+    except OSError as err:  # print the table anyway: nothing flown is lost from the output
+        status = write_failed(prog, "the evaluation output", err.filename or args.out, err)
+        paths = {}
     cells = summarise(rows)
     summary = {
         "sets": {name: path for name, path in pairs},
@@ -616,9 +624,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        print(Path(paths["table"]).read_text(), end="")
-        print(f"wrote {', '.join(paths.values())}")
-    return 0
+        print(format_table(cells, header), end="")
+        if paths:
+            print(f"wrote {', '.join(paths.values())}")
+    return status
 
 
 if __name__ == "__main__":

@@ -7,6 +7,11 @@ the same transaction as the round (with the optimiser CPU time and the GP hyperp
 before any of them runs, and each evaluation is updated as soon as it finishes. A campaign that died
 therefore resumes exactly: finished evaluations are kept, ``running`` ones are run again, and the
 next decision sees the same data and warm-start hyperparameters as it would have without the crash.
+
+:func:`check_storage` refuses, before anything is written, a file that is not an SQLite database,
+an SQLite database of another program, or one whose tables do not match this schema
+(``PRAGMA user_version`` :data:`SCHEMA_VERSION`; files of version 0 with the same tables are
+accepted).
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ from typing import Any
 from mjswarm.errors import ConfigError
 from tuning.objective import EvalRecord, EvalSpec
 
+SCHEMA_VERSION = 1  # PRAGMA user_version of files this code writes
+_SQLITE_MAGIC = b"SQLite format 3\x00"  # first 16 bytes of every SQLite 3 database
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS studies (
     name TEXT PRIMARY KEY, approach TEXT NOT NULL, settings TEXT NOT NULL,
@@ -40,6 +47,68 @@ CREATE TABLE IF NOT EXISTS evaluations (
     code_version TEXT, created REAL, finished REAL,
     PRIMARY KEY (study, idx));
 """
+
+
+@cache
+def _schema_columns() -> dict[str, list[str]]:
+    """Table -> column names of :data:`_SCHEMA`."""
+    db = sqlite3.connect(":memory:")
+    try:
+        db.executescript(_SCHEMA)
+        return _columns(db)
+    finally:
+        db.close()
+
+
+def _columns(db: sqlite3.Connection) -> dict[str, list[str]]:
+    names = [r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+    return {t: [c[1] for c in db.execute(f'PRAGMA table_info("{t}")')] for t in names}
+
+
+def check_storage(path: str | Path) -> None:
+    """Raise ConfigError unless ``path`` is missing, empty or a study database of this schema.
+
+    Reads only (the file is opened read-only); see the module docstring.
+    """
+    path = Path(path)
+    where = f"storage {path}"
+    try:
+        if not path.exists():
+            return
+        if not path.is_file():
+            raise ConfigError(f"{where}: not a file")
+        with path.open("rb") as f:
+            head = f.read(len(_SQLITE_MAGIC))
+    except OSError as err:
+        raise ConfigError(f"{where}: cannot read ({err.strerror})") from None
+    if not head:
+        return  # an empty file becomes a new database
+    if head != _SQLITE_MAGIC:
+        raise ConfigError(f"{where}: not an SQLite database")
+    try:
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            version = db.execute("PRAGMA user_version").fetchone()[0]
+            tables = _columns(db)
+        finally:
+            db.close()
+    except sqlite3.DatabaseError as err:
+        raise ConfigError(f"{where}: not a usable SQLite database ({err})") from None
+    expected = _schema_columns()
+    ours = {t: c for t, c in tables.items() if t in expected}
+    if tables and not ours:
+        names = ", ".join(sorted(tables))
+        raise ConfigError(f"{where}: an SQLite database of another program (tables: {names})")
+    if version not in (0, SCHEMA_VERSION):
+        raise ConfigError(
+            f"{where}: study schema version {version}, this code reads {SCHEMA_VERSION}"
+        )
+    for table, columns in ours.items():
+        if columns != expected[table]:
+            raise ConfigError(
+                f"{where}: incompatible study schema (table {table} has columns "
+                f"{', '.join(columns)}; expected {', '.join(expected[table])})"
+            )
 
 
 @cache
@@ -97,17 +166,20 @@ class Study:
             raise ConfigError(f"study: expected a non-empty name, got {name!r}")
         self.path, self.name, self.approach = Path(path), name, approach
         self.settings = json.loads(json.dumps(settings))
+        check_storage(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
             self.db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
             self.db.execute("PRAGMA journal_mode=WAL")
             self.db.execute("PRAGMA synchronous=NORMAL")
             self.db.executescript(_SCHEMA)
+            if self.db.execute("PRAGMA user_version").fetchone()[0] == 0:
+                self.db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            row = self.db.execute(
+                "SELECT approach, settings FROM studies WHERE name = ?", (name,)
+            ).fetchone()
         except sqlite3.DatabaseError as err:
             raise ConfigError(f"storage {self.path}: not a usable SQLite file ({err})") from None
-        row = self.db.execute(
-            "SELECT approach, settings FROM studies WHERE name = ?", (name,)
-        ).fetchone()
         if row is None:
             self.db.execute(
                 "INSERT INTO studies VALUES (?, ?, ?, ?, ?)",
@@ -122,7 +194,12 @@ class Study:
             self.created = True
         else:
             self.created = False
-            old = {"approach": row[0], **json.loads(row[1])}
+            try:
+                old = {"approach": row[0], **json.loads(row[1])}
+            except (TypeError, ValueError):
+                raise ConfigError(
+                    f"storage {self.path}: study {name!r} has unreadable settings"
+                ) from None
             new = {"approach": approach, **self.settings}
             diff = sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
             if diff:
