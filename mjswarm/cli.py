@@ -118,6 +118,9 @@ def check_outputs(
     Raises:
         ConfigError: naming the first output that cannot be written.
     """
+    for what, path in dirs:
+        if path is not None:
+            check_output_dir(path, what)
     seen: dict[Path, str] = {}
     sources = {Path(p).resolve(): str(p) for p in inputs if p is not None}
     for what, path in files:
@@ -130,9 +133,6 @@ def check_outputs(
         if key in seen and key != Path(os.devnull):
             raise ConfigError(f"{what} {path}: same file as {seen[key]}")
         seen[key] = what
-    for what, path in dirs:
-        if path is not None:
-            check_output_dir(path, what)
 
 
 def publish(staged: str | Path, target: str | Path) -> None:
@@ -157,3 +157,17 @@ def publish(staged: str | Path, target: str | Path) -> None:
     except BaseException:
         part.unlink(missing_ok=True)
         raise
+
+
+def publish_folder(staged: str | Path, target: str | Path) -> None:
+    """:func:`publish` every file of the folder ``staged`` into the folder ``target``.
+
+    Raises:
+        OSError: naming (``filename``) the target file that could not be written.
+    """
+    for src in sorted(Path(staged).iterdir()):
+        dst = Path(target) / src.name
+        try:
+            publish(src, dst)
+        except OSError as err:
+            raise OSError(err.errno, err.strerror, str(dst)) from err

@@ -26,7 +26,9 @@ import csv
 import json
 import math
 import re
+import shutil
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -35,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.cli import OneLineParser, bad_input, check_outputs, write_failed
+from mjswarm.cli import OneLineParser, bad_input, check_outputs, publish_folder, write_failed
 from mjswarm.errors import ConfigError
 from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
 from tuning.executor import EXECUTORS, Executor, make_executor
@@ -598,12 +600,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             else f" Deterministic planner: {args.deterministic} CCP iterations."
         )
     )
-    status = 0
-    try:
-        paths = write_outputs(args.out, rows, header)
-    except OSError as err:  # print the table anyway: nothing flown is lost from the output
-        status = write_failed(prog, "the evaluation output", err.filename or args.out, err)
-        paths = {}
+    status, staging = 0, Path(tempfile.mkdtemp(prefix="mjswarm-evaluate-"))
+    try:  # written whole to a temporary folder first: a failed copy to --out loses nothing
+        write_outputs(staging, rows, header)
+        publish_folder(staging, args.out)
+        shutil.rmtree(staging, ignore_errors=True)
+        paths = {key: str(args.out / name) for key, name in OUTPUT_FILES.items()}
+    except OSError as err:
+        where = err.filename or args.out
+        note = f"all outputs are kept in {staging}"
+        status, paths = write_failed(prog, "the evaluation output", where, err, note), {}
     cells = summarise(rows)
     summary = {
         "sets": {name: path for name, path in pairs},
