@@ -78,7 +78,8 @@ print(json.dumps({"status": status, "listen": addrs}))
 
 
 @pytest.mark.slow
-def test_local_ray_listens_on_loopback_only(tmp_path) -> None:
+@pytest.mark.parametrize("ray_imported_first", [False, True])
+def test_local_ray_listens_on_loopback_only(tmp_path, ray_imported_first: bool) -> None:
     pytest.importorskip("ray")
     import ipaddress
     import json
@@ -90,9 +91,10 @@ def test_local_ray_listens_on_loopback_only(tmp_path) -> None:
     root = Path(__file__).resolve().parent.parent
     env = {**os.environ, "PYTHONPATH": str(root), "RAY_USAGE_STATS_ENABLED": "0"}
     env.pop("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", None)
+    code = ("import ray\n" if ray_imported_first else "") + RAY_LISTENERS
     proc = subprocess.run(
-        [sys.executable, "-c", RAY_LISTENERS], cwd=tmp_path, env=env, capture_output=True,
-        text=True, timeout=300,
+        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+        timeout=300,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout.strip().splitlines()[-1])

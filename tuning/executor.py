@@ -203,6 +203,8 @@ class RayExecutor:
     """Evaluations as Ray tasks on a cluster (``address``) or a local ``workers``-CPU instance."""
 
     def __init__(self, workers: int | None = None, address: str | None = None) -> None:
+        self._environ = {k: os.environ.get(k) for k in RAY_LOCAL_ONLY}
+        self._clustering: bool | None = None  # Ray's flag before a local start, restored by close
         if not address:
             os.environ.update(RAY_LOCAL_ONLY)  # read when ray is imported, inherited by its nodes
         try:
@@ -217,11 +219,12 @@ class RayExecutor:
             if address:
                 ray.init(address=address, **kwargs)
             else:
+                self._clustering = _set_ray_clustering(False)  # ray may have been imported first
                 node = ray.util.get_node_ip_address()
                 if not ipaddress.ip_address(node).is_loopback:
                     raise ValueError(
-                        f"executor: a local Ray instance would listen on {node}; ray was imported "
-                        "before the executor: set RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 first"
+                        f"executor: a local Ray instance would listen on {node}, not on loopback; "
+                        "set RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 before importing ray"
                     )
                 ray.init(num_cpus=self.workers, dashboard_host=node, **kwargs)
         self._remote = ray.remote(num_cpus=1, max_retries=0)(run_spec)
@@ -265,9 +268,34 @@ class RayExecutor:
         return [done[s.index] for s in specs]
 
     def close(self) -> None:
-        """Shut down the Ray instance if this executor started it."""
+        """Shut down the Ray instance if this executor started it; restore Ray's clustering flag."""
         if self._owns and self._ray.is_initialized():
             self._ray.shutdown()
+        if self._clustering is not None:
+            _set_ray_clustering(self._clustering)
+            self._clustering = None
+        for key, value in self._environ.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def _set_ray_clustering(enabled: bool) -> bool | None:
+    """Set the flag Ray's driver read from RAY_LOCAL_ONLY at import; return its old value.
+
+    The flag is private to Ray (``ray._private.ray_constants``); if it has moved, None is returned
+    and the caller's check of the node address refuses to start a non-loopback instance.
+    """
+    try:
+        from ray._private import ray_constants
+    except ImportError:
+        return None
+    old = getattr(ray_constants, "ENABLE_RAY_CLUSTER", None)
+    if old is None:
+        return None
+    ray_constants.ENABLE_RAY_CLUSTER = enabled
+    return bool(old)
 
 
 def make_executor(kind: str, workers: int | None = None, address: str | None = None) -> Executor:
