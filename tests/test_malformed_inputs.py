@@ -58,6 +58,7 @@ TEXT_INPUTS = {
     "per_task7_params.yaml": f"per_task:\n  7: {THETA}\n",
     "params_file_binary.yaml": GOOD + "params_file: binary.yaml\n",
     "bad_sim.yaml": GOOD + "simulation: {seed: -3}\n",
+    "profile_bomb.yaml": GOOD + "simulation: {compute_profile: bomb.yaml}\n",
     "text.db": "this is not a database\n",
 }
 
@@ -173,6 +174,21 @@ CASES = [
     ),  # fmt: skip
     ("per_task key 7", EVAL, f"--params a=IN/per_task7_params.yaml {EVALUATE}", "0..5"),
     ("negative scenario seed", PLAY, f"IN/bad_sim.yaml {RUN}", "seed"),
+    # -- compute profiles (flag and scenario field)
+    (
+        "binary compute profile",
+        PLAY,
+        f"IN/good.yaml --compute-profile IN/binary.yaml {RUN}",
+        "binary",
+    ),  # fmt: skip
+    (
+        "python tag in compute profile",
+        PLAY,
+        f"IN/good.yaml --compute-profile IN/pyobject.yaml {RUN}",
+        "python/object",
+    ),  # fmt: skip
+    ("unknown compute profile", PLAY, f"IN/good.yaml --compute-profile nosuch {RUN}", "nosuch"),
+    ("alias bomb as scenario's profile", SCEN, "check IN/profile_bomb.yaml", "alias"),
     # -- flags
     ("unknown flag", PLAY, f"IN/good.yaml --frobnicate {RUN}", "--frobnicate"),
     ("scenario and --circle", PLAY, f"IN/good.yaml --circle 3 {RUN}", "exactly one"),
