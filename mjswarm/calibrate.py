@@ -13,7 +13,7 @@ Examples::
     python -m mjswarm.calibrate --out models/compute/mine.yaml
     python -m mjswarm.play scenarios/task4.yaml --compute-profile models/compute/mine.yaml
 
-Exit status: 0 on success, 2 on bad input.
+Exit status: 0 on success, 2 on bad input, 3 if the profile could not be written (it is printed).
 """
 
 from __future__ import annotations
@@ -28,10 +28,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import yaml
 from scipy.optimize import nnls
 
 from mjswarm import atomica
-from mjswarm.cli import OneLineParser, bad_input
+from mjswarm.cli import OneLineParser, bad_input, check_outputs, write_failed
 from mjswarm.compute import FEATURES, ComputeProfile, write_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import M_RANGE, PlannerLimits, PlannerParams
@@ -186,8 +187,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not (math.isfinite(args.speedup) and args.speedup > 0):
         return bad_input(PROG, f"--speedup: expected a number > 0, got {args.speedup}")
     out: Path = args.out
-    if out.is_dir() or not out.parent.is_dir():
-        return bad_input(PROG, f"--out: cannot write a file at {out}")
+    try:
+        check_outputs(files=[("--out", out)])
+    except ConfigError as err:
+        return bad_input(PROG, str(err))
     ms = (2, 3) if args.quick else tuple(range(M_RANGE[0], M_RANGE[1] + 1))
     counts = (0, 2) if args.quick else NEIGHBOURS
     t0 = time.monotonic()
@@ -197,10 +200,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"iterations (m = {ms[0]}..{ms[-1]}, {counts[0]}..{counts[-1]} neighbours, both backends)."
     )
     try:
+        out.parent.mkdir(parents=True, exist_ok=True)
         write_profile(out, profile, comment)
     except OSError as err:
-        print(profile.to_dict())
-        return bad_input(PROG, f"--out: cannot write {out} ({err.strerror})")
+        print(yaml.safe_dump(profile.to_dict(), sort_keys=False))
+        return write_failed(PROG, "compute profile", out, err, "printed above")
     worst = max(abs(math.log(r)) for r in ratios(profile, data).values())
     print(
         f"{out}: {len(data)} iterations in {time.monotonic() - t0:.0f} s; "
