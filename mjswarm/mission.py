@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,11 +27,12 @@ import numpy as np
 
 from mjswarm import atomica, separation
 from mjswarm.control import Reference
+from mjswarm.environment import environment_for
 from mjswarm.params import ParamSet, PlannerParams
 from mjswarm.record import write_recording
 from mjswarm.scenario import Protocol, Scenario, path_crossings
 from mjswarm.sim import Swarm
-from mjswarm.trace import EventKind, EventRecord, PlanRecord, TraceBuffer
+from mjswarm.trace import EnvironmentBuffer, EventKind, EventRecord, PlanRecord, TraceBuffer
 from mjswarm.trajectory import Trajectory
 
 ARRIVAL_RADIUS = 0.1  # m, distance to goal that counts as arrived
@@ -87,6 +88,7 @@ class MissionResult:
     resyncs: int
     invariant_violations: int  # commit pairs found closer than d_min (checked if asked)
     drones: tuple[DroneStats, ...] = field(default=())
+    environment: dict[str, Any] | None = None  # the scenario's environment block; None: none
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable dict (inf separation becomes None)."""
@@ -181,11 +183,18 @@ class _Mission:
         starts = scenario.initial_positions()
         self.swarm = Swarm(starts, motor_lag=scenario.sim.motor_lag)
         self.dt = self.swarm.dt
+        sw = self.swarm
+        self.env = environment_for(
+            scenario.environment, self.n, sw.vehicle, sw.dt, scenario.sim.seed
+        )
+        sw.environment = self.env  # None: the undisturbed physics
+        self.link = None if self.env is None else self.env.commit_link
         self.drones = [
             _Drone(p, scenario.goals[i].copy(), Trajectory.hover(starts[i], 0.0, p.T))
             for i, p in enumerate(drone_params)
         ]
         self.versions = np.zeros(self.n, dtype=int)
+        self.commit_log = [[d.commit] for d in self.drones]  # [j][v]: version v of j's commit
         self.timeout = scenario.timeout()
         self.wall_limit = scenario.sim.wall_limit if wall_limit is None else float(wall_limit)
         self.check_invariant = check_invariant
@@ -207,6 +216,9 @@ class _Mission:
                 self.collision_size,
                 scenario.recording.rate_hz,
             )
+        self.env_trace = None
+        if self.trace is not None and self.env is not None:
+            self.env_trace = EnvironmentBuffer(tuple(scenario.environment.effects()), self.n)
         self.ref = np.zeros((5, self.n, 3))  # position..snap of every commit now, filled in place
         # Validated once: it views self.ref, which only ever holds samples of valid trajectories.
         self.reference = Reference(*self.ref, np.zeros(self.n))
@@ -264,6 +276,10 @@ class _Mission:
             step * self.dt, step, state.pos, state.quat, state.vel, thrusts, self.ref[0], sep_now
         )
         self.last_recorded = step
+        if self.env_trace is not None and self.env is not None:
+            self.env_trace.append(
+                step * self.dt, step, self.env.wind, self.env.downwash, self.env.force
+            )
 
     # ------------------------------------------------------------------ planning
     def _events(self) -> None:
@@ -289,6 +305,10 @@ class _Mission:
             for j, o in enumerate(self.drones)
             if j != i
         ]
+        snapshot = self.versions.copy()
+        if self.link is not None:  # what this drone has received of the others' commits
+            snapshot = self.link.view(i, self.t)
+            neighbours = [self.commit_log[j][v] for j, v in enumerate(snapshot) if j != i]
         res = atomica.plan(
             d.commit,
             t_s,
@@ -308,7 +328,7 @@ class _Mission:
         if not changed:
             d.starvation += 1
         commit = d.commit.splice(res.trajectory, t_s) if changed else d.commit
-        d.pending = _Pending(self.t + p.delta_opt, t_s, commit, changed, self.versions.copy(), res)
+        d.pending = _Pending(self.t + p.delta_opt, t_s, commit, changed, snapshot, res)
 
     def _publish(self, i: int) -> None:
         """Commit drone i's pending plan unless it conflicts with a newer commit of another."""
@@ -336,6 +356,9 @@ class _Mission:
         if pend.changed:
             d.commit = pend.commit.drop_before(self.t - 1.0)
             self.versions[i] += 1
+            if self.link is not None:
+                self.commit_log[i].append(d.commit)
+                self.link.publish(i, int(self.versions[i]), self.t)
             self.ref_origin[i] = -(10**9)
             if self.check_invariant:
                 self._check_invariant(i)
@@ -492,11 +515,15 @@ class _Mission:
             resyncs=sum(d.resyncs for d in ds),
             invariant_violations=self.invariant_violations,
             drones=stats,
+            environment=None if self.env is None else self.env.resolved(),
         )
         if self.trace is not None and self.record_path is not None:
             if self.last is not None and self.last[0] != self.last_recorded:
                 self._append(*self.last)  # the final state, off the recording grid
             if not success:
                 self._event(None, EventKind.FAILURE, f"{reason}: {detail}")
-            write_recording(self.record_path, self.trace.finish(), res.to_dict())
+            trace = self.trace.finish()
+            if self.env_trace is not None:
+                trace = replace(trace, environment=self.env_trace.finish())
+            write_recording(self.record_path, trace, res.to_dict())
         return res

@@ -12,6 +12,7 @@ drone's [T, Mx, My, Mz] = A f for the commanded rotor thrusts f. Later parts
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -26,6 +27,9 @@ from mjswarm.scene import (
     compile_scene,
 )
 from mjswarm.vehicle import VehicleParams, default_vehicle
+
+if TYPE_CHECKING:
+    from mjswarm.environment import Environment
 
 _BAD_STATE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
@@ -57,6 +61,8 @@ class Swarm:
         yaws: (N,) rad start headings; default 0.
         visual: include the drones' visual geoms (only for viewing ``model`` in MuJoCo's viewer;
             the physics is the same, each step a little slower).
+        environment: disturbances (:mod:`mjswarm.environment`): what the controller sees and the
+            external forces of each step; None (default) is the undisturbed physics.
     """
 
     def __init__(
@@ -68,6 +74,7 @@ class Swarm:
         feedforward: bool = True,
         yaws: np.ndarray | None = None,
         visual: bool = False,
+        environment: Environment | None = None,
     ) -> None:
         pos, yaw = check_starts(starts, yaws)
         self.vehicle = default_vehicle() if vehicle is None else vehicle
@@ -80,12 +87,16 @@ class Swarm:
         self.motor_lag = bool(motor_lag)
         self.controller = SE3Controller(self.n, self.vehicle, gains, feedforward)
         self._index_model()
+        self.environment = environment
         n = self.n
         qpos = self.data.qpos.reshape(n, 7)
         qvel = self.data.qvel.reshape(n, 6)
         self._pos, self._quat = qpos[:, 0:3], qpos[:, 3:7]
         self._vel, self._omega = qvel[:, 0:3], qvel[:, 3:6]
         self._ctrl = self.data.ctrl.reshape(n, 4)  # (N, 4) [T, Mx, My, Mz] per drone
+        b0 = int(self._bodies[0])
+        self._xfrc = self.data.xfrc_applied[b0 : b0 + n]  # (N, 6) N, N·m world, a view
+        assert np.array_equal(self._bodies, np.arange(b0, b0 + n))
         assert np.shares_memory(self._ctrl, self.data.ctrl)
         self._alloc_t = np.ascontiguousarray(self.vehicle.allocation.T)  # f row → wrench row
         self._thrusts = np.full((n, 4), self.vehicle.hover_thrust)
@@ -100,12 +111,15 @@ class Swarm:
         if m.nq != 7 * n or m.nv != 6 * n or m.nu != 4 * n:
             raise RuntimeError(f"scene layout: unexpected nq={m.nq}, nv={m.nv}, nu={m.nu}")
         root_to_drone = np.full(m.nbody, -1, dtype=np.int64)
+        bodies: list[int] = []
         for i in range(n):
             body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{DRONE_PREFIX}{i}/")
             jnt = m.body_jntadr[body]
             if body < 0 or m.jnt_qposadr[jnt] != 7 * i or m.jnt_dofadr[jnt] != 6 * i:
                 raise RuntimeError(f"scene layout: drone {i} state is not at its drone-major slot")
             root_to_drone[body] = i
+            bodies.append(body)
+        self._bodies = np.array(bodies)  # (N,) body id of each drone
         for a in range(m.nu):
             want = f"{DRONE_PREFIX}{a // 4}/{WRENCH_ACTUATORS[a % 4]}"
             if m.actuator(a).name != want:
@@ -124,6 +138,12 @@ class Swarm:
     def last_thrusts(self) -> np.ndarray:
         """Rotor thrusts commanded by the last step (N, 4) N, M1..M4 (hover before any step)."""
         return self._thrusts.copy()
+
+    def rotor_thrusts(self) -> np.ndarray:
+        """Rotor thrusts acting now (N, 4) N: commanded ones, or the lagged ones with motor lag."""
+        if not self.motor_lag:
+            return self._thrusts
+        return self.data.act.reshape(self.n, 4) @ self.vehicle.allocation_inv.T
 
     def state(self) -> SwarmState:
         """Copy of the current state of all drones."""
@@ -145,9 +165,16 @@ class Swarm:
         """
         if not isinstance(ref, Reference):
             raise ValueError(f"ref: expected a Reference, got {type(ref).__name__}")
-        thrusts = self.controller(self._pos, self._vel, self._quat, self._omega, ref)
+        env = self.environment
+        if env is None:
+            thrusts = self.controller(self._pos, self._vel, self._quat, self._omega, ref)
+        else:
+            pos, vel = env.observe(self._pos, self._vel)
+            thrusts = self.controller(pos, vel, self._quat, self._omega, ref)
         np.matmul(thrusts, self._alloc_t, out=self._ctrl)  # rotor thrusts → body wrench
         self._thrusts = thrusts
+        if env is not None:
+            env.apply(self._xfrc, self._pos, self._vel, self._quat, self.rotor_thrusts())
         mujoco.mj_step(self.model, self.data)
         self.steps += 1
         return thrusts

@@ -28,6 +28,8 @@ from enum import StrEnum
 import numpy as np
 
 __all__ = [
+    "EnvironmentBuffer",
+    "EnvironmentSeries",
     "EventKind",
     "EventRecord",
     "MissionTrace",
@@ -117,6 +119,7 @@ class MissionTrace:
     min_separation: np.ndarray  # (K,) m, minimum pairwise centre distance (inf for one drone)
     plans: tuple[PlanRecord, ...]
     events: tuple[EventRecord, ...]
+    environment: EnvironmentSeries | None = None  # disturbances, when the scenario has any
 
     @property
     def n_drones(self) -> int:
@@ -127,6 +130,46 @@ class MissionTrace:
     def n_samples(self) -> int:
         """Number of recorded samples K."""
         return int(self.time.shape[0])
+
+
+@dataclass(frozen=True, eq=False)  # eq=False: holds arrays; compare fields explicitly
+class EnvironmentSeries:
+    """Disturbances sampled with the trace (same rate): wind and the forces they caused."""
+
+    effects: tuple[str, ...]  # names of the effects that were on
+    time: np.ndarray  # (K,) s
+    step: np.ndarray  # (K,) int, physics step index
+    wind: np.ndarray  # (K, 3) m/s, world frame
+    downwash: np.ndarray  # (K, N, 3) N, world frame
+    force: np.ndarray  # (K, N, 3) N, total external force (downwash + drag + ground effect)
+
+
+class EnvironmentBuffer:
+    """Collects :class:`EnvironmentSeries` samples during the loop (list appends: µs each)."""
+
+    def __init__(self, effects: tuple[str, ...], n: int) -> None:
+        self.effects = tuple(effects)
+        self.n = int(n)
+        self._rows: list[tuple[float, int, np.ndarray, np.ndarray, np.ndarray]] = []
+
+    def append(
+        self, time: float, step: int, wind: np.ndarray, downwash: np.ndarray, force: np.ndarray
+    ) -> None:
+        """Store one sample: wind (3,) m/s, downwash (N, 3) N, force (N, 3) N (copied)."""
+        self._rows.append((time, step, wind.copy(), downwash.copy(), force.copy()))
+
+    def finish(self) -> EnvironmentSeries:
+        """The samples as arrays."""
+        k, n = len(self._rows), self.n
+        rows = self._rows
+        return EnvironmentSeries(
+            effects=self.effects,
+            time=np.array([r[0] for r in rows], dtype=float),
+            step=np.array([r[1] for r in rows], dtype=np.int64),
+            wind=np.array([r[2] for r in rows], dtype=float).reshape(k, 3),
+            downwash=np.array([r[3] for r in rows], dtype=float).reshape(k, n, 3),
+            force=np.array([r[4] for r in rows], dtype=float).reshape(k, n, 3),
+        )
 
 
 class TraceBuffer:

@@ -38,6 +38,7 @@ from mjswarm.scenario.checks import (
     require,
     short,
 )
+from mjswarm.scenario.environment import EnvironmentOptions, parse_environment
 from mjswarm.scenario.geometry import assign_base_tasks, check_points
 
 SCENARIO_DIR: Path = Path(__file__).resolve().parents[2] / "scenarios"  # repo-root/scenarios
@@ -146,6 +147,7 @@ class Scenario:
     sim: SimOptions = field(default_factory=SimOptions)
     recording: RecordingOptions = field(default_factory=RecordingOptions)
     source: str | None = None  # file it was loaded from (names it in error messages)
+    environment: EnvironmentOptions = field(default_factory=EnvironmentOptions)  # off by default
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -165,6 +167,7 @@ class Scenario:
             ("limits", PlannerLimits),
             ("sim", SimOptions),
             ("recording", RecordingOptions),
+            ("environment", EnvironmentOptions),
         ):
             value = getattr(self, name)
             if not (isinstance(value, kind) or (name == "param_set" and value is None)):
@@ -183,6 +186,13 @@ class Scenario:
             room = d_min + 2.0 * math.sqrt(2.0) * self.sim.start_jitter
             _check_spacing(starts, room, where, "start", "d_min + 2√2 × simulation.start_jitter")
         self._check_param_coverage(where)
+        sensing = self.environment.sensing
+        if sensing is not None and self.sim.protocol == Protocol.SEQUENTIAL:
+            if sensing.commit_delay > 0 or sensing.commit_drop > 0:
+                raise ConfigError(
+                    f"{where}: environment.sensing.commit_delay/commit_drop: expected 0 with "
+                    "simulation.protocol sequential (it has no messages to delay or drop)"
+                )
 
     def _check_param_coverage(self, where: str) -> None:
         """A per-task set must cover the base task of every drone that has no own θ."""
@@ -253,6 +263,10 @@ class Scenario:
             )
         return dataclasses.replace(self, sim=dataclasses.replace(self.sim, **changes))
 
+    def with_environment(self, environment: EnvironmentOptions) -> Scenario:
+        """Copy with the ``environment:`` block replaced (an empty one turns every effect off)."""
+        return dataclasses.replace(self, environment=environment)
+
     def initial_positions(self) -> np.ndarray:
         """(N, 3) m: starts offset by the seeded start jitter (uniform in x, y), or the starts."""
         if self.sim.start_jitter == 0:
@@ -292,6 +306,8 @@ class Scenario:
             out["simulation"] = sim
         if self.recording != RecordingOptions():
             out["recording"] = dataclasses.asdict(self.recording)
+        if self.environment.enabled:
+            out["environment"] = self.environment.to_dict()
         return out
 
 
@@ -330,7 +346,8 @@ def parse_scenario(raw: object, where: str, base_dir: Path | None = None) -> Sce
     Raises:
         ConfigError: naming ``where``, the field path and what was expected.
     """
-    top = ["name", "drones", "params", "params_file", "limits", "simulation", "recording"]
+    top = ["name", "drones", "params", "params_file", "limits", "simulation", "recording",
+           "environment"]  # fmt: skip
     check_keys(raw, where, top, required=["drones"])
     assert isinstance(raw, dict)
     name = raw.get("name", Path(where).stem or "scenario")
@@ -375,6 +392,7 @@ def parse_scenario(raw: object, where: str, base_dir: Path | None = None) -> Sce
 
     sim = _options(raw.get("simulation"), where, SimOptions, "simulation")
     recording = _options(raw.get("recording"), where, RecordingOptions, "recording")
+    environment = parse_environment(raw.get("environment"), where)
     return Scenario(
         name=name,
         starts=np.array(starts),
@@ -385,6 +403,7 @@ def parse_scenario(raw: object, where: str, base_dir: Path | None = None) -> Sce
         sim=sim,
         recording=recording,
         source=where,
+        environment=environment,
     )
 
 

@@ -1,0 +1,253 @@
+"""Aerodynamic forces on N drones, vectorised: downwash, rotor and body drag, ground effect.
+
+Pure functions of the swarm's state; the coefficients come from ``models/cf2_aero.yaml`` (sources
+per line there), overridden field by field by a scenario's ``environment:`` block. The model forms
+are those of gym-pybullet-drones (``BaseAviary._downwash``, ``_drag``, ``_groundEffect``):
+
+- downwash (DSL experiments): a drone Δz below another and Δxy beside it is pushed down by
+  ``c1 (r/4Δz)² exp(-½ (Δxy/β)²)`` N with ``β = c2 Δz + c3`` (used as |β|, floored);
+- rotor drag (Förster 2015): ``F_b = -k ⊙ v_b · Σω`` on the air-relative velocity in the body frame,
+  Σω the sum of the rotor speeds (rad/s, from thrust = k_f ω²); body drag ``-c ⊙ v_b ‖v_b‖``;
+- ground effect (after Shi et al. 2019): each rotor's thrust f gains ``f · C (r/4h)²`` at height h.
+
+Differences from gym-pybullet-drones, all deliberate: downwash acts along world −z (the wake falls
+vertically; gym applies it along the lower drone's body z, the same at hover); drag uses the
+body-frame air-relative velocity (gym multiplies world velocity components by body-axis
+coefficients) so that wind enters; the ground-effect gain is capped at 4/15 instead of clipping the
+height (the same cap at gym's clip height).
+
+The numpy functions are the reference; :func:`wrench_kernel` computes all three in one compiled
+loop over the drones for the 500 Hz loop (tests check that both agree to round-off).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjswarm.errors import ConfigError, read_yaml
+from mjswarm.vehicle import MODELS_DIR
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a declared dependency; numpy path remains
+    numba = None
+
+AERO_FILE: Path = MODELS_DIR / "cf2_aero.yaml"
+RPM_TO_RAD_S: float = 2.0 * math.pi / 60.0  # (rad/s) per rpm
+
+
+@dataclass(frozen=True)
+class AeroCoefficients:
+    """The vehicle's aerodynamic numbers (one line each in ``models/cf2_aero.yaml``)."""
+
+    prop_radius: float  # m
+    thrust_coeff_rpm: float  # N/rpm²
+    downwash: tuple[float, float, float]  # c1 N, c2 1, c3 m
+    downwash_range: float  # m
+    downwash_min_width: float  # m
+    rotor_drag: tuple[float, float, float]  # kg/rad, body x, y, z
+    body_drag: tuple[float, float, float]  # N/(m/s)², body x, y, z
+    ground_effect: float  # 1
+    ground_effect_max_gain: float  # 1
+    dryden_min_airspeed: float  # m/s
+
+    @property
+    def thrust_coeff(self) -> float:
+        """k_f in N/(rad/s)²: rotor thrust f = k_f ω²."""
+        return self.thrust_coeff_rpm / RPM_TO_RAD_S**2
+
+
+@functools.cache
+def default_coefficients() -> AeroCoefficients:
+    """The bundled coefficients (models/cf2_aero.yaml), loaded once; ConfigError if malformed."""
+    raw = read_yaml(AERO_FILE, "aerodynamic coefficients")
+    names = [f for f in AeroCoefficients.__dataclass_fields__]
+    if not isinstance(raw, dict) or sorted(raw) != sorted(names):
+        raise ConfigError(f"{AERO_FILE}: expected exactly the fields {names}")
+    values: dict[str, Any] = {}
+    for key, value in raw.items():
+        vec = value if isinstance(value, list) else [value]
+        if not all(isinstance(x, int | float) and math.isfinite(x) for x in vec):
+            raise ConfigError(f"{AERO_FILE}: {key}: expected finite numbers, got {value!r}")
+        values[key] = tuple(float(x) for x in vec) if isinstance(value, list) else float(value)
+    return AeroCoefficients(**values)
+
+
+def downwash_force(
+    pos: np.ndarray,
+    coefficients: tuple[float, float, float],
+    prop_radius: float,
+    horizontal_range: float,
+    min_width: float,
+) -> np.ndarray:
+    """Downwash on each drone from every drone above it; (N, 3) N, world frame (only z ≠ 0).
+
+    Args:
+        pos: (N, 3) m positions.
+        coefficients: (c1 N, c2, c3 m) of the model in the module docstring.
+        prop_radius: m.
+        horizontal_range: m; a drone farther than this beside another feels none of its wake.
+        min_width: m, floor on the wake width |c2 Δz + c3|.
+    """
+    c1, c2, c3 = coefficients
+    dz = pos[None, :, 2] - pos[:, None, 2]  # (N, N) [i, j]: height of j above i
+    dxy = np.hypot(pos[None, :, 0] - pos[:, None, 0], pos[None, :, 1] - pos[:, None, 1])
+    above = (dz > 0.0) & (dxy < horizontal_range)
+    dz_safe = np.where(above, dz, 1.0)
+    width = np.maximum(np.abs(c2 * dz_safe + c3), min_width)
+    push = c1 * (prop_radius / (4.0 * dz_safe)) ** 2 * np.exp(-0.5 * (dxy / width) ** 2)
+    out = np.zeros_like(pos)
+    out[:, 2] = -np.sum(np.where(above, push, 0.0), axis=1)
+    return out
+
+
+def rotor_speeds(thrusts: np.ndarray, thrust_coeff: float) -> np.ndarray:
+    """(N, 4) rad/s rotor speeds from (N, 4) N rotor thrusts (f = k_f ω², k_f in N/(rad/s)²)."""
+    return np.sqrt(np.maximum(thrusts, 0.0) / thrust_coeff)
+
+
+def drag_force(
+    air_vel: np.ndarray,
+    rot: np.ndarray,
+    omega_sum: np.ndarray,
+    rotor: tuple[float, float, float],
+    body: tuple[float, float, float],
+) -> np.ndarray:
+    """Rotor plus body drag; (N, 3) N, world frame.
+
+    Args:
+        air_vel: (N, 3) m/s velocity relative to the air (drone velocity minus wind), world frame.
+        rot: (N, 3, 3) body → world rotations.
+        omega_sum: (N,) rad/s, sum of each drone's four rotor speeds.
+        rotor: kg/rad per body axis (F_b = -k ⊙ v_b Σω).
+        body: N/(m/s)² per body axis (F_b = -c ⊙ v_b ‖v_b‖).
+    """
+    v_b = np.einsum("nji,nj->ni", rot, air_vel)  # Rᵀ v
+    speed = np.linalg.norm(v_b, axis=1, keepdims=True)
+    f_b = -(np.asarray(rotor) * omega_sum[:, None] + np.asarray(body) * speed) * v_b
+    return np.einsum("nij,nj->ni", rot, f_b)
+
+
+def ground_effect_wrench(
+    pos: np.ndarray,
+    rot: np.ndarray,
+    thrusts: np.ndarray,
+    rotor_positions: np.ndarray,
+    prop_radius: float,
+    coefficient: float,
+    max_gain: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Extra rotor thrust near the floor (z = 0): ((N, 3) N force, (N, 3) N·m torque), world.
+
+    Each rotor's thrust f (N) at height h (m) gains ``f · min(C (r/4h)², max_gain)`` along the
+    body z axis, applied at the rotor (so unequal heights tilt the drone). A drone whose body z
+    points down (tilted beyond 90°) gets none, as in gym-pybullet-drones.
+
+    Args:
+        pos: (N, 3) m.
+        rot: (N, 3, 3) body → world.
+        thrusts: (N, 4) N per rotor.
+        rotor_positions: (4, 3) m in the body frame.
+        prop_radius: m.
+        coefficient: C.
+        max_gain: cap on Δf / f.
+    """
+    arm = np.einsum("nij,rj->nri", rot, rotor_positions)  # (N, 4, 3) rotor offsets, world
+    height = pos[:, None, 2] + arm[:, :, 2]  # (N, 4) m
+    gain = np.full_like(height, max_gain)
+    up = height > 0.0
+    gain[up] = np.minimum(coefficient * (prop_radius / (4.0 * height[up])) ** 2, max_gain)
+    z_b = rot[:, :, 2]  # (N, 3) body z in world
+    extra = thrusts * gain * (z_b[:, 2:3] > 0.0)  # (N, 4) N
+    force = extra.sum(axis=1)[:, None] * z_b
+    torque = np.cross(arm, extra[:, :, None] * z_b[:, None, :]).sum(axis=1)
+    return force, torque
+
+
+def _wrench_kernel(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    quat: np.ndarray,
+    thrusts: np.ndarray,
+    wind: np.ndarray,
+    rotor_positions: np.ndarray,
+    on: np.ndarray,
+    dw: np.ndarray,
+    drag: np.ndarray,
+    ge: np.ndarray,
+    force: np.ndarray,
+    torque: np.ndarray,
+    downwash: np.ndarray,
+) -> None:
+    """All three effects in one loop over drones (compiled with numba; same law as above).
+
+    ``on`` = (downwash, drag, ground effect) flags; ``dw`` = (c1, c2, c3, r, range, min width);
+    ``drag`` = (k_f, rotor x, y, z, body x, y, z); ``ge`` = (r, C, max gain). Writes force,
+    torque and downwash (N, 3), world frame.
+    """
+    n = pos.shape[0]
+    for i in range(n):
+        w, x, y, z = quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]
+        r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+        r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+        r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+        fx = fy = fz = tx = ty = tz = 0.0
+        push = 0.0
+        if on[0]:
+            for j in range(n):
+                dz = pos[j, 2] - pos[i, 2]
+                dxy = math.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1])
+                if j != i and dz > 0.0 and dxy < dw[4]:
+                    width = max(abs(dw[1] * dz + dw[2]), dw[5])
+                    push += dw[0] * (dw[3] / (4.0 * dz)) ** 2 * math.exp(-0.5 * (dxy / width) ** 2)
+            fz -= push
+        downwash[i, 0] = 0.0
+        downwash[i, 1] = 0.0
+        downwash[i, 2] = -push
+        if on[1]:
+            ax, ay, az = vel[i, 0] - wind[0], vel[i, 1] - wind[1], vel[i, 2] - wind[2]
+            bx = r00 * ax + r10 * ay + r20 * az  # Rᵀ (v - w)
+            by = r01 * ax + r11 * ay + r21 * az
+            bz = r02 * ax + r12 * ay + r22 * az
+            omega = 0.0
+            for k in range(4):
+                omega += math.sqrt(max(thrusts[i, k], 0.0) / drag[0])
+            speed = math.sqrt(bx * bx + by * by + bz * bz)
+            gx = -(drag[1] * omega + drag[4] * speed) * bx
+            gy = -(drag[2] * omega + drag[5] * speed) * by
+            gz = -(drag[3] * omega + drag[6] * speed) * bz
+            fx += r00 * gx + r01 * gy + r02 * gz
+            fy += r10 * gx + r11 * gy + r12 * gz
+            fz += r20 * gx + r21 * gy + r22 * gz
+        if on[2] and r22 > 0.0:
+            for k in range(4):
+                px, py, pz = rotor_positions[k, 0], rotor_positions[k, 1], rotor_positions[k, 2]
+                ox = r00 * px + r01 * py + r02 * pz
+                oy = r10 * px + r11 * py + r12 * pz
+                oz = r20 * px + r21 * py + r22 * pz
+                h = pos[i, 2] + oz
+                gain = ge[2]
+                if h > 0.0:
+                    gain = min(ge[1] * (ge[0] / (4.0 * h)) ** 2, ge[2])
+                extra = thrusts[i, k] * gain
+                ex, ey, ez = extra * r02, extra * r12, extra * r22
+                fx += ex
+                fy += ey
+                fz += ez
+                tx += oy * ez - oz * ey
+                ty += oz * ex - ox * ez
+                tz += ox * ey - oy * ex
+        force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
+        torque[i, 0], torque[i, 1], torque[i, 2] = tx, ty, tz
+
+
+HAVE_NUMBA = numba is not None
+wrench_kernel = _wrench_kernel
+if HAVE_NUMBA:
+    wrench_kernel = numba.njit(cache=True, nogil=True)(_wrench_kernel)
