@@ -21,6 +21,9 @@ Entity tree (N drones, `dNN` = zero-padded drone index)::
     plots/thrust/dNN            four series, N per rotor
     plots/planner/{iterations,accepted,cpu_time_ms}/dNN, plots/planner/rejected_total
     events                      text log: arrivals, rejected plans, resyncs, failures
+    world/wind, world/downwash/dNN   with an environment: wind arrow (1 m per m/s) above the
+                                scene, downwash arrows at the drones (DOWNWASH_ARROW m per N)
+    plots/environment/{wind,downwash/dNN,force/dNN}   m/s (x, y, z); N (z); N (x, y, z)
     mission/result, mission/scenario   static text documents (JSON / markdown)
 """
 
@@ -53,6 +56,8 @@ _RED = (230, 40, 40, 255)
 _FLOOR_GREY = (120, 120, 120, 255)
 _FLOOR_MARGIN = 1.5  # m of floor beyond the scene's extent
 _CROSS_HALF = 0.25  # m, half-length of a crossing marker's bars
+DOWNWASH_ARROW = 5.0  # m of arrow per N of downwash force
+_WIND_ARROW_HEIGHT = 1.0  # m above the highest start/goal where the wind arrow starts
 
 
 def drone_entity(i: int) -> str:
@@ -101,6 +106,8 @@ def write_recording(path: str | Path, trace: MissionTrace, result: dict[str, Any
         _send_plans(rec, trace)
         _send_events(rec, trace)
         _send_documents(rec, trace, result_json)
+        if trace.environment is not None:
+            _send_environment(rec, trace)
     finally:
         rr.set_strict_mode(strict)
         rec.flush()
@@ -124,6 +131,7 @@ def recording_blueprint(trace: MissionTrace) -> rrb.Blueprint:
             rrb.TimeSeriesView(origin="plots/speed", name="speed (m/s)"),
             rrb.TimeSeriesView(origin="plots/tracking_error", name="tracking error (m)"),
             rrb.TimeSeriesView(origin="plots/thrust", name="thrust (N per rotor)"),
+            *_environment_views(trace),
         ),
         rrb.Tabs(
             rrb.TextLogView(origin="events", name="events"),
@@ -453,3 +461,67 @@ def _recording_id(trace: MissionTrace, result_json: str) -> str:
     for arr in (trace.time, trace.pos, trace.quat):
         h.update(np.ascontiguousarray(arr).tobytes())
     return str(uuid.UUID(bytes=h.digest()[:16], version=4))
+
+
+def _environment_views(trace: MissionTrace) -> list[Any]:
+    """Blueprint views of the disturbances (none without an environment)."""
+    if trace.environment is None:
+        return []
+    return [
+        rrb.TimeSeriesView(origin="plots/environment/wind", name="wind (m/s)"),
+        rrb.TimeSeriesView(origin="plots/environment/downwash", name="downwash (N)"),
+        rrb.TimeSeriesView(origin="plots/environment/force", name="external force (N)"),
+    ]
+
+
+def _send_environment(rec: rr.RecordingStream, trace: MissionTrace) -> None:
+    """Wind vector and per-drone downwash / total external force, at the trace's samples."""
+    env = trace.environment
+    assert env is not None
+    k, n = env.time.shape[0], trace.n_drones
+    if k == 0:
+        return
+    times = [
+        rr.TimeColumn("sim_time", duration=np.asarray(env.time, dtype=float)),
+        rr.TimeColumn("step", sequence=np.asarray(env.step, dtype=np.int64)),
+    ]
+    colors = _palette(n)
+    rec.log("plots/environment/wind", rr.SeriesLines(names=["x", "y", "z"]), static=True)
+    rec.send_columns(
+        "plots/environment/wind", indexes=times, columns=_scalar_column(env.wind, width=3)
+    )
+    pts = np.concatenate([trace.starts, trace.goals], axis=0)
+    top = np.array([*pts[:, :2].mean(axis=0), pts[:, 2].max() + _WIND_ARROW_HEIGHT])
+    rec.send_columns(
+        "world/wind",
+        indexes=times,
+        columns=rr.Arrows3D.columns(vectors=env.wind, origins=np.tile(top, (k, 1))),
+    )
+    same_grid = trace.n_samples == k and np.array_equal(trace.step, env.step)
+    for i in range(n):
+        d = drone_entity(i)
+        line = rr.SeriesLines(names=d, colors=colors[i : i + 1])
+        rec.log(f"plots/environment/downwash/{d}", line, static=True)
+        rec.send_columns(
+            f"plots/environment/downwash/{d}",
+            indexes=times,
+            columns=_scalar_column(env.downwash[:, i, 2]),
+        )
+        rec.log(
+            f"plots/environment/force/{d}",
+            rr.SeriesLines(names=[f"{d} {a}" for a in "xyz"]),
+            static=True,
+        )
+        rec.send_columns(
+            f"plots/environment/force/{d}",
+            indexes=times,
+            columns=_scalar_column(env.force[:, i], width=3),
+        )
+        if same_grid:
+            rec.send_columns(
+                f"world/downwash/{d}",
+                indexes=times,
+                columns=rr.Arrows3D.columns(
+                    vectors=DOWNWASH_ARROW * env.downwash[:, i], origins=trace.pos[:, i]
+                ),
+            )
