@@ -414,3 +414,68 @@ def test_recording_holds_the_wind_vector_and_the_downwash_per_drone(tmp_path: Pa
             path, f"/plots/environment/downwash/{drone_entity(i)}", "Scalars:scalars"
         )
         assert len(down) == len(steps) and all(v[0] <= 0.0 for v in down)
+
+
+# ------------------------------------------------------------------ tuning CLIs
+ENV_DIR = SCENARIO_DIR / "environments"
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", *args], cwd=REPO, capture_output=True, text=True, timeout=600
+    )
+
+
+@pytest.mark.parametrize("module", ["tuning.evaluate", "tuning.average", "tuning.single"])
+def test_tuning_clis_reject_a_bad_environment_file_in_one_line(tmp_path: Path, module: str) -> None:
+    bad = tmp_path / "env.yaml"
+    bad.write_text("wind: {mean: [1, 2]}\n")
+    study = ["--study", "s", "--storage", str(tmp_path / "d")]
+    extra = [] if module == "tuning.evaluate" else study
+    out = _cli(module, *extra, "--environment", str(bad), "--out", str(tmp_path / "o"))
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "environment.wind.mean" in lines[0], out.stderr
+
+
+def test_every_shipped_environment_file_loads() -> None:
+    files = sorted(ENV_DIR.glob("*.yaml"))
+    assert {f.stem for f in files} >= {"downwash", "wind", "drag", "ground_effect", "sensing"}
+    for f in files:
+        assert load_environment(f).enabled, f
+
+
+def test_evaluate_flies_its_jobs_under_the_environment(tmp_path: Path) -> None:
+    from mjswarm.params import DEFAULT_PARAMS, ParamSet
+    from tuning.evaluate import plan_jobs
+
+    env = load_environment(ENV_DIR / "wind.yaml")
+    jobs = plan_jobs({"hand": ParamSet(shared=DEFAULT_PARAMS)}, [2], 1, 1, environment=env)
+    assert jobs and all(job.scenario().environment == env for job in jobs)
+    out = _cli(
+        "tuning.evaluate", "--sizes", "2", "--scenarios", "1", "--trials", "1",
+        "--deterministic", "3", "--environment", str(ENV_DIR / "wind.yaml"), "--json",
+        "--out", str(tmp_path), "--quiet", "--params", "hand=tuning/defaults/hand_tuned.yaml",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["environment"] == env.to_dict()
+    assert summary["missions"] == 1
+
+
+def test_campaign_settings_carry_the_environment_to_each_mission() -> None:
+    from tuning.campaign import Settings
+    from tuning.objective import EvalSpec, run_spec
+
+    block = load_environment(ENV_DIR / "wind.yaml").to_dict()
+    settings = Settings(approach="average", environment=block)
+    assert settings.identity()["environment"] == block
+    assert "environment" not in Settings(approach="average").identity()
+    with pytest.raises(ConfigError, match="--environment: only with the mission objectives"):
+        Settings(approach="average", objective="synthetic", environment=block)
+    spec = EvalSpec(0, {"m": 4, "T": 1.5, "delta_opt": 0.1}, task=0, seed=1, environment=block)
+    record = run_spec(spec)
+    assert record.status == "ok", record.reason
+    assert record.result is not None and record.result["environment"]["wind"]["mean"] == [
+        1.0, 0.5, 0.0,
+    ]  # fmt: skip

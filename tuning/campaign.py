@@ -29,9 +29,18 @@ from botorch.optim import optimize_acqf_mixed
 from mjswarm.cli import OneLineParser, bad_input
 from mjswarm.errors import ConfigError
 from mjswarm.params import N_BASE_TASKS, ParamSet, PlannerParams, write_param_file
+from mjswarm.scenario.environment import load_environment, parse_environment
 from tuning.executor import EXECUTORS, Executor, make_executor
 from tuning.model import DTYPE, MultiTaskModel
-from tuning.objective import OBJECTIVES, EvalRecord, EvalSpec, penalty_from, resolve, reward
+from tuning.objective import (
+    OBJECTIVES,
+    EvalRecord,
+    EvalSpec,
+    is_mission,
+    penalty_from,
+    resolve,
+    reward,
+)
 from tuning.space import DIM, M_ENCODED, decode, encode, initial_design
 from tuning.store import StoredEval, Study
 
@@ -58,6 +67,7 @@ class Settings:
     num_restarts: int = 4  # acquisition optimiser restarts per m value
     raw_samples: int = 128  # acquisition optimiser raw samples per m value
     eval_timeout: float | None = None  # s, per-evaluation wall-clock limit
+    environment: dict[str, Any] | None = None  # environment block tuned under; None: undisturbed
 
     def __post_init__(self) -> None:
         if self.approach not in ("average", "single"):
@@ -99,12 +109,18 @@ class Settings:
             resolve(self.objective)
         except ValueError as err:
             raise ConfigError(f"--{err}") from None
+        if self.environment is not None:
+            if not is_mission(self.objective):
+                raise ConfigError("--environment: only with the mission objectives")
+            parse_environment(self.environment, "--environment")
 
     def identity(self) -> dict[str, Any]:
         """Stored settings (JSON)."""
         out = asdict(self)
         out["tasks"] = list(self.tasks)
         out.pop("approach")
+        if self.environment is None:
+            out.pop("environment")  # studies from before the option resume unchanged
         if self.approach == "average":
             out.pop("beta_scale")
         return out
@@ -281,6 +297,7 @@ class Campaign:
             objective=self.settings.objective,
             record_path=record,
             wall_limit=self.settings.eval_timeout,
+            environment=self.settings.environment,
         )
 
     def _on_done(self, record: EvalRecord, spec_of: dict[int, EvalSpec]) -> None:
@@ -536,7 +553,13 @@ def parser(prog: str, approach: str) -> argparse.ArgumentParser:
     p.add_argument("--num-restarts", type=int, default=4, help="acquisition restarts per m")
     p.add_argument("--raw-samples", type=int, default=128, help="acquisition raw samples per m")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--environment", type=Path, help="environment block file to tune under")
     return p
+
+
+def environment_block(path: Path) -> dict[str, Any]:
+    """The ``--environment`` file as plain data (stored with the study's settings)."""
+    return load_environment(path).to_dict()
 
 
 def main(approach: Approach, argv: Sequence[str] | None = None) -> int:
@@ -565,6 +588,7 @@ def main(approach: Approach, argv: Sequence[str] | None = None) -> int:
             num_restarts=args.num_restarts,
             raw_samples=args.raw_samples,
             eval_timeout=args.eval_timeout,
+            environment=None if args.environment is None else environment_block(args.environment),
         )
         storage = args.storage or STUDIES_DIR / f"{args.study}.db"
         out = args.out or storage.parent / f"{args.study}.yaml"

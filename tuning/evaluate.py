@@ -38,6 +38,7 @@ import numpy as np
 from mjswarm.cli import OneLineParser, bad_input
 from mjswarm.errors import ConfigError
 from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
+from mjswarm.scenario.environment import load_environment
 from tuning.executor import EXECUTORS, Executor, make_executor
 from tuning.objective import EvalRecord, EvalSpec
 
@@ -104,10 +105,13 @@ class MissionJob:
     planner: str = "ipopt"  # ATOMICA subproblem solver (mjswarm.params.PLANNER_BACKENDS)
     record_path: str | None = None  # .rrd path or None
     wall_limit: float | None = None  # s of wall clock for the mission; None = scenario default
+    environment: Any = None  # EnvironmentOptions flown under; None = undisturbed
 
     def scenario(self) -> Any:
         """The scenario this job flies, mission seed set (:class:`mjswarm.scenario.Scenario`)."""
         scenario = make_scenario(self.size, self.scenario_seed, self.deterministic)
+        if self.environment is not None:
+            scenario = scenario.with_environment(self.environment)
         return scenario.with_options(seed=self.seed, planner=self.planner)
 
 
@@ -163,6 +167,7 @@ def plan_jobs(
     planner: str = "ipopt",
     record_dir: str | Path | None = None,
     wall_limit: float | None = None,
+    environment: Any = None,
 ) -> list[MissionJob]:
     """All missions of an evaluation, ordered by size, scenario, trial, set.
 
@@ -227,6 +232,7 @@ def plan_jobs(
                             planner=planner,
                             record_path=record,
                             wall_limit=wall_limit,
+                            environment=environment,
                         )
                     )
     return jobs
@@ -531,6 +537,7 @@ def parser(prog: str = "python -m tuning.evaluate") -> argparse.ArgumentParser:
     p.add_argument("--deterministic", type=int, help=argparse.SUPPRESS)  # fixed CCP iterations
     p.add_argument("--planner", choices=PLANNER_BACKENDS, default=PLANNER_BACKENDS[0],
                    help="ATOMICA subproblem solver")  # fmt: skip
+    p.add_argument("--environment", type=Path, help="environment block file to fly under")
     return p
 
 
@@ -559,6 +566,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"--workers: expected ≥ 1, got {args.workers}")
         if args.address and args.executor != "ray":
             raise ValueError("--address: only with --executor ray")
+        environment = None if args.environment is None else load_environment(args.environment)
         jobs = plan_jobs(
             sets,
             args.sizes,
@@ -569,6 +577,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             planner=args.planner,
             record_dir=args.record_dir,
             wall_limit=args.wall_limit,
+            environment=environment,
         )
         if args.record_dir is not None:
             args.record_dir.mkdir(parents=True, exist_ok=True)
@@ -594,6 +603,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.deterministic is None
             else f" Deterministic planner: {args.deterministic} CCP iterations."
         )
+        + ("" if environment is None else f" Environment: {', '.join(environment.effects())}.")
     )
     paths = write_outputs(args.out, rows, header)
     cells = summarise(rows)
@@ -605,6 +615,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "seed": args.seed,
         "deterministic": args.deterministic,
         "planner": args.planner,
+        "environment": None if environment is None else environment.to_dict(),
         "missions": len(rows),
         "successes": sum(r.success for r in rows),
         "failures": {s: sum(r.status == s for r in rows) for s in ("failed", "crashed", "hung")},

@@ -49,6 +49,7 @@ class EvalSpec:
     record_path: str | None = None  # .rrd path or None
     wall_limit: float | None = None  # s, per-evaluation wall-clock limit
     payload: Any = None  # picklable job for objectives of the form fn(payload) (e.g. evaluation)
+    environment: dict[str, Any] | None = None  # environment block (mission objectives); None: off
 
     @property
     def planner_params(self) -> PlannerParams:
@@ -111,12 +112,16 @@ def evaluate_mission(
     record_path: str | Path | None,
     wall_limit: float | None = None,
     planner: str = "ipopt",
+    environment: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One real mission of base task ``task`` with every drone at θ (MissionResult dict)."""
     from mjswarm.mission import run_mission  # lazy: tuning imports without MuJoCo
     from mjswarm.scenario import base_task
+    from mjswarm.scenario.environment import parse_environment
 
     scenario = base_task(task).with_options(planner=planner)
+    if environment is not None:
+        scenario = scenario.with_environment(parse_environment(environment, "environment"))
     result = run_mission(scenario, params, seed, record_path=record_path, wall_limit=wall_limit)
     return result.to_dict()
 
@@ -127,9 +132,15 @@ def evaluate_mission_qp(
     seed: int,
     record_path: str | Path | None,
     wall_limit: float | None = None,
+    environment: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """:func:`evaluate_mission` with the QP planner backend (objective ``mission-qp``)."""
-    return evaluate_mission(params, task, seed, record_path, wall_limit, planner="qp")
+    return evaluate_mission(params, task, seed, record_path, wall_limit, "qp", environment)
+
+
+def is_mission(objective: str) -> bool:
+    """True for the objectives that fly a real mission (they take a wall limit, an environment)."""
+    return OBJECTIVES.get(objective, objective) in _MISSION_TARGETS
 
 
 def run_spec(spec: EvalSpec) -> EvalRecord:
@@ -141,7 +152,8 @@ def run_spec(spec: EvalSpec) -> EvalRecord:
         if spec.payload is not None:
             raw = func(spec.payload)
         elif OBJECTIVES.get(spec.objective, spec.objective) in _MISSION_TARGETS:
-            raw = func(*args, wall_limit=spec.wall_limit)
+            env = {} if spec.environment is None else {"environment": spec.environment}
+            raw = func(*args, wall_limit=spec.wall_limit, **env)
         else:
             raw = func(*args)
         result = dict(raw.to_dict() if hasattr(raw, "to_dict") else raw)
