@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+NOISE_BLOCK = 500  # noise samples drawn at once (1 s at 500 Hz): one generator call, not 500
+
 
 class StateSensor:
     """Position and velocity as the controller sees them: delayed by whole steps, plus noise.
@@ -44,6 +46,8 @@ class StateSensor:
         self.head = 0
         self.rng = rng
         self.out = np.zeros((n, 6))
+        self.noise = np.zeros((0, n, 6))  # a block of scaled noise samples, used in order
+        self.noise_index = 0
 
     def __call__(self, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Record the true (N, 3) m, (N, 3) m/s state; return what the controller sees now."""
@@ -53,10 +57,16 @@ class StateSensor:
         slot[:, :3] = pos
         slot[:, 3:] = vel
         self.filled = min(self.filled + 1, size)
-        oldest = (self.head - self.filled + 1) % size  # the state `delay` steps ago, or the first
-        np.copyto(self.out, self.history[oldest])
+        oldest = self.history[(self.head - self.filled + 1) % size]  # `delay` steps ago or first
         if self.noisy:
-            self.out += self.sigma * self.rng.standard_normal(self.out.shape)
+            if self.noise_index == len(self.noise):
+                shape = (NOISE_BLOCK, *self.out.shape)
+                self.noise = self.sigma * self.rng.standard_normal(shape)
+                self.noise_index = 0
+            np.add(oldest, self.noise[self.noise_index], out=self.out)
+            self.noise_index += 1
+        else:
+            np.copyto(self.out, oldest)
         return self.out[:, :3], self.out[:, 3:]
 
 
