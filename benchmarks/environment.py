@@ -6,14 +6,16 @@ same run) and with each effect of ``scenarios/environments/`` and with all of th
 of several repeats, interleaved so that machine load hits all alike. Ratio = µs per step with the
 effect / µs per step without.
 
-Part 2: the hand-tuned parameter set on the 12-drone circle (``scenarios/circle12.yaml``) under
-each environment file: success, mission time T_m, minimum separation, rejected plans. Planner in
+Part 2: parameter sets (default: the hand-tuned one; ``--params NAME=FILE ...`` for others, e.g.
+tuned sets) on the 12-drone circle (``scenarios/circle12.yaml``) under each environment file:
+success, mission time T_m, minimum separation, rejected plans. Planner in
 deterministic mode (a fixed number of CCP iterations per replan, no clock), so that the table shows
 the disturbances, not this machine's load; ``--budget`` flies the CPU-time budget instead.
 
 Prints two tables, then one JSON line. Usage::
 
     python benchmarks/environment.py [--steps 2000] [--repeats 5] [--seeds 1] [--budget]
+        [--params hand=tuning/defaults/hand_tuned.yaml avg=tuning/defaults/paper_average.yaml]
 """
 
 import os
@@ -24,6 +26,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
+from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -104,19 +107,26 @@ def speed_table(steps: int, repeats: int) -> list[dict]:
     return rows
 
 
-def mission_table(seeds: int, budget: bool) -> list[dict]:
+def mission_table(seeds: int, budget: bool, sets: dict[str, str]) -> list[dict]:
     base = load_scenario(SCENARIO_DIR / "circle12.yaml")
     if not budget:
         base = base.with_options(deterministic_iterations=DETERMINISTIC)
-    params = load_param_file(HAND_TUNED)
     rows = []
-    print(f"\n{'environment':<15} {'seed':>4} {'ok':>5} {'T_m[s]':>7} {'min sep[m]':>10} "
-          f"{'rejected':>8} {'reason':<10}")  # fmt: skip
+    print(f"\n{'set':<8} {'environment':<15} {'seed':>4} {'ok':>5} {'T_m[s]':>7} "
+          f"{'min sep[m]':>10} {'rejected':>8} {'reason':<10}")  # fmt: skip
+    for set_name, path in sets.items():
+        rows += _set_rows(base, set_name, load_param_file(path), seeds)
+    return rows
+
+
+def _set_rows(base: Any, set_name: str, params: Any, seeds: int) -> list[dict]:
+    rows = []
     for name in ("none", *EFFECTS):
         env = EnvironmentOptions() if name == "none" else load_environment(ENV_DIR / f"{name}.yaml")
         for seed in range(seeds):
             res = run_mission(base.with_environment(env), params, seed)
             row = {
+                "set": set_name,
                 "environment": name,
                 "seed": seed,
                 "success": res.success,
@@ -129,7 +139,7 @@ def mission_table(seeds: int, budget: bool) -> list[dict]:
             rows.append(row)
             tm = "—" if res.mission_time is None else f"{res.mission_time:.2f}"
             reason = res.reason or ""
-            print(f"{name:<15} {seed:>4} {str(res.success):>5} {tm:>7} "
+            print(f"{set_name:<8} {name:<15} {seed:>4} {str(res.success):>5} {tm:>7} "
                   f"{row['min_separation']:>10} {res.rejected_plans:>8} {reason:<10}")  # fmt: skip
     return rows
 
@@ -140,9 +150,11 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="repeats; the best is kept")
     parser.add_argument("--seeds", type=int, default=1, help="mission seeds per environment")
     parser.add_argument("--budget", action="store_true", help="CPU-time budget planner mode")
+    parser.add_argument("--params", nargs="+", metavar="NAME=FILE", help="parameter sets")
     args = parser.parse_args()
+    pairs = [p.split("=", 1) for p in args.params] if args.params else [["hand", HAND_TUNED]]
     speed = speed_table(args.steps, args.repeats)
-    missions = mission_table(args.seeds, args.budget)
+    missions = mission_table(args.seeds, args.budget, {n: str(f) for n, f in pairs})
     mode = "budget" if args.budget else f"deterministic {DETERMINISTIC}"
     print(json.dumps({"benchmark": "environment", "drones": N_DRONES, "speed": speed,
                       "planner_mode": mode, "missions": missions}))  # fmt: skip

@@ -19,7 +19,7 @@ the undisturbed physics does not call any of this.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -31,10 +31,12 @@ from mjswarm.vehicle import VehicleParams
 
 __all__ = ["Environment", "CommitLink", "StateSensor", "WindField"]
 
+T = TypeVar("T")
 _STREAM = {"wind": 1, "sensing": 2, "commits": 3}  # SeedSequence keys of the random streams
 
 
-def _pick(value: object, default: object) -> object:
+def _pick(value: T | None, default: T) -> T:
+    """The scenario's value, or the vehicle's where the scenario left it null."""
     return default if value is None else value
 
 
@@ -93,8 +95,8 @@ class Environment:
             self._wind = WindField(
                 np.array(wind.mean),
                 wind.sigma,
-                _pick(wind.length, dryden_lengths(wind.altitude)),  # type: ignore[arg-type]
-                float(airspeed),  # type: ignore[arg-type]
+                _pick(wind.length, dryden_lengths(wind.altitude)),
+                float(airspeed),
                 dt,
                 self._rng("wind", wind.seed, seed),
             )
