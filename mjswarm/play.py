@@ -22,6 +22,7 @@ from mjswarm.errors import ConfigError
 from mjswarm.mission import MissionResult, run_mission
 from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
 from mjswarm.scenario import Scenario, circle_scenario, load_scenario
+from mjswarm.scenario.environment import load_environment
 
 PROG = "python -m mjswarm.play"
 RECORDINGS_DIR = Path("recordings")  # default output folder, relative to the working directory
@@ -43,6 +44,7 @@ def build_parser() -> OneLineParser:
     p.add_argument("--wall-limit", type=float, metavar="S", help="wall-clock limit, s")
     p.add_argument("--planner", choices=PLANNER_BACKENDS, help="ATOMICA subproblem solver")
     p.add_argument("--json", action="store_true", help="print one JSON object, nothing else")
+    p.add_argument("--environment", type=Path, metavar="FILE", help="environment block to fly in")
     return p
 
 
@@ -116,6 +118,8 @@ def summary(result: MissionResult, record: Path | None) -> str:
             f"{i:>5}  {d.task:>4}  {p['m']:<3}  {p['T']:<5.3f}  {p['delta_opt']:<5.3f}  "
             f"{arr:>10}  {d.replans:>7}  {d.rejected_plans:>8}  {d.cpu_time:>6.2f}"
         )
+    if r.environment is not None:
+        lines.append(f"environment: {', '.join(r.environment)}")
     if record is not None:
         lines.append(f"recording: {record}  (review: rerun {record})")
     return "\n".join(lines)
@@ -126,6 +130,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         sc = _options(_scenario(args), args)
+        if args.environment is not None:
+            sc = sc.with_environment(load_environment(args.environment))
         params: ParamSet | None = load_param_file(args.params) if args.params else None
         record = _record_path(sc, args)
         result = run_mission(sc, params, record_path=record)

@@ -479,3 +479,12 @@ def test_campaign_settings_carry_the_environment_to_each_mission() -> None:
     assert record.result is not None and record.result["environment"]["wind"]["mean"] == [
         1.0, 0.5, 0.0,
     ]  # fmt: skip
+
+
+def test_play_flies_under_an_environment_file() -> None:
+    out = _cli(
+        "mjswarm.play", str(SCENARIO_DIR / "task0.yaml"), "--environment",
+        str(ENV_DIR / "downwash.yaml"), "--deterministic", "3", "--no-record", "--json",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert list(json.loads(out.stdout)["environment"]) == ["downwash"]
