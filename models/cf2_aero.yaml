@@ -14,6 +14,7 @@ thrust_coeff_rpm: 3.16e-10                   # N/rpm², rotor thrust = k · rpm�
 downwash: [2267.18, 0.16, -0.11]             # c1 N, c2 1, c3 m: F = c1 (r/4Δz)² exp(-½ (Δxy/(c2 Δz + c3))²) [G, Z]
 downwash_range: 10.0                         # m, horizontal distance beyond which a wake is ignored [G]
 downwash_min_width: 1.0e-4                   # m, floor on |c2 Δz + c3| (it crosses 0 at Δz = 0.69 m) [mjswarm]
+downwash_min_dz: 0.1                         # m, floor on Δz in (r/4Δz)²: it diverges for side-by-side flight [mjswarm]
 rotor_drag: [9.1785e-7, 9.1785e-7, 10.311e-7]  # kg/rad, body x, y, z: F_b = -k ⊙ v_b Σω [G, F]
 body_drag: [0.0, 0.0, 0.0]                   # N/(m/s)², parasitic, body x, y, z: F_b = -c ⊙ v_b ‖v_b‖ [R]
 ground_effect: 11.36859                      # Δf = f · C (r/4h)² per rotor at height h [G, S]

@@ -40,6 +40,8 @@ VEHICLE = default_vehicle()
 MASS = VEHICLE.mass
 GAINS = Gains()
 AERO = default_coefficients()
+DW_MODEL = (AERO.downwash, AERO.prop_radius, AERO.downwash_range, AERO.downwash_min_width,
+            AERO.downwash_min_dz)  # fmt: skip
 
 
 def env_of(block: dict, n: int, seed: int = 0) -> Environment:
@@ -68,7 +70,7 @@ def comparable(res: MissionResult) -> dict:
 def test_a_drone_under_another_sinks_and_needs_the_models_extra_thrust() -> None:
     starts = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 2.0]])  # drone 1 hovers 1 m above drone 0
     swarm, thrusts = hover(starts, {"downwash": {}})
-    model = (AERO.downwash, AERO.prop_radius, AERO.downwash_range, AERO.downwash_min_width)
+    model = DW_MODEL
 
     def push(sink: float) -> float:  # N, downward force at the sunk equilibrium
         pos = starts - np.array([[0.0, 0.0, sink], [0.0, 0.0, 0.0]])
@@ -88,11 +90,22 @@ def test_downwash_follows_the_published_formula_and_vanishes_beside_or_above() -
     c1, c2, c3 = AERO.downwash
     r = AERO.prop_radius
     pos = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 1.5], [20.0, 0.0, 1.5]])  # 2: out of range
-    f = downwash_force(pos, AERO.downwash, r, AERO.downwash_range, AERO.downwash_min_width)
+    f = downwash_force(pos, *DW_MODEL)
     beta = c2 * 1.5 + c3
     expected = c1 * (r / (4 * 1.5)) ** 2 * math.exp(-0.5 * (0.05 / beta) ** 2)
     assert f[0] == pytest.approx([0.0, 0.0, -expected], rel=1e-12)
     assert np.all(f[1:] == 0.0)  # above, or beside at the same height: no wake
+
+
+def test_side_by_side_drones_feel_a_bounded_wake() -> None:
+    # One drone 1 mm above another, 0.4 m beside: the fit's (r/4Δz)² would give ~100 N.
+    pos = np.array([[0.0, 0.0, 1.5], [0.4, 0.0, 1.501]])
+    f = downwash_force(pos, *DW_MODEL)[0, 2]
+    c1, c2, c3 = AERO.downwash
+    beta = abs(c2 * 0.001 + c3)
+    floored = c1 * (AERO.prop_radius / (4 * AERO.downwash_min_dz)) ** 2
+    assert -f == pytest.approx(floored * math.exp(-0.5 * (0.4 / beta) ** 2), rel=1e-9)
+    assert -f < 0.05 * MASS * GRAVITY
 
 
 def test_compiled_kernel_equals_the_numpy_reference_functions() -> None:
@@ -106,7 +119,7 @@ def test_compiled_kernel_equals_the_numpy_reference_functions() -> None:
     wind = np.array([0.5, -1.0, 0.2])
     rot = quat_to_rotation(quat)
     rp = np.ascontiguousarray(VEHICLE.rotor_positions)
-    dw = (AERO.downwash, AERO.prop_radius, AERO.downwash_range, AERO.downwash_min_width)
+    dw = DW_MODEL
     drag = ((1e-6, 2e-6, 3e-6), (0.01, 0.02, 0.03))
     ge = (AERO.prop_radius, AERO.ground_effect, AERO.ground_effect_max_gain)
     omega = rotor_speeds(thrusts, AERO.thrust_coeff).sum(axis=1)

@@ -85,6 +85,7 @@ class Environment:
                 _pick(dw.prop_radius, c.prop_radius),
                 _pick(dw.horizontal_range, c.downwash_range),
                 c.downwash_min_width,
+                c.downwash_min_dz,
             )
         wind = options.wind
         self._wind: WindField | None = None
@@ -131,7 +132,7 @@ class Environment:
         effects = (self._downwash, self._drag, self._ground)
         self.applies_forces = any(x is not None for x in effects)
         self._on = np.array([x is not None for x in effects])
-        self._dw = np.zeros(6)
+        self._dw = np.zeros(7)
         if self._downwash is not None:
             self._dw = np.array([*self._downwash[0], *self._downwash[1:]], dtype=float)
         rotor, body = self._drag if self._drag is not None else ((0.0,) * 3, (0.0,) * 3)
@@ -192,7 +193,7 @@ class Environment:
         """The block as flown: every null field replaced by the number used (for results)."""
         out = self.options.to_dict()
         if self._downwash is not None:
-            coeffs, radius, reach, _ = self._downwash
+            coeffs, radius, reach, _, _ = self._downwash
             out["downwash"].update(coefficients=list(coeffs), prop_radius=radius)
             out["downwash"]["horizontal_range"] = reach
         if "wind" in out:

@@ -5,7 +5,10 @@ per line there), overridden field by field by a scenario's ``environment:`` bloc
 are those of gym-pybullet-drones (``BaseAviary._downwash``, ``_drag``, ``_groundEffect``):
 
 - downwash (DSL experiments): a drone Δz below another and Δxy beside it is pushed down by
-  ``c1 (r/4Δz)² exp(-½ (Δxy/β)²)`` N with ``β = c2 Δz + c3`` (used as |β|, floored);
+  ``c1 (r/4Δz)² exp(-½ (Δxy/β)²)`` N with ``β = c2 Δz + c3`` (used as |β|, floored). Guard
+  added here: Δz in (r/4Δz)² is floored at ``downwash_min_dz`` (0.1 m). Unguarded, the fit
+  diverges as Δz → 0: two drones side by side 0.45 m apart, one 8 mm higher, gave the lower one
+  0.17 N (half its weight) in the 4-drone base task, and 1 mm higher would give ~100 N;
 - rotor drag (Förster 2015): ``F_b = -k ⊙ v_b · Σω`` on the air-relative velocity in the body frame,
   Σω the sum of the rotor speeds (rad/s, from thrust = k_f ω²); body drag ``-c ⊙ v_b ‖v_b‖``;
 - ground effect (after Shi et al. 2019): each rotor's thrust f gains ``f · C (r/4h)²`` at height h.
@@ -51,6 +54,7 @@ class AeroCoefficients:
     downwash: tuple[float, float, float]  # c1 N, c2 1, c3 m
     downwash_range: float  # m
     downwash_min_width: float  # m
+    downwash_min_dz: float  # m
     rotor_drag: tuple[float, float, float]  # kg/rad, body x, y, z
     body_drag: tuple[float, float, float]  # N/(m/s)², body x, y, z
     ground_effect: float  # 1
@@ -85,6 +89,7 @@ def downwash_force(
     prop_radius: float,
     horizontal_range: float,
     min_width: float,
+    min_dz: float,
 ) -> np.ndarray:
     """Downwash on each drone from every drone above it; (N, 3) N, world frame (only z ≠ 0).
 
@@ -94,6 +99,7 @@ def downwash_force(
         prop_radius: m.
         horizontal_range: m; a drone farther than this beside another feels none of its wake.
         min_width: m, floor on the wake width |c2 Δz + c3|.
+        min_dz: m, floor on Δz in the magnitude term c1 (r/4Δz)².
     """
     c1, c2, c3 = coefficients
     dz = pos[None, :, 2] - pos[:, None, 2]  # (N, N) [i, j]: height of j above i
@@ -101,7 +107,8 @@ def downwash_force(
     above = (dz > 0.0) & (dxy < horizontal_range)
     dz_safe = np.where(above, dz, 1.0)
     width = np.maximum(np.abs(c2 * dz_safe + c3), min_width)
-    push = c1 * (prop_radius / (4.0 * dz_safe)) ** 2 * np.exp(-0.5 * (dxy / width) ** 2)
+    magnitude = c1 * (prop_radius / (4.0 * np.maximum(dz_safe, min_dz))) ** 2
+    push = magnitude * np.exp(-0.5 * (dxy / width) ** 2)
     out = np.zeros_like(pos)
     out[:, 2] = -np.sum(np.where(above, push, 0.0), axis=1)
     return out
@@ -187,7 +194,8 @@ def _wrench_kernel(
 ) -> None:
     """All three effects in one loop over drones (compiled with numba; same law as above).
 
-    ``on`` = (downwash, drag, ground effect) flags; ``dw`` = (c1, c2, c3, r, range, min width);
+    ``on`` = (downwash, drag, ground effect) flags; ``dw`` = (c1, c2, c3, r, range, min width,
+    min Δz);
     ``drag`` = (k_f, rotor x, y, z, body x, y, z); ``ge`` = (r, C, max gain). Writes force,
     torque and downwash (N, 3), world frame.
     """
@@ -205,7 +213,8 @@ def _wrench_kernel(
                 dxy = math.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1])
                 if j != i and dz > 0.0 and dxy < dw[4]:
                     width = max(abs(dw[1] * dz + dw[2]), dw[5])
-                    push += dw[0] * (dw[3] / (4.0 * dz)) ** 2 * math.exp(-0.5 * (dxy / width) ** 2)
+                    magnitude = dw[0] * (dw[3] / (4.0 * max(dz, dw[6]))) ** 2
+                    push += magnitude * math.exp(-0.5 * (dxy / width) ** 2)
             fz -= push
         downwash[i, 0] = 0.0
         downwash[i, 1] = 0.0
