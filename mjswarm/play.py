@@ -27,6 +27,7 @@ from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
 from mjswarm.scenario import Scenario, circle_scenario, load_scenario
+from mjswarm.scenario.environment import load_environment
 
 if TYPE_CHECKING:  # the mission (MuJoCo, CasADi) is imported only once the input is checked
     from mjswarm.mission import MissionResult
@@ -68,6 +69,7 @@ def build_parser() -> OneLineParser:
     p.add_argument("--wall-limit", type=float, metavar="S", help="wall-clock limit, s")
     p.add_argument("--planner", choices=PLANNER_BACKENDS, help="ATOMICA subproblem solver")
     p.add_argument("--json", action="store_true", help="print one JSON object, nothing else")
+    p.add_argument("--environment", type=Path, metavar="FILE", help="environment block to fly in")
     return p
 
 
@@ -150,6 +152,8 @@ def summary(result: MissionResult, record: Path | None) -> str:
             f"{i:>5}  {d.task:>4}  {p['m']:<3}  {p['T']:<5.3f}  {p['delta_opt']:<5.3f}  "
             f"{arr:>10}  {d.replans:>7}  {d.rejected_plans:>8}  {d.cpu_time:>6.2f}"
         )
+    if r.environment is not None:
+        lines.append(f"environment: {', '.join(r.environment)}")
     if record is not None:
         lines.append(f"recording: {record}  (review: rerun {record})")
     return "\n".join(lines)
@@ -160,6 +164,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         sc = _options(_scenario(args), args)
+        if args.environment is not None:
+            sc = sc.with_environment(load_environment(args.environment))
         params: ParamSet | None = load_param_file(args.params) if args.params else None
         record = _record_path(sc, args)
         check_outputs([("--record", record)], inputs=[args.scenario, args.params])

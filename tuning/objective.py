@@ -51,6 +51,7 @@ class EvalSpec:
     record_path: str | None = None  # .rrd path or None
     wall_limit: float | None = None  # s, per-evaluation wall-clock limit
     payload: Any = None  # picklable job for objectives of the form fn(payload) (e.g. evaluation)
+    environment: dict[str, Any] | None = None  # environment block (mission objectives); None: off
 
     @property
     def planner_params(self) -> PlannerParams:
@@ -113,6 +114,7 @@ def evaluate_mission(
     record_path: str | Path | None,
     wall_limit: float | None = None,
     planner: str | None = None,
+    environment: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One real mission of base task ``task`` with every drone at θ (MissionResult dict).
 
@@ -120,10 +122,13 @@ def evaluate_mission(
     """
     from mjswarm.mission import run_mission  # lazy: tuning imports without MuJoCo
     from mjswarm.scenario import base_task
+    from mjswarm.scenario.environment import parse_environment
 
     scenario = base_task(task)
     if planner is not None:
         scenario = scenario.with_options(planner=planner)
+    if environment is not None:
+        scenario = scenario.with_environment(parse_environment(environment, "environment"))
     result = run_mission(scenario, params, seed, record_path=record_path, wall_limit=wall_limit)
     return result.to_dict()
 
@@ -134,9 +139,15 @@ def evaluate_mission_qp(
     seed: int,
     record_path: str | Path | None,
     wall_limit: float | None = None,
+    environment: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """:func:`evaluate_mission` with the QP planner backend (objective ``mission-qp``)."""
-    return evaluate_mission(params, task, seed, record_path, wall_limit, planner="qp")
+    return evaluate_mission(params, task, seed, record_path, wall_limit, "qp", environment)
+
+
+def is_mission(objective: str) -> bool:
+    """True for the objectives that fly a real mission (they take a wall limit, an environment)."""
+    return OBJECTIVES.get(objective, objective) in _MISSION_TARGETS
 
 
 def evaluate_mission_ipopt(
@@ -145,9 +156,10 @@ def evaluate_mission_ipopt(
     seed: int,
     record_path: str | Path | None,
     wall_limit: float | None = None,
+    environment: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """:func:`evaluate_mission` with the Ipopt planner backend (objective ``mission-ipopt``)."""
-    return evaluate_mission(params, task, seed, record_path, wall_limit, planner="ipopt")
+    return evaluate_mission(params, task, seed, record_path, wall_limit, "ipopt", environment)
 
 
 def run_spec(spec: EvalSpec) -> EvalRecord:
@@ -159,7 +171,8 @@ def run_spec(spec: EvalSpec) -> EvalRecord:
         if spec.payload is not None:
             raw = func(spec.payload)
         elif OBJECTIVES.get(spec.objective, spec.objective) in _MISSION_TARGETS:
-            raw = func(*args, wall_limit=spec.wall_limit)
+            env = {} if spec.environment is None else {"environment": spec.environment}
+            raw = func(*args, wall_limit=spec.wall_limit, **env)
         else:
             raw = func(*args)
         result = dict(raw.to_dict() if hasattr(raw, "to_dict") else raw)
