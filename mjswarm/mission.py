@@ -226,7 +226,7 @@ class _Mission:
         self.versions = np.zeros(self.n, dtype=int)
         self.profile = resolve_profile(scenario.sim.compute_profile)
         self.commit_log = [[d.commit] for d in self.drones]  # [j][v]: version v of j's commit
-        self.timeout = scenario.timeout(min(p.T for p in drone_params))
+        self.timeout = scenario.timeout(drone_params)
         self.wall_limit = scenario.sim.wall_limit if wall_limit is None else float(wall_limit)
         self.check_invariant = check_invariant
         self.invariant_violations = 0

@@ -3,7 +3,7 @@
 Examples::
 
     python -m mjswarm.play scenarios/task3.yaml
-    python -m mjswarm.play scenarios/circle12.yaml --params scenarios/per_task_params.yaml
+    python -m mjswarm.play scenarios/circle12.yaml --params tuning/defaults/paper_single.yaml
     python -m mjswarm.play --circle 8 --radius 10 --seed 3 --json --no-record
 
 Exit status: 0 when the mission ran (also when it failed as a flight), 2 on bad input (checked,

@@ -50,6 +50,7 @@ _LEVELS = {
     EventKind.ARRIVAL: "INFO",
     EventKind.REJECTED_PLAN: "WARN",
     EventKind.RESYNC: "WARN",
+    EventKind.DETOUR: "INFO",
     EventKind.FAILURE: "ERROR",
     EventKind.INFO: "DEBUG",
 }

@@ -299,10 +299,14 @@ def test_late_commits_cost_rejections_not_separation() -> None:
 def test_without_environment_results_equal_those_before_issue_15(name: str) -> None:
     golden = json.loads(GOLDEN.read_text())["results"]
     sc = load_scenario(SCENARIO_DIR / f"{name}.yaml")
-    res = run_mission(sc.with_options(deterministic_iterations=6))
+    # The golden file was flown with the Ipopt backend (then the default), before the compute
+    # model added fields to the result: compare those fields.
+    res = run_mission(sc.with_options(deterministic_iterations=6, planner="ipopt"))
     assert res.environment is None
-    want = golden[sc.name]
-    assert comparable(res) == {k: v for k, v in want.items() if k != "environment"}
+    want = {k: v for k, v in golden[sc.name].items() if k != "environment"}
+    got = comparable(res)
+    got["drones"] = [{k: d[k] for k in want["drones"][0]} for d in got["drones"]]
+    assert {k: got[k] for k in want} == want
 
 
 def test_an_environment_of_zero_magnitude_flies_bit_identically() -> None:
@@ -361,7 +365,7 @@ BAD_BLOCKS = [
     ("{wind: {sigma: [0.1, -0.1, 0]}}", "environment.wind.sigma: expected a list of 3 numbers ≥ 0"),
     ("{wind: {seed: -1}}", "environment.wind.seed: expected null or an integer ≥ 0"),
     ("{downwash: 1}", "environment.downwash: expected a mapping"),
-    ("{drag: {rotor: [1, .nan, 1]}}", "environment.drag.rotor: expected a list of 3 numbers ≥ 0"),
+    ("{drag: {rotor: [1, .nan, 1]}}", "environment.drag.rotor[1]: expected a finite number"),
     ("{sensing: {commit_drop: 1.0}}", "environment.sensing.commit_drop: expected a probability"),
     ("{sensing: {latency: -0.01}}", "environment.sensing.latency: expected a finite number ≥ 0"),
     ("{ground_effect: {coefficient: true}}", "environment.ground_effect.coefficient: expected"),

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from mjswarm.mission import ARRIVAL_RADIUS, MissionResult, run_mission
 from mjswarm.params import DEFAULT_PARAMS, ParamSet, PlannerParams, load_param_file
 from mjswarm.scenario import (
-    SCENARIO_DIR,
     Protocol,
     Scenario,
     assign_base_tasks,
@@ -17,6 +18,7 @@ from mjswarm.scenario import (
     parse_scenario,
 )
 
+PAPER_SINGLE = Path(__file__).resolve().parent.parent / "tuning" / "defaults" / "paper_single.yaml"
 TRACKING_MARGIN = 0.05  # m, physical separation may fall this far below d_min (tracking error)
 DETERMINISTIC = 6  # CCP iterations per replan in deterministic mode
 
@@ -65,7 +67,7 @@ def test_twelve_drone_circle_of_the_paper_succeeds_without_contact() -> None:
 
 
 def test_drones_load_the_parameters_of_their_base_task() -> None:
-    per_task = load_param_file(SCENARIO_DIR / "per_task_params.yaml")
+    per_task = load_param_file(PAPER_SINGLE)
     # The paper's scenario figure: the first drone's path crosses two others -> task 3.
     raw = {
         "name": "figure",

@@ -33,6 +33,8 @@ from mjswarm.scenario import (
 )
 
 # DESIGN §7 table: drones, crossings per drone, base task per drone.
+PAPER_SINGLE = Path(__file__).resolve().parent.parent / "tuning" / "defaults" / "paper_single.yaml"
+
 BASE_TABLE = {
     0: (1, [0], [0]),
     1: (2, [1, 1], [1, 1]),
@@ -216,14 +218,14 @@ def paper_figure_scenario(tmp_path: Path) -> Path:
         {"start": [6.0, -6.0, 1.5], "goal": [-6.0, -6.0, 1.5]},  # 4 green
         {"start": [5.0, 2.0, 1.5], "goal": [5.0, 4.0, 1.5]},  # 5 red
     ]
-    write(tmp_path, load_param_file(SCENARIO_DIR / "per_task_params.yaml").to_yaml_dict(), "p.yaml")
+    write(tmp_path, load_param_file(PAPER_SINGLE).to_yaml_dict(), "p.yaml")
     return write(tmp_path, {"drones": drones, "params_file": "p.yaml"})
 
 
 def test_paper_figure_drone_crossing_two_paths_loads_task_3(tmp_path: Path) -> None:
     sc = load_scenario(paper_figure_scenario(tmp_path))
     np.testing.assert_array_equal(sc.tasks(), [3, 1, 1, 0, 0, 0])
-    table = load_param_file(SCENARIO_DIR / "per_task_params.yaml")
+    table = load_param_file(PAPER_SINGLE)
     resolved = sc.resolve_params()
     assert resolved[0] == table.for_task(3) == PlannerParams(4, 0.798, 0.075)
     assert resolved[3] == resolved[4] == table.for_task(0)
@@ -231,7 +233,7 @@ def test_paper_figure_drone_crossing_two_paths_loads_task_3(tmp_path: Path) -> N
 
 
 def test_per_task_params_file_holds_table_1() -> None:
-    ps = load_param_file(SCENARIO_DIR / "per_task_params.yaml")
+    ps = load_param_file(PAPER_SINGLE)
     assert ps.per_task is not None and sorted(ps.per_task) == list(range(6))
     assert ps.for_task(5) == PlannerParams(4, 1.175, 0.025)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -223,19 +224,22 @@ class Scenario:
         """Number of drones N."""
         return int(self.starts.shape[0])
 
-    def timeout(self, horizon: float | None = None) -> float:
+    def timeout(self, params: Sequence[PlannerParams] = ()) -> float:
         """Sim-time limit (s): ``sim.timeout`` or 3 × (longest straight path / v) + 10 s.
 
-        v is v_max, or, for a planning horizon T (s, the shortest flown), min(v_max, a_max·T/2):
-        every plan ends at rest within its horizon, so a short horizon caps the cruise speed
-        (a drone must be able to stop within T) and the limit must leave room for it.
+        v is v_max, capped by what the slowest θ flown allows: every plan ends at rest within
+        its horizon T, so a drone cruises at most at a_max·T/2 (it must be able to stop within
+        T); when δ_opt ≥ T − h, each plan starts where the last one came to rest (stop and go),
+        about a_max·T/8 on average. The limit leaves room for that, so such a θ is slow, not
+        timed out.
         """
         if self.sim.timeout is not None:
             return float(self.sim.timeout)
         longest = float(np.max(np.linalg.norm(self.goals - self.starts, axis=1)))
         speed = self.limits.v_max
-        if horizon is not None:
-            speed = min(speed, 0.5 * self.limits.a_max * float(horizon))
+        for p in params:
+            stop_and_go = p.delta_opt >= p.T - p.h - 1e-9
+            speed = min(speed, self.limits.a_max * p.T / (8.0 if stop_and_go else 2.0))
         return TIMEOUT_FACTOR * longest / speed + TIMEOUT_CONSTANT
 
     def tasks(self) -> np.ndarray:
