@@ -19,7 +19,7 @@ from tuning.space import random_params
 from tuning.synthetic import average_optimum, optimum, true_time
 
 REPO = Path(__file__).resolve().parent.parent
-CHEAP = dict(fit_maxiter=20, num_restarts=1, raw_samples=16)
+CHEAP = dict(fit_maxiter=20, polish=1)
 
 
 def run(tmp_path, approach, iterations, name="s", executor=None, **kw):
@@ -59,7 +59,7 @@ def test_average_approach_beats_random_search(tmp_path):
             init_per_task=3,
             objective="synthetic",
         )
-        theta = camp.approach.recommend(camp.final_model()[0], camp.settings).shared
+        theta = camp.approach.recommend(*camp.final_model(), camp.settings).shared
         bo.append(np.mean([true_time(theta, t) for t in tasks]) - opt)
         rng = np.random.default_rng(seed)
         n_theta = summary["evaluations"] // len(tasks)  # same evaluations, every θ on all tasks
@@ -208,10 +208,8 @@ def test_resume_after_sigkill_reproduces_an_uninterrupted_run(tmp_path):
         "1",
         "--fit-maxiter",
         "30",
-        "--num-restarts",
+        "--polish",
         "2",
-        "--raw-samples",
-        "32",
         "--quiet",
         "--json",
     ]

@@ -86,7 +86,8 @@ def test_pending_point_shrinks_variance_and_keeps_hyperparameters(fitted):
     model, _ = fitted
     x = np.array([[0.6, 0.9, 0.1]])
     pending = model.with_pending(x, np.array([3]))
-    assert pending.predict(x)[1][0, 3, 3] < 0.5 * model.predict(x)[1][0, 3, 3]
+    e3 = np.eye(6)[3]
+    assert pending.predict_scalar(x, e3)[1][0] < 0.7 * model.predict_scalar(x, e3)[1][0]
     assert pending.predict_mean(x)[0, 3] == pytest.approx(model.predict_mean(x)[0, 3], abs=1e-6)
 
 

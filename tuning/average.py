@@ -4,10 +4,12 @@ Each decision: (1) the incumbent is the best, over evaluated θ, of the task ave
 rewards and, for tasks not observed at that θ, the posterior means (imputation); (2) θ maximises
 LogEI of the averaged objective, whose posterior is the scalarisation of the all-task posterior
 with weights 1/T mapped through the per-task standardisation (mean (1/T)Σμ_t, variance
-(1/T²)ΣΣΣ_tt'); m by enumeration, T and δ_opt continuous; (3) the task evaluated is the one with the
-largest single-task LogEI at θ. A batch of several points (parallel workers) is decided by kriging
-believer: each chosen point is added as a pending observation at its posterior mean before the next.
-The recommendation is the argmax of the posterior mean of the average.
+(1/T²)ΣΣΣ_tt'); m by enumeration, T and δ_opt continuous (:func:`tuning.acquire.maximise`); (3) the
+task evaluated is the one with the largest single-task LogEI at θ. A batch of several points
+(parallel workers), and the points still flying, are handled by kriging believer: each is added as
+a pending observation at its posterior mean before the next point is chosen. The recommendation
+follows :func:`tuning.acquire.recommend` on the average (never worse in posterior mean than the best
+evaluated θ, and where the posterior is confident).
 """
 
 from __future__ import annotations
@@ -17,15 +19,15 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
-from botorch.acquisition import LogExpectedImprovement, PosteriorMean
 
-from mjswarm.params import ParamSet
-from tuning.campaign import Data, Settings, main, maximize_mixed
-from tuning.model import DTYPE, MultiTaskModel
-from tuning.space import decode
+from mjswarm.params import ParamSet, PlannerParams
+from tuning.acquire import log_ei, maximise, recommend
+from tuning.campaign import Data, Pending, Settings
+from tuning.model import DTYPE, GPModel
+from tuning.space import decode, initial_design
 
 
-def imputed_table(model: MultiTaskModel, data: Data) -> tuple[np.ndarray, np.ndarray]:
+def imputed_table(model: GPModel, data: Data) -> tuple[np.ndarray, np.ndarray]:
     """Observed-or-imputed rewards at every evaluated θ.
 
     Returns:
@@ -47,22 +49,22 @@ def imputed_table(model: MultiTaskModel, data: Data) -> tuple[np.ndarray, np.nda
     return unique, table
 
 
-def incumbent(model: MultiTaskModel, data: Data) -> float:
+def incumbent(model: GPModel, data: Data) -> float:
     """Best task-averaged observed-or-imputed reward over the evaluated θ (−s)."""
     _, table = imputed_table(model, data)
     return float(table.mean(axis=1).max())
 
 
-def choose_task(model: MultiTaskModel, data: Data, x: np.ndarray) -> int:
+def choose_task(model: GPModel, data: Data, x: np.ndarray) -> int:
     """Model task with the largest single-task LogEI at encoded θ ``x`` (3,), original units."""
-    x_t = torch.tensor(np.asarray(x, dtype=float)[None, None, :], dtype=DTYPE)
+    x_t = torch.tensor(np.asarray(x, dtype=float)[None, :], dtype=DTYPE)
     values = []
     for t in range(model.n_tasks):
         mine = data.y[data.task == t]
         best = float(mine.max()) if mine.size else float(model.predict_mean(x[None])[0, t])
-        acq = LogExpectedImprovement(model.model, best, posterior_transform=model.task_transform(t))
+        weights = np.eye(model.n_tasks)[t]
         with torch.no_grad():
-            values.append(float(acq(x_t)))
+            values.append(float(log_ei(model, weights, best)(x_t)[0]))
     return int(np.argmax(values))
 
 
@@ -70,41 +72,59 @@ class AverageApproach:
     """The average approach as a campaign :class:`~tuning.campaign.Approach`."""
 
     name = "average"
+    uses_model = True
+
+    def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
+        """The Latin-hypercube initial design."""
+        return initial_design(list(settings.tasks), settings.init_per_task, settings.seed)
+
+    def per_iteration(self, settings: Settings) -> int:
+        """One evaluation per iteration."""
+        return 1
 
     def batch_size(self, settings: Settings) -> int:
         """Points per round: ``settings.batch`` (the number of workers)."""
         return settings.batch
 
     def propose(
-        self, model: MultiTaskModel, data: Data, settings: Settings, round_index: int, size: int
+        self,
+        model: GPModel | None,
+        data: Data,
+        settings: Settings,
+        round_index: int,
+        size: int,
+        pending: Pending,
     ) -> list[tuple[np.ndarray, int]]:
         """``size`` (θ, task) decided sequentially with kriging-believer pending points."""
+        assert model is not None
         best_f = incumbent(model, data)
+        weights = np.full(model.n_tasks, 1.0 / model.n_tasks)
         points: list[tuple[np.ndarray, int]] = []
-        current = model
         for _ in range(size):
-            acq = LogExpectedImprovement(
-                current.model, best_f, posterior_transform=current.average_transform()
-            )
-            x, _ = maximize_mixed(acq, settings)
-            task = choose_task(current, data, x)
-            points.append((x, task))
-            if len(points) < size:
-                current = model.with_pending(
-                    np.array([p[0] for p in points]), np.array([p[1] for p in points])
+            believed = list(pending) + points
+            current = (
+                model
+                if not believed
+                else model.with_pending(
+                    np.array([p[0] for p in believed]), np.array([p[1] for p in believed])
                 )
+            )
+            x, _ = maximise(log_ei(current, weights, best_f), len(current.y), settings.polish)
+            points.append((x, choose_task(current, data, x)))
         return points
 
-    def recommend(self, model: MultiTaskModel, settings: Settings) -> ParamSet:
-        """One θ: argmax of the posterior mean of the task average."""
-        acq = PosteriorMean(model.model, posterior_transform=model.average_transform())
-        x, _ = maximize_mixed(acq, settings)
-        return ParamSet(shared=decode(x))
+    def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
+        """One θ for all tasks (see :func:`tuning.acquire.recommend`)."""
+        assert model is not None
+        weights = np.full(model.n_tasks, 1.0 / model.n_tasks)
+        return ParamSet(shared=decode(recommend(model, weights, data.x)))
 
 
 def cli(argv: Sequence[str] | None = None) -> int:
     """``python -m tuning.average`` (flags: see ``--help``)."""
-    return main(AverageApproach(), argv)
+    from tuning.cli import campaign_main
+
+    return campaign_main(AverageApproach(), argv)
 
 
 if __name__ == "__main__":

@@ -1,21 +1,32 @@
-"""The campaign loop and CLI shared by the average and single-task approaches (DESIGN §9).
+"""The campaign loop shared by the approaches (average, single-task, random; DESIGN §9).
 
 A campaign is a deterministic sequence of rounds. Round 0 is the initial design; every later round
-builds the multi-task GP from the stored evaluations (warm-started from the hyperparameters stored
-with the previous round, refitted every round below ``refit_threshold`` observations and every
-``refit_every`` rounds above it, conditioned only in between), lets the approach propose a batch,
-stores the batch and runs it on the executor. Every input of a decision is stored or derived from
-what is stored (torch seed = f(seed, round)), so rerunning the same command resumes a killed
-campaign and ends with exactly the evaluations of an uninterrupted run. A batch is decided before
-any of it runs, so the answers do not depend on the executor or on which worker finishes first.
+is one *decision*: build the GP from stored evaluations, let the approach propose a batch, store the
+batch (as ``running``) and fly it on the executor.
+
+Inputs of a decision are fixed by round membership, never by timing. Without overlap, the
+decision of round r+1 sees every evaluation of rounds ≤ r. With overlap (the default), it is made
+while round r flies: it sees the finished rounds ≤ r−1 and takes round r's points as pending
+(kriging-believer) observations, so workers do not wait for the optimiser and the answers still do
+not depend on the executor or on which worker finishes first. Rerunning the same command resumes a
+killed campaign with exactly the decisions of an uninterrupted run: the round being flown when it
+died is flown again (its unfinished evaluations) while the next decision is made from the same
+inputs.
+
+Model fits are warm-started from the hyperparameters stored with the previous round and refitted
+only on evidence: the standardised one-step-ahead prediction errors z_i of the observations since
+the last fit (free from the Cholesky factor, z = L⁻¹y in evaluation order) should be N(0, 1) if the
+hyperparameters are right; when |Σ(z_i² − 1)| / √(2k) over those k observations exceeds
+``refit_z``, the model is refitted (at most ``fit_maxiter`` L-BFGS iterations), otherwise it is only
+conditioned on the new data. Decisions use ``max(1, cores − workers)`` torch threads.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
+import functools
 import math
 import os
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -24,26 +35,25 @@ from typing import Any, Protocol
 
 import numpy as np
 import torch
-from botorch.optim import optimize_acqf_mixed
 
-from mjswarm.cli import OneLineParser, bad_input
 from mjswarm.errors import ConfigError
 from mjswarm.params import N_BASE_TASKS, ParamSet, PlannerParams, write_param_file
-from tuning.executor import EXECUTORS, Executor, make_executor
-from tuning.model import DTYPE, MultiTaskModel
-from tuning.objective import OBJECTIVES, EvalRecord, EvalSpec, penalty_from, resolve, reward
-from tuning.space import DIM, M_ENCODED, decode, encode, initial_design
+from tuning.executor import Executor
+from tuning.model import MODELS, GPModel, make_model
+from tuning.objective import EvalRecord, EvalSpec, penalty_from, resolve, reward
+from tuning.space import DIM, decode, encode
 from tuning.store import StoredEval, Study
 
 SEED_STRIDE = 100_000  # evaluation seed = seed·SEED_STRIDE + evaluation index
 STUDIES_DIR = Path(__file__).resolve().parent / "studies"  # default storage folder (git-ignored)
+APPROACHES = ("average", "single", "random")
 
 
 @dataclass(frozen=True)
 class Settings:
     """Everything that fixes a study's decisions (stored; a resume must match it exactly)."""
 
-    approach: str  # "average" or "single"
+    approach: str  # "average", "single" or "random"
     tasks: tuple[int, ...] = tuple(range(N_BASE_TASKS))  # base tasks tuned over
     init_per_task: int = 18  # initial design points per task
     rank: int = 2  # ICM rank
@@ -52,16 +62,19 @@ class Settings:
     penalty: float | None = None  # failure reward; None = from the initial design
     beta_scale: float = 0.2  # single: β_n multiplier (Srinivas et al. 2010 used 1/5)
     batch: int = 1  # average: evaluations decided per round (= workers)
-    refit_every: int = 5  # rounds between hyperparameter refits past the threshold
-    refit_threshold: int = 500  # observations below which every round refits
-    fit_maxiter: int = 100  # L-BFGS iterations per (warm-started) fit
-    num_restarts: int = 4  # acquisition optimiser restarts per m value
-    raw_samples: int = 128  # acquisition optimiser raw samples per m value
+    model: str = "mtgp"  # mtgp (multi-task GP) or independent (one GP per task)
+    overlap: bool = True  # decide round r+1 while round r flies (round r pending)
+    refit_z: float = 3.0  # refit when the prediction errors since the last fit exceed this
+    fit_maxiter: int = 50  # L-BFGS iterations per (warm-started) fit
+    polish: int = 3  # acquisition: best-per-m grid points polished by gradient
+    recommend: str = "average"  # random: which parameter file (average: shared, single: per task)
     eval_timeout: float | None = None  # s, per-evaluation wall-clock limit
 
     def __post_init__(self) -> None:
-        if self.approach not in ("average", "single"):
-            raise ConfigError(f"approach: expected average or single, got {self.approach!r}")
+        if self.approach not in APPROACHES:
+            raise ConfigError(
+                f"approach: expected one of {', '.join(APPROACHES)}, got {self.approach!r}"
+            )
         tasks = list(self.tasks)
         if (
             not tasks
@@ -71,24 +84,21 @@ class Settings:
             raise ConfigError(
                 f"--tasks: expected distinct base tasks in 0..{N_BASE_TASKS - 1}, got {tasks}"
             )
-        for name in (
-            "init_per_task",
-            "batch",
-            "refit_every",
-            "fit_maxiter",
-            "num_restarts",
-            "raw_samples",
-        ):
+        for name in ("init_per_task", "batch", "fit_maxiter", "polish"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(
                     f"--{name.replace('_', '-')}: expected ≥ 1, got {getattr(self, name)}"
                 )
-        if self.refit_threshold < 0:
-            raise ConfigError(f"--refit-threshold: expected ≥ 0, got {self.refit_threshold}")
         if not 1 <= self.rank <= len(tasks):
             raise ConfigError(
                 f"--rank: expected 1..{len(tasks)} (number of tasks), got {self.rank}"
             )
+        if self.model not in MODELS:
+            raise ConfigError(f"--model: expected one of {', '.join(MODELS)}, got {self.model!r}")
+        if self.recommend not in ("average", "single"):
+            raise ConfigError(f"--recommend: expected average or single, got {self.recommend!r}")
+        if not (math.isfinite(self.refit_z) and self.refit_z > 0):
+            raise ConfigError(f"--refit-z: expected a finite number > 0, got {self.refit_z}")
         if not (math.isfinite(self.beta_scale) and self.beta_scale > 0):
             raise ConfigError(f"--beta-scale: expected a finite number > 0, got {self.beta_scale}")
         if self.penalty is not None and not math.isfinite(self.penalty):
@@ -101,12 +111,20 @@ class Settings:
             raise ConfigError(f"--{err}") from None
 
     def identity(self) -> dict[str, Any]:
-        """Stored settings (JSON)."""
+        """Stored settings (JSON): the fields that can change this approach's decisions."""
         out = asdict(self)
         out["tasks"] = list(self.tasks)
         out.pop("approach")
-        if self.approach == "average":
-            out.pop("beta_scale")
+        unused = {
+            "average": ("beta_scale", "recommend"),
+            "single": ("recommend", "batch"),
+            "random": (
+                "beta_scale", "batch", "model", "overlap", "refit_z", "fit_maxiter", "polish",
+                "rank",
+            ),
+        }[self.approach]  # fmt: skip
+        for key in unused:
+            out.pop(key)
         return out
 
 
@@ -123,42 +141,42 @@ class Data:
         return len(self.y)
 
 
+Pending = list[tuple[np.ndarray, int]]  # (encoded θ (3,), model task index) still being flown
+
+
 class Approach(Protocol):
-    """What differs between the average and the single-task approach."""
+    """What differs between the approaches."""
 
     name: str
+    uses_model: bool  # False: propose and recommend get model None
+
+    def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
+        """Round 0: (θ, base task) pairs."""
+        ...
+
+    def per_iteration(self, settings: Settings) -> int:
+        """Evaluations one unit of ``--iterations`` buys."""
+        ...
 
     def batch_size(self, settings: Settings) -> int:
         """Evaluations per round."""
         ...
 
     def propose(
-        self, model: MultiTaskModel, data: Data, settings: Settings, round_index: int, size: int
+        self,
+        model: GPModel | None,
+        data: Data,
+        settings: Settings,
+        round_index: int,
+        size: int,
+        pending: Pending,
     ) -> list[tuple[np.ndarray, int]]:
         """``size`` points (encoded θ (3,), model task index) to evaluate next."""
         ...
 
-    def recommend(self, model: MultiTaskModel, settings: Settings) -> ParamSet:
-        """Recommended parameter set from the final model."""
+    def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
+        """Recommended parameter set from the final model and data."""
         ...
-
-
-def maximize_mixed(acq: Any, settings: Settings) -> tuple[np.ndarray, float]:
-    """Maximise an acquisition over encoded θ: m by enumeration, T and δ_opt continuous.
-
-    Returns:
-        The maximiser (3,) and the acquisition value there.
-    """
-    bounds = torch.tensor([[0.0] * DIM, [1.0] * DIM], dtype=DTYPE)
-    cand, value = optimize_acqf_mixed(
-        acq,
-        bounds=bounds,
-        q=1,
-        num_restarts=settings.num_restarts,
-        raw_samples=settings.raw_samples,
-        fixed_features_list=[{0: m} for m in M_ENCODED],
-    )
-    return cand.detach().reshape(DIM).numpy().copy(), float(value)
 
 
 def torch_seed(settings: Settings, round_index: int) -> int:
@@ -183,7 +201,7 @@ def study_penalty(evals: Sequence[StoredEval], settings: Settings) -> float | No
 
 
 def data_from(evals: Sequence[StoredEval], settings: Settings) -> Data:
-    """Model data of the finished evaluations, with the study's failure penalty applied.
+    """Model data of the finished evaluations (index order), with the study's failure penalty.
 
     Penalty as :func:`study_penalty`; without any success every reward is 0 (a flat model).
     """
@@ -196,31 +214,119 @@ def data_from(evals: Sequence[StoredEval], settings: Settings) -> Data:
     return Data(x=x, task=task, y=y.astype(float), penalty=penalty)
 
 
+def innovation_score(model: GPModel, since: int) -> float:
+    """|Σ(z_i² − 1)| / √(2k) of the standardised prediction errors of observations ``since``…n−1.
+
+    z = L⁻¹y: z_i is observation i's error under the posterior of observations 0…i−1, divided by
+    its predictive standard deviation, so z ~ N(0, I) when the hyperparameters are right.
+    """
+    exact = model.exact()
+    k = len(model.y) - since
+    if k <= 0:
+        return 0.0
+    z = torch.linalg.solve_triangular(exact.chol, exact.y.unsqueeze(-1), upper=False).squeeze(-1)
+    tail = z[since:]
+    return float((tail.pow(2) - 1.0).sum().abs() / math.sqrt(2.0 * k))
+
+
 def build_model(
-    data: Data, settings: Settings, round_index: int, state: bytes | None
-) -> tuple[MultiTaskModel, bool]:
-    """The GP for the decision of ``round_index``; returns it and whether it was refitted."""
-    refit = (
-        state is None
-        or len(data) < settings.refit_threshold
-        or round_index % settings.refit_every == 0
-    )
-    model = MultiTaskModel(
+    data: Data, settings: Settings, round_index: int, state: bytes | None, n_fit: int = 0
+) -> tuple[GPModel, bool]:
+    """The GP for the decision of ``round_index``; returns it and whether it was refitted.
+
+    Args:
+        data: observations.
+        settings: study settings (model kind, rank, refit rule).
+        round_index: decision round (seeds torch).
+        state: hyperparameters of the previous decision, or None (cold fit).
+        n_fit: observations of the last refit (the refit test looks at those after it).
+    """
+    torch.manual_seed(torch_seed(settings, round_index))
+    model = make_model(
+        settings.model,
         data.x,
         data.task,
         data.y,
         len(settings.tasks),
         settings.rank,
         state=state,
-        fit=refit,
+        fit=False,
         max_iter=settings.fit_maxiter,
         seed=torch_seed(settings, round_index),
     )
+    refit = state is None or innovation_score(model, n_fit) > settings.refit_z
+    if refit:
+        model.fit(settings.fit_maxiter)
     return model, refit
+
+
+def decision_threads(workers: int) -> int:
+    """Torch threads of a decision: the cores the busy workers leave free (at least one)."""
+    return max(1, (os.cpu_count() or 1) - max(0, workers))
+
+
+@dataclass(frozen=True)
+class Decision:
+    """Result of one decision: points (encoded θ, model task), refit flag, state, CPU time (s)."""
+
+    points: list[tuple[np.ndarray, int]]
+    n_obs: int
+    refit: bool
+    state: bytes | None
+    cpu_s: float
+
+
+def decide(
+    approach: Approach,
+    settings: Settings,
+    evals: Sequence[StoredEval],
+    pending: Sequence[StoredEval],
+    round_index: int,
+    size: int,
+    state: bytes | None,
+    n_fit: int,
+) -> Decision:
+    """One decision from finished ``evals`` with ``pending`` evaluations still flying (pure)."""
+    clock = time.thread_time if torch.get_num_threads() == 1 else time.process_time
+    cpu0 = clock()
+    data = data_from(evals, settings)
+    position = {t: k for k, t in enumerate(settings.tasks)}
+    flying = [(encode(e.spec.planner_params), position[e.spec.task]) for e in pending]
+    model, refit = None, False
+    if approach.uses_model:
+        model, refit = build_model(data, settings, round_index, state, n_fit)
+        state = model.state_bytes()
+    points = approach.propose(model, data, settings, round_index, size, flying)
+    return Decision(points, len(data), refit, state, clock() - cpu0)
 
 
 def _fmt_theta(p: dict[str, float]) -> str:
     return f"m={int(p['m'])} T={p['T']:.3f} δ={p['delta_opt']:.3f}"
+
+
+class _Background:
+    """A decision run on a thread while the main thread flies a round (exceptions re-raised)."""
+
+    def __init__(self, fn: Any, threads: int) -> None:
+        self._fn, self._threads = fn, threads
+        self._result: Decision | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._main, daemon=True)
+        self._thread.start()
+
+    def _main(self) -> None:
+        torch.set_num_threads(self._threads)
+        try:
+            self._result = self._fn()
+        except BaseException as err:  # noqa: BLE001 - re-raised in the main thread
+            self._error = err
+
+    def result(self) -> Decision:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        assert self._result is not None
+        return self._result
 
 
 @dataclass
@@ -228,11 +334,11 @@ class Campaign:
     """One study run to its budget with an executor; see the module docstring.
 
     Args:
-        approach: the approach (average or single).
+        approach: the approach (average, single or random).
         settings: study settings.
         storage: SQLite file.
         study: study name.
-        iterations: BO budget (average: evaluations after the design; single: rounds of T tasks).
+        iterations: budget after the design (average, random: evaluations; single: rounds of T).
         executor: where evaluations run (not closed here).
         record_dir: folder for .rrd recordings, or None.
         progress: print a line per finished evaluation (stderr).
@@ -260,14 +366,14 @@ class Campaign:
             self._console = Console(stderr=True, highlight=False)
         self._t0 = time.perf_counter()
         self._done_here = 0
+        self.threads = decision_threads(getattr(self.executor, "workers", 1))
 
     # -- bookkeeping ------------------------------------------------------------------------
     def _n_design(self) -> int:
         return self.settings.init_per_task * len(self.settings.tasks)
 
     def _total(self) -> int:
-        per_round = len(self.settings.tasks) if self.approach.name == "single" else 1
-        return self._n_design() + self.iterations * per_round
+        return self._n_design() + self.iterations * self.approach.per_iteration(self.settings)
 
     def _spec(self, index: int, params: PlannerParams, task: int) -> EvalSpec:
         record = None
@@ -318,61 +424,71 @@ class Campaign:
         )
 
     def _execute(self, specs: Sequence[EvalSpec]) -> None:
+        if not specs:
+            return
         spec_of = {s.index: s for s in specs}
         self.executor.run(specs, lambda rec: self._on_done(rec, spec_of))
+
+    def _n_fit(self) -> int:
+        """Observations of the last refit (0 if none): where the refit test starts looking."""
+        fits = [r["n_obs"] for r in self.db.rounds() if r["refit"] and r["round"] > 0]
+        return fits[-1] if fits else 0
 
     # -- the loop -----------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         """Resume or start the study, run it to its budget, return the summary."""
         settings = self.settings
-        evals = self.db.evaluations()
-        running = [e.spec for e in evals if e.status == "running"]
-        if running:  # interrupted evaluations of the last round
-            self._execute(running)
-        rounds = self.db.rounds()
-        if not rounds:
-            cpu0 = time.process_time()
-            design = initial_design(list(settings.tasks), settings.init_per_task, settings.seed)
+        torch.set_num_threads(self.threads)
+        if not self.db.rounds():
+            design = self.approach.design(settings)
             specs = [self._spec(i, p, t) for i, (p, t) in enumerate(design)]
-            self.db.add_round(0, specs, 0, False, time.process_time() - cpu0, None)
-            self._execute(specs)
-            rounds = self.db.rounds()
-        round_index = rounds[-1]["round"] + 1
+            self.db.add_round(0, specs, 0, False, 0.0, None)
         while True:
             evals = self.db.evaluations()
+            last = self.db.rounds()[-1]["round"]
+            running = [e.spec for e in evals if e.status == "running"]
             remaining = self._total() - len(evals)
             if remaining <= 0:
+                self._execute(running)
                 break
-            cpu0 = time.process_time()
-            data = data_from(evals, settings)
-            model, refit = build_model(
-                data, settings, round_index, self.db.model_state(round_index - 1)
-            )
             size = min(self.approach.batch_size(settings), remaining)
-            points = self.approach.propose(model, data, settings, round_index, size)
+            overlap = settings.overlap and last >= 1
+            state, n_fit = self.db.model_state(last), self._n_fit()
+            if overlap:  # decide round last+1 from rounds < last, round last pending
+                seen = [e for e in evals if e.round < last]
+                pending = [e for e in evals if e.round == last]
+
+                job = functools.partial(
+                    decide, self.approach, settings, seen, pending, last + 1, size, state, n_fit
+                )
+                background = _Background(job, self.threads)
+                self._execute(running)
+                decision = background.result()
+            else:
+                self._execute(running)
+                evals = self.db.evaluations()
+                decision = decide(self.approach, settings, evals, [], last + 1, size, state, n_fit)
+            start = len(evals)
             specs = [
-                self._spec(len(evals) + k, decode(x), settings.tasks[t])
-                for k, (x, t) in enumerate(points)
+                self._spec(start + k, decode(x), settings.tasks[t])
+                for k, (x, t) in enumerate(decision.points)
             ]
             self.db.add_round(
-                round_index,
-                specs,
-                len(data),
-                refit,
-                time.process_time() - cpu0,
-                model.state_bytes(),
+                last + 1, specs, decision.n_obs, decision.refit, decision.cpu_s, decision.state
             )
-            self._execute(specs)
-            round_index += 1
         return self.summary()
 
-    def final_model(self) -> tuple[MultiTaskModel, Data]:
+    def final_model(self) -> tuple[GPModel | None, Data]:
         """GP of all finished evaluations (refitted, warm-started from the last round)."""
         evals = self.db.evaluations()
         data = data_from(evals, self.settings)
+        if not self.approach.uses_model:
+            return None, data
         last = self.db.rounds()[-1]["round"]
         state = self.db.model_state(last)
-        model = MultiTaskModel(
+        torch.manual_seed(torch_seed(self.settings, last + 1))
+        model = make_model(
+            self.settings.model,
             data.x,
             data.task,
             data.y,
@@ -390,7 +506,7 @@ class Campaign:
         cpu0 = time.process_time()
         model, data = self.final_model()
         torch.manual_seed(torch_seed(self.settings, -1))
-        param_set = self.approach.recommend(model, self.settings)
+        param_set = self.approach.recommend(model, data, self.settings)
         final_cpu = time.process_time() - cpu0
         evals = self.db.evaluations()
         best: dict[str, Any] = {}
@@ -486,132 +602,3 @@ def plot_convergence(
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)
-
-
-def _tasks(text: str) -> tuple[int, ...]:
-    try:
-        return tuple(int(v) for v in text.replace(",", " ").split())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected integers like 0,1,2, got {text!r}") from None
-
-
-def parser(prog: str, approach: str) -> argparse.ArgumentParser:
-    """The CLI shared by ``python -m tuning.average`` and ``python -m tuning.single``."""
-    p = OneLineParser(
-        prog=prog,
-        description=f"{approach} multi-task BO of ATOMICA's θ = (m, T, δ_opt)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
-    p.add_argument("--study", required=True, help="study name (resumes if it exists)")
-    p.add_argument("--storage", type=Path, help="SQLite file (default tuning/studies/<study>.db)")
-    p.add_argument("--iterations", type=int, default=350, help="BO iterations after the design")
-    p.add_argument("--init-per-task", type=int, default=18, help="initial points per task")
-    p.add_argument("--rank", type=int, default=2, help="ICM task-covariance rank")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel evaluations")
-    p.add_argument("--executor", choices=EXECUTORS, default="local")
-    p.add_argument("--address", help="Ray cluster address (with --executor ray)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, help="parameter file (default tuning/studies/<study>.yaml)")
-    p.add_argument(
-        "--tasks", type=_tasks, default=tuple(range(N_BASE_TASKS)), help="base tasks, e.g. 0,1,2"
-    )
-    p.add_argument("--record-dir", type=Path, help="write a .rrd recording per evaluation here")
-    p.add_argument("--json", action="store_true", help="print the final summary as one JSON line")
-    p.add_argument("--beta-scale", type=float, default=0.2, help="single: β_n multiplier")
-    p.add_argument("--penalty", type=float, help="failure reward (default: from initial design)")
-    p.add_argument(
-        "--objective", default="mission", help=f"{', '.join(OBJECTIVES)} or module:function"
-    )
-    p.add_argument("--eval-timeout", type=float, help="per-evaluation wall-clock limit (s)")
-    p.add_argument(
-        "--refit-every", type=int, default=5, help="rounds between refits past the threshold"
-    )
-    p.add_argument(
-        "--refit-threshold",
-        type=int,
-        default=500,
-        help="observations below which every round refits",
-    )
-    p.add_argument("--fit-maxiter", type=int, default=100, help="L-BFGS iterations per fit")
-    p.add_argument("--num-restarts", type=int, default=4, help="acquisition restarts per m")
-    p.add_argument("--raw-samples", type=int, default=128, help="acquisition raw samples per m")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
-    return p
-
-
-def main(approach: Approach, argv: Sequence[str] | None = None) -> int:
-    """Run the CLI for ``approach``; bad input → one-line error, exit status 2."""
-    prog = f"python -m tuning.{approach.name}"
-    args = parser(prog, approach.name).parse_args(argv)
-    executor = None
-    try:
-        if args.workers < 1:
-            raise ConfigError(f"--workers: expected ≥ 1, got {args.workers}")
-        if args.address and args.executor != "ray":
-            raise ConfigError("--address: only with --executor ray")
-        settings = Settings(
-            approach=approach.name,
-            tasks=args.tasks,
-            init_per_task=args.init_per_task,
-            rank=args.rank,
-            seed=args.seed,
-            objective=args.objective,
-            penalty=args.penalty,
-            beta_scale=args.beta_scale,
-            batch=args.workers if approach.name == "average" else 1,
-            refit_every=args.refit_every,
-            refit_threshold=args.refit_threshold,
-            fit_maxiter=args.fit_maxiter,
-            num_restarts=args.num_restarts,
-            raw_samples=args.raw_samples,
-            eval_timeout=args.eval_timeout,
-        )
-        storage = args.storage or STUDIES_DIR / f"{args.study}.db"
-        out = args.out or storage.parent / f"{args.study}.yaml"
-        executor = make_executor(args.executor, args.workers, args.address)
-        campaign = Campaign(
-            approach,
-            settings,
-            storage,
-            args.study,
-            args.iterations,
-            executor,
-            record_dir=args.record_dir,
-            progress=not args.quiet,
-        )
-        summary = campaign.run()
-        png = campaign.write_outputs(summary, out)
-        summary["parameter_file"], summary["plot"] = str(out), str(png)
-    except (ConfigError, ValueError) as err:
-        return bad_input(prog, str(err).splitlines()[0])
-    finally:
-        if executor is not None:
-            executor.close()
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        _print_table(summary)
-    return 0
-
-
-def _print_table(summary: dict[str, Any]) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(title=f"{summary['approach']} study {summary['study']}")
-    table.add_column("task")
-    table.add_column("best observed (s)")
-    table.add_column("θ")
-    for task, best in summary["best_observed"].items():
-        if best is None:
-            table.add_row(task, "no success", "")
-        else:
-            table.add_row(task, f"{best['mission_time']:.3f}", _fmt_theta(best["params"]))
-    console = Console()
-    console.print(table)
-    console.print(f"recommended: {summary['recommended']}")
-    console.print(
-        f"evaluations {summary['evaluations']} (failures {summary['failures']}), CPU s: "
-        f"evaluations {summary['eval_cpu_s']:.1f}, optimiser {summary['optimiser_cpu_s']:.1f}"
-    )
-    console.print(f"parameter file {summary['parameter_file']}, plot {summary['plot']}")

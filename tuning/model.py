@@ -15,6 +15,13 @@ gives wrong all-task posteriors, botorch #2739): y_s = (y − μ_t)/s_t. Any lin
 original-unit outputs, Σ_t w_t f_t + c, is then the scalarisation of the standardised outputs with
 weights w_t·s_t and offset c + Σ_t w_t μ_t — that is how :meth:`MultiTaskModel.average_transform`
 and :meth:`MultiTaskModel.task_transform` map back, exactly.
+
+Baseline: :class:`IndependentModel` (``--model independent``) is one BoTorch ``SingleTaskGP`` per
+task with the same Matérn data kernel (scaled by its own outputscale), zero mean, Gaussian noise and
+standardisation, and no covariance between tasks — what the MTGP's transfer is measured against.
+
+Both models hand their fitted prior to :class:`~tuning.posterior.ExactPosterior`, which the
+acquisition uses for batched, exact posteriors (:meth:`GPModel.exact`).
 """
 
 from __future__ import annotations
@@ -29,16 +36,18 @@ import torch
 from botorch.acquisition.objective import ScalarizedPosteriorTransform
 from botorch.exceptions.warnings import OptimizationWarning
 from botorch.fit import fit_gpytorch_mll
-from botorch.models import MultiTaskGP
+from botorch.models import MultiTaskGP, SingleTaskGP
 from gpytorch.constraints import GreaterThan
-from gpytorch.kernels import MaternKernel
+from gpytorch.kernels import MaternKernel, ScaleKernel
 from gpytorch.means import ZeroMean
 from gpytorch.mlls import ExactMarginalLogLikelihood
 from gpytorch.priors import LogNormalPrior
 
+from tuning.posterior import Component, ExactPosterior
 from tuning.space import DIM
 
 DTYPE = torch.float64
+MODELS = ("mtgp", "independent")  # --model: multi-task GP, or one GP per task (baseline)
 
 
 @dataclass(frozen=True)
@@ -88,7 +97,115 @@ def data_kernel() -> MaternKernel:
     )
 
 
-class MultiTaskModel:
+def _validated(
+    x: np.ndarray, task: np.ndarray, y: np.ndarray, n_tasks: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    x = np.asarray(x, dtype=float).reshape(-1, DIM)
+    task = np.asarray(task, dtype=int).reshape(-1)
+    y = np.asarray(y, dtype=float).reshape(-1)
+    if not (len(x) == len(task) == len(y)) or len(y) == 0:
+        raise ValueError(
+            f"x, task, y: expected equal non-zero lengths, got {len(x)}, {len(task)}, {len(y)}"
+        )
+    if task.min() < 0 or task.max() >= n_tasks:
+        raise ValueError(f"task: expected indices in 0..{n_tasks - 1}")
+    return x, task, y
+
+
+def _fit(mll: ExactMarginalLogLikelihood, max_iter: int) -> None:
+    fit_gpytorch_mll(
+        mll,
+        optimizer_kwargs={"options": {"maxiter": int(max_iter)}},
+        warning_handler=_warning_handler,
+    )
+
+
+class GPModel:
+    """What the approaches need of a fitted model; subclasses define the GP and its prior."""
+
+    n_tasks: int
+    x: np.ndarray  # (n, 3) encoded θ
+    task: np.ndarray  # (n,) model task index
+    y: np.ndarray  # (n,) rewards (−s)
+    scaler: TaskScaler
+    _exact: ExactPosterior | None
+
+    def components(self) -> tuple[list[Component], torch.Tensor]:
+        """The prior as separable components and the noise per task (standardised units)."""
+        raise NotImplementedError
+
+    def state_bytes(self) -> bytes:
+        """Hyperparameters serialised, for warm starts and storage."""
+        raise NotImplementedError
+
+    def exact(self) -> ExactPosterior:
+        """Exact posterior of the observations (cached; one Cholesky)."""
+        if self._exact is None:
+            comps, noise = self.components()
+            self._exact = ExactPosterior(
+                comps,
+                noise,
+                torch.tensor(self.x, dtype=DTYPE),
+                torch.tensor(self.task),
+                torch.tensor(self.scaler.forward(self.task, self.y), dtype=DTYPE),
+            )
+        return self._exact
+
+    def std_weights(self, weights: np.ndarray) -> tuple[torch.Tensor, float]:
+        """Original-unit weights (T,) → standardised weights (T,) and offset (original units)."""
+        weights = np.asarray(weights, dtype=float)
+        return (
+            torch.tensor(weights * self.scaler.std, dtype=DTYPE),
+            float(weights @ self.scaler.mean),
+        )
+
+    def predict_mean(self, x: np.ndarray) -> np.ndarray:
+        """Posterior means of all tasks at encoded θ ``x`` (k, 3) → (k, T), original units."""
+        xs = torch.tensor(np.asarray(x, dtype=float).reshape(-1, DIM), dtype=DTYPE)
+        with torch.no_grad():
+            mean = self.exact().means(xs).numpy()
+        return mean * self.scaler.std + self.scaler.mean
+
+    def predict_scalar(self, x: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and sd (k,) of Σ_t weights[t]·f_t at ``x`` (k, 3), original units."""
+        xs = torch.tensor(np.asarray(x, dtype=float).reshape(-1, DIM), dtype=DTYPE)
+        w, offset = self.std_weights(weights)
+        with torch.no_grad():
+            mean, var = self.exact().scalarised(xs, w)
+        return mean.numpy() + offset, var.sqrt().numpy()
+
+    def with_pending(self, x: np.ndarray, task: np.ndarray) -> PendingModel:
+        """Kriging believer: conditioned on pending (x (k, 3), task (k,)) at their posterior means.
+
+        Same hyperparameters and scaler, no refit: the posterior variance shrinks at pending points
+        so that a batch spreads out, and the result is deterministic.
+        """
+        return PendingModel(self, x, task)
+
+
+class PendingModel(GPModel):
+    """A model conditioned on pending points at their believed (posterior-mean) values."""
+
+    def __init__(self, base: GPModel, x: np.ndarray, task: np.ndarray) -> None:
+        x = np.asarray(x, dtype=float).reshape(-1, DIM)
+        task = np.asarray(task, dtype=int).reshape(-1)
+        self.base, self.n_tasks, self.scaler = base, base.n_tasks, base.scaler
+        believed = base.predict_mean(x)[np.arange(len(x)), task] if len(x) else np.zeros(0)
+        self.x = np.vstack([base.x, x])
+        self.task = np.concatenate([base.task, task])
+        self.y = np.concatenate([base.y, believed])
+        self._exact = None
+
+    def components(self) -> tuple[list[Component], torch.Tensor]:
+        """The base model's prior."""
+        return self.base.components()
+
+    def state_bytes(self) -> bytes:
+        """The base model's hyperparameters."""
+        return self.base.state_bytes()
+
+
+class MultiTaskModel(GPModel):
     """A fitted (or conditioned) MultiTaskGP with its per-task scaler.
 
     Args:
@@ -117,15 +234,7 @@ class MultiTaskModel:
         seed: int = 0,
         scaler: TaskScaler | None = None,
     ) -> None:
-        x = np.asarray(x, dtype=float).reshape(-1, DIM)
-        task = np.asarray(task, dtype=int).reshape(-1)
-        y = np.asarray(y, dtype=float).reshape(-1)
-        if not (len(x) == len(task) == len(y)) or len(y) == 0:
-            raise ValueError(
-                f"x, task, y: expected equal non-zero lengths, got {len(x)}, {len(task)}, {len(y)}"
-            )
-        if task.min() < 0 or task.max() >= n_tasks:
-            raise ValueError(f"task: expected indices in 0..{n_tasks - 1}")
+        x, task, y = _validated(x, task, y, n_tasks)
         if not 1 <= rank <= n_tasks:
             raise ValueError(f"rank: expected 1..{n_tasks}, got {rank}")
         self.n_tasks, self.rank = n_tasks, rank
@@ -147,14 +256,27 @@ class MultiTaskModel:
         )
         if state is not None:
             self.model.load_state_dict(torch.load(io.BytesIO(state), weights_only=True))
+        self._exact = None
         if fit:
-            mll = ExactMarginalLogLikelihood(self.model.likelihood, self.model)
-            fit_gpytorch_mll(
-                mll,
-                optimizer_kwargs={"options": {"maxiter": int(max_iter)}},
-                warning_handler=_warning_handler,
-            )
+            self.fit(max_iter)
         self.model.eval()
+
+    def fit(self, max_iter: int = 100) -> None:
+        """Maximise the marginal likelihood from the current hyperparameters (≤ max_iter L-BFGS)."""
+        _fit(ExactMarginalLogLikelihood(self.model.likelihood, self.model), max_iter)
+        self.model.eval()
+        self._exact = None
+
+    def components(self) -> tuple[list[Component], torch.Tensor]:
+        """The prior as separable components and the noise per task (standardised units)."""
+        data_k, task_k = self.model.covar_module.kernels
+        with torch.no_grad():
+            comp = Component(
+                task_cov=task_k.covar_matrix.to_dense().detach().clone(),
+                lengthscale=data_k.lengthscale.detach().reshape(DIM).clone(),
+            )
+            noise = self.model.likelihood.noise_covar.noise.detach().reshape(-1).clone()
+        return [comp], noise.expand(self.n_tasks).clone()
 
     def state_bytes(self) -> bytes:
         """Hyperparameters (state dict) serialised, for warm starts and storage."""
@@ -201,13 +323,6 @@ class MultiTaskModel:
         cov = np.array(covs) * s[None, :, None] * s[None, None, :]
         return mean, cov
 
-    def predict_mean(self, x: np.ndarray) -> np.ndarray:
-        """Posterior means of all tasks at encoded θ ``x`` (k, 3) → (k, T), original units."""
-        x = np.asarray(x, dtype=float).reshape(-1, DIM)
-        with torch.no_grad():
-            mean = self.model.posterior(torch.tensor(x, dtype=DTYPE)).mean.numpy()
-        return mean.reshape(len(x), self.n_tasks) * self.scaler.std + self.scaler.mean
-
     def task_correlation(self) -> np.ndarray:
         """Correlation matrix (T, T) of the fitted ICM task covariance."""
         task_kernel = self.model.covar_module.kernels[1]
@@ -216,24 +331,88 @@ class MultiTaskModel:
         d = np.sqrt(np.diag(cov))
         return cov / np.outer(d, d)
 
-    def with_pending(self, x: np.ndarray, task: np.ndarray) -> MultiTaskModel:
-        """Kriging believer: the model conditioned on pending (x (k,3), task (k,)) at their means.
 
-        Same hyperparameters and scaler, no refit: the posterior variance shrinks at pending points
-        so that a batch spreads out, and the result is deterministic.
-        """
-        x = np.asarray(x, dtype=float).reshape(-1, DIM)
-        task = np.asarray(task, dtype=int).reshape(-1)
-        if len(x) == 0:
-            return self
-        believed = self.predict_mean(x)[np.arange(len(x)), task]
-        return MultiTaskModel(
-            np.vstack([self.x, x]),
-            np.concatenate([self.task, task]),
-            np.concatenate([self.y, believed]),
-            self.n_tasks,
-            self.rank,
-            state=self.state_bytes(),
-            fit=False,
-            scaler=self.scaler,
-        )
+class IndependentModel(GPModel):
+    """One ``SingleTaskGP`` per task, no task covariance (the ``--model independent`` baseline).
+
+    Args are those of :class:`MultiTaskModel` except ``rank`` (unused); every task needs at least
+    one observation.
+    """
+
+    def __init__(
+        self,
+        x: np.ndarray,
+        task: np.ndarray,
+        y: np.ndarray,
+        n_tasks: int,
+        rank: int = 2,
+        state: bytes | None = None,
+        fit: bool = True,
+        max_iter: int = 100,
+        seed: int = 0,
+        scaler: TaskScaler | None = None,
+    ) -> None:
+        x, task, y = _validated(x, task, y, n_tasks)
+        missing = sorted(set(range(n_tasks)) - set(task.tolist()))
+        if missing:
+            raise ValueError(
+                f"task: independent GPs need observations of every task, not {missing}"
+            )
+        self.n_tasks, self.rank = n_tasks, rank
+        self.x, self.task, self.y = x, task, y
+        self.scaler = scaler or TaskScaler.fit(task, y, n_tasks)
+        y_s = self.scaler.forward(task, y)
+        torch.manual_seed(seed)
+        self.models = [
+            SingleTaskGP(
+                torch.tensor(x[task == t], dtype=DTYPE),
+                torch.tensor(y_s[task == t], dtype=DTYPE).unsqueeze(-1),
+                covar_module=ScaleKernel(data_kernel()),
+                mean_module=ZeroMean(),
+                outcome_transform=None,
+            )
+            for t in range(n_tasks)
+        ]
+        if state is not None:
+            states = torch.load(io.BytesIO(state), weights_only=True)
+            for model, st in zip(self.models, states, strict=True):
+                model.load_state_dict(st)
+        self._exact = None
+        if fit:
+            self.fit(max_iter)
+        for model in self.models:
+            model.eval()
+
+    def fit(self, max_iter: int = 100) -> None:
+        """Maximise each task's marginal likelihood from the current hyperparameters."""
+        for model in self.models:
+            _fit(ExactMarginalLogLikelihood(model.likelihood, model), max_iter)
+            model.eval()
+        self._exact = None
+
+    def components(self) -> tuple[list[Component], torch.Tensor]:
+        """One component per task: outputscale·e_t e_tᵀ with that task's lengthscales."""
+        comps, noise = [], []
+        with torch.no_grad():
+            for t, model in enumerate(self.models):
+                cov = torch.zeros(self.n_tasks, self.n_tasks, dtype=DTYPE)
+                cov[t, t] = model.covar_module.outputscale.detach().reshape(())
+                lengthscale = model.covar_module.base_kernel.lengthscale.detach().reshape(DIM)
+                comps.append(Component(task_cov=cov, lengthscale=lengthscale.clone()))
+                noise.append(model.likelihood.noise.detach().reshape(()))
+        return comps, torch.stack(noise)
+
+    def state_bytes(self) -> bytes:
+        """Hyperparameters of every task's GP (list of state dicts) serialised."""
+        buffer = io.BytesIO()
+        torch.save([model.state_dict() for model in self.models], buffer)
+        return buffer.getvalue()
+
+
+def make_model(kind: str, *args: object, **kwargs: object) -> GPModel:
+    """A fitted model of ``kind`` (``mtgp`` or ``independent``) with MultiTaskModel's arguments."""
+    if kind == "mtgp":
+        return MultiTaskModel(*args, **kwargs)
+    if kind == "independent":
+        return IndependentModel(*args, **kwargs)
+    raise ValueError(f"model: expected one of {', '.join(MODELS)}, got {kind!r}")

@@ -1,12 +1,13 @@
 """Single-task approach (Dai et al. 2020; paper §4.2): one θ per task. CLI: python -m tuning.single.
 
 Each round evaluates every task t at its own argmax of μ_t + √β_n σ_t (MT-GP-UCB, original units,
-m by enumeration), in parallel. β_n follows GP-UCB theory for a finite domain (Srinivas et al.
-2010, Thm 1): β_n = s · 2 log(|D| n² π² / (6 δ)) with confidence δ = 0.1 and |D| = 6·100² (the six
-m values times a 1 % grid of the two continuous parameters), n the round number; s is
-``--beta-scale`` (default 0.2, the factor-5 deflation Srinivas et al. used in their experiments,
-because the theoretical value over-explores). The recommendation is, per task, the argmax of its
-posterior mean.
+m by enumeration; :func:`tuning.acquire.maximise`), in parallel; points still flying are pending
+observations at their posterior means (kriging believer), which shrinks σ there. β_n follows GP-UCB
+theory for a finite domain (Srinivas et al. 2010, Thm 1): β_n = s · 2 log(|D| n² π² / (6 δ)) with
+confidence δ = 0.1 and |D| = 6·100² (the six m values times a 1 % grid of the two continuous
+parameters), n the round number; s is ``--beta-scale`` (default 0.2, the factor-5 deflation
+Srinivas et al. used in their experiments, because the theoretical value over-explores). The
+recommendation follows :func:`tuning.acquire.recommend` per task.
 """
 
 from __future__ import annotations
@@ -16,12 +17,12 @@ import sys
 from collections.abc import Sequence
 
 import numpy as np
-from botorch.acquisition import PosteriorMean, UpperConfidenceBound
 
-from mjswarm.params import ParamSet
-from tuning.campaign import Data, Settings, main, maximize_mixed
-from tuning.model import MultiTaskModel
-from tuning.space import M_VALUES, decode
+from mjswarm.params import ParamSet, PlannerParams
+from tuning.acquire import maximise, recommend, ucb
+from tuning.campaign import Data, Pending, Settings
+from tuning.model import GPModel
+from tuning.space import M_VALUES, decode, initial_design
 
 DELTA = 0.1  # GP-UCB confidence parameter δ
 DOMAIN_SIZE = len(M_VALUES) * 100**2  # |D| of the discretised domain
@@ -40,38 +41,60 @@ class SingleTaskApproach:
     """The single-task approach as a campaign :class:`~tuning.campaign.Approach`."""
 
     name = "single"
+    uses_model = True
+
+    def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
+        """The Latin-hypercube initial design."""
+        return initial_design(list(settings.tasks), settings.init_per_task, settings.seed)
+
+    def per_iteration(self, settings: Settings) -> int:
+        """One round of every task per iteration."""
+        return len(settings.tasks)
 
     def batch_size(self, settings: Settings) -> int:
         """Points per round: one per task."""
         return len(settings.tasks)
 
     def propose(
-        self, model: MultiTaskModel, data: Data, settings: Settings, round_index: int, size: int
+        self,
+        model: GPModel | None,
+        data: Data,
+        settings: Settings,
+        round_index: int,
+        size: int,
+        pending: Pending,
     ) -> list[tuple[np.ndarray, int]]:
         """Every task (the first ``size``) at the argmax of its UCB with β of this round."""
+        assert model is not None
+        if pending:
+            model = model.with_pending(
+                np.array([p[0] for p in pending]), np.array([p[1] for p in pending])
+            )
         b = beta(round_index, settings.beta_scale)
         points = []
         for t in range(min(size, model.n_tasks)):
-            acq = UpperConfidenceBound(
-                model.model, beta=b, posterior_transform=model.task_transform(t)
-            )
-            x, _ = maximize_mixed(acq, settings)
+            score = ucb(model, np.eye(model.n_tasks)[t], b)
+            x, _ = maximise(score, len(model.y), settings.polish)
             points.append((x, t))
         return points
 
-    def recommend(self, model: MultiTaskModel, settings: Settings) -> ParamSet:
-        """One θ per task: argmax of that task's posterior mean."""
+    def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
+        """One θ per task (see :func:`tuning.acquire.recommend`), from that task's evaluations."""
+        assert model is not None
         per_task = {}
         for t, task in enumerate(settings.tasks):
-            acq = PosteriorMean(model.model, posterior_transform=model.task_transform(t))
-            x, _ = maximize_mixed(acq, settings)
+            mine = data.x[data.task == t]
+            evaluated = mine if len(mine) else data.x
+            x = recommend(model, np.eye(model.n_tasks)[t], evaluated)
             per_task[task] = decode(x)
         return ParamSet(per_task=per_task)
 
 
 def cli(argv: Sequence[str] | None = None) -> int:
     """``python -m tuning.single`` (flags: see ``--help``)."""
-    return main(SingleTaskApproach(), argv)
+    from tuning.cli import campaign_main
+
+    return campaign_main(SingleTaskApproach(), argv)
 
 
 if __name__ == "__main__":
