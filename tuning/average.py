@@ -57,15 +57,15 @@ def incumbent(model: GPModel, data: Data) -> float:
 
 def choose_task(model: GPModel, data: Data, x: np.ndarray) -> int:
     """Model task with the largest single-task LogEI at encoded θ ``x`` (3,), original units."""
-    x_t = torch.tensor(np.asarray(x, dtype=float)[None, :], dtype=DTYPE)
-    values = []
-    for t in range(model.n_tasks):
+    n = model.n_tasks
+    best = np.empty(n)
+    for t in range(n):
         mine = data.y[data.task == t]
-        best = float(mine.max()) if mine.size else float(model.predict_mean(x[None])[0, t])
-        weights = np.eye(model.n_tasks)[t]
-        with torch.no_grad():
-            values.append(float(log_ei(model, weights, best)(x_t)[0]))
-    return int(np.argmax(values))
+        best[t] = float(mine.max()) if mine.size else float(model.predict_mean(x[None])[0, t])
+    xs = torch.tensor(np.repeat(np.asarray(x, dtype=float)[None, :], n, axis=0), dtype=DTYPE)
+    with torch.no_grad():
+        values = log_ei(model, np.eye(n), best)(xs, torch.arange(n))
+    return int(torch.argmax(values))
 
 
 class AverageApproach:
@@ -109,7 +109,7 @@ class AverageApproach:
                     np.array([p[0] for p in believed]), np.array([p[1] for p in believed])
                 )
             )
-            x, _ = maximise(log_ei(current, weights, best_f), len(current.y), settings.polish)
+            ((x, _),) = maximise(log_ei(current, weights, [best_f]), settings.polish)
             points.append((x, choose_task(current, data, x)))
         return points
 

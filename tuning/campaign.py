@@ -35,6 +35,7 @@ from typing import Any, Protocol
 
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 
 from mjswarm.errors import ConfigError
 from mjswarm.params import N_BASE_TASKS, ParamSet, PlannerParams, write_param_file
@@ -287,8 +288,24 @@ def decide(
     n_fit: int,
 ) -> Decision:
     """One decision from finished ``evals`` with ``pending`` evaluations still flying (pure)."""
-    clock = time.thread_time if torch.get_num_threads() == 1 else time.process_time
+    threads = torch.get_num_threads()
+    clock = time.thread_time if threads == 1 else time.process_time
     cpu0 = clock()
+    with threadpool_limits(limits=threads, user_api="blas"):  # scipy's BLAS as torch
+        decision = _decide(approach, settings, evals, pending, round_index, size, state, n_fit)
+    return Decision(*decision, clock() - cpu0)
+
+
+def _decide(
+    approach: Approach,
+    settings: Settings,
+    evals: Sequence[StoredEval],
+    pending: Sequence[StoredEval],
+    round_index: int,
+    size: int,
+    state: bytes | None,
+    n_fit: int,
+) -> tuple[list[tuple[np.ndarray, int]], int, bool, bytes | None]:
     data = data_from(evals, settings)
     position = {t: k for k, t in enumerate(settings.tasks)}
     flying = [(encode(e.spec.planner_params), position[e.spec.task]) for e in pending]
@@ -297,7 +314,7 @@ def decide(
         model, refit = build_model(data, settings, round_index, state, n_fit)
         state = model.state_bytes()
     points = approach.propose(model, data, settings, round_index, size, flying)
-    return Decision(points, len(data), refit, state, clock() - cpu0)
+    return points, len(data), refit, state
 
 
 def _fmt_theta(p: dict[str, float]) -> str:

@@ -42,6 +42,7 @@ from gpytorch.kernels import MaternKernel, ScaleKernel
 from gpytorch.means import ZeroMean
 from gpytorch.mlls import ExactMarginalLogLikelihood
 from gpytorch.priors import LogNormalPrior
+from threadpoolctl import threadpool_limits
 
 from tuning.posterior import Component, ExactPosterior
 from tuning.space import DIM
@@ -78,11 +79,16 @@ class TaskScaler:
 
 
 def _warning_handler(w: warnings.WarningMessage) -> bool:
-    """Accept capped (warm-started) fits; retry on any other optimisation warning."""
+    """Accept capped fits and line-search ends; retry (random restart) on other warnings.
+
+    L-BFGS-B's ``ABNORMAL`` is a line search that found no further decrease, typical of
+    noise-free data pushing the noise to its bound: the hyperparameters reached are kept (a
+    restart from random values costs a full fit and lands at the same bound).
+    """
     if not issubclass(w.category, OptimizationWarning):
         return True
-    text = str(w.message)
-    return "LIMIT" in text.upper() or "timed out" in text
+    text = str(w.message).upper()
+    return "LIMIT" in text or "TIMED OUT" in text or "ABNORMAL" in text
 
 
 def data_kernel() -> MaternKernel:
@@ -113,11 +119,12 @@ def _validated(
 
 
 def _fit(mll: ExactMarginalLogLikelihood, max_iter: int) -> None:
-    fit_gpytorch_mll(
-        mll,
-        optimizer_kwargs={"options": {"maxiter": int(max_iter)}},
-        warning_handler=_warning_handler,
-    )
+    with threadpool_limits(limits=1, user_api="blas"):  # scipy's L-BFGS-B on ~30 numbers
+        fit_gpytorch_mll(
+            mll,
+            optimizer_kwargs={"options": {"maxiter": int(max_iter)}},
+            warning_handler=_warning_handler,
+        )
 
 
 class GPModel:

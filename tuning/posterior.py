@@ -92,21 +92,34 @@ class ExactPosterior:
             out = out + matern32(xs, self.x, c.lengthscale) @ w
         return out
 
+    def kernels(self, xs: torch.Tensor) -> list[torch.Tensor]:
+        """Data-kernel matrices (b, n) of each component between ``xs`` (b, 3) and the data."""
+        return [matern32(xs, self.x, c.lengthscale) for c in self.components]
+
     def scalarised(
-        self, xs: torch.Tensor, weights: torch.Tensor
+        self,
+        xs: torch.Tensor,
+        weights: torch.Tensor,
+        kernels: list[torch.Tensor] | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and variance of Σ_t weights[t]·f_t at (b, 3) points → (b,), (b,); standardised.
+
+        Args:
+            xs: points (b, 3).
+            weights: (T,) for all points, or (b, T), one scalarisation per point.
+            kernels: :meth:`kernels` of ``xs`` if already computed.
 
         The variance is that of the latent function (no observation noise), as BoTorch's
         analytic acquisition functions use it.
         """
+        kernels = self.kernels(xs) if kernels is None else kernels
+        w = weights.expand(len(xs), self.n_tasks)  # (b, T)
         cross, prior, mean = 0.0, 0.0, 0.0
-        for c, w in zip(self.components, self._mean_weights, strict=True):
-            kc = matern32(xs, self.x, c.lengthscale)  # (b, n)
-            wb = c.task_cov @ weights  # (T,)
-            cross = cross + wb[self.task][None, :] * kc
-            prior = prior + weights @ wb
-            mean = mean + kc @ (w @ weights)
+        for c, kc, mw in zip(self.components, kernels, self._mean_weights, strict=True):
+            wb = w @ c.task_cov  # (b, T); B symmetric
+            cross = cross + wb[:, self.task] * kc
+            prior = prior + (w * wb).sum(-1)
+            mean = mean + ((kc @ mw) * w).sum(-1)
         v = torch.linalg.solve_triangular(self.chol, cross.T, upper=False)  # (n, b)
         var = (prior - v.pow(2).sum(0)).clamp_min(1e-12)
         return mean, var

@@ -71,12 +71,9 @@ class SingleTaskApproach:
                 np.array([p[0] for p in pending]), np.array([p[1] for p in pending])
             )
         b = beta(round_index, settings.beta_scale)
-        points = []
-        for t in range(min(size, model.n_tasks)):
-            score = ucb(model, np.eye(model.n_tasks)[t], b)
-            x, _ = maximise(score, len(model.y), settings.polish)
-            points.append((x, t))
-        return points
+        tasks = min(size, model.n_tasks)
+        best = maximise(ucb(model, np.eye(model.n_tasks)[:tasks], b), settings.polish)
+        return [(x, t) for t, (x, _) in enumerate(best)]
 
     def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
         """One θ per task (see :func:`tuning.acquire.recommend`), from that task's evaluations."""

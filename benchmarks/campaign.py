@@ -1,0 +1,286 @@
+"""Campaign benchmark: decision seconds per size and real campaigns against pure mission throughput.
+
+Usage: python benchmarks/campaign.py [--evaluations N] [--workers W] [--sizes 108,500,2100]
+       [--approaches average,single,random] [--baseline-ref REF] [--no-baseline] [--quick]
+
+1. Decision cost (synthetic six-task data, the same GP as campaigns): one decision of each approach
+   at each size, warm-started from a fit on the data minus the last round, as a campaign makes it:
+   "conditioned" (the refit test passes) and "refit" (forced warm-started refit, capped).
+2. Real campaigns (``--objective``, default real missions) of N evaluations on W workers per
+   approach: optimiser CPU share of campaign CPU (optimiser / (optimiser + evaluations)), campaign
+   evaluations per hour of wall time, and pure mission throughput: the very same evaluations flown
+   again on the same executor with no optimiser.
+
+The baseline is today's code before issue 11 (git ``--baseline-ref``, exported with ``git archive``
+into a temporary folder and run in subprocesses in the same run): its decision at each size and
+the same campaigns. Prints figures and ends with one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+REPO = _HERE.parent
+
+import numpy as np
+import torch
+
+from tuning.average import AverageApproach
+from tuning.campaign import Data, Settings, build_model, decide
+from tuning.executor import LocalExecutor
+from tuning.random import RandomApproach
+from tuning.single import SingleTaskApproach
+from tuning.space import encode, initial_design, random_params
+from tuning.store import StoredEval
+from tuning.synthetic import time_encoded
+
+BASELINE_REF = "91e0843"  # the last commit before issue 11 ("today's code")
+APPROACH = {"average": AverageApproach, "single": SingleTaskApproach, "random": RandomApproach}
+
+
+def data(n: int, seed: int = 0) -> Data:
+    """Synthetic six-task data of n observations (design first, then uniform θ)."""
+    design = initial_design(list(range(6)), 18, seed)[:n]
+    rng = np.random.default_rng(seed)
+    while len(design) < n:
+        design.append((random_params(rng), len(design) % 6))
+    x = np.array([encode(p) for p, _ in design])
+    task = np.array([t for _, t in design])
+    y = np.array([-time_encoded(xx, t) for xx, t in zip(x, task, strict=True)])
+    return Data(x, task, y, None)
+
+
+def _evals(d: Data) -> list[StoredEval]:
+    """The synthetic data as stored evaluations, as a campaign's decision reads them."""
+    from mjswarm.params import PlannerParams  # noqa: F401 - decode validates
+    from tuning.objective import EvalRecord, EvalSpec
+    from tuning.space import decode
+
+    out = []
+    for i, (x, t, y) in enumerate(zip(d.x, d.task, d.y, strict=True)):
+        spec = EvalSpec(i, decode(x).as_dict(), int(t), i, "synthetic")
+        rec = EvalRecord(i, "ok", None, {"success": True, "mission_time": -float(y)})
+        out.append(StoredEval(spec, 0 if i < 108 else 1, "ok", rec, float(y)))
+    return out
+
+
+def decision_seconds(name: str, n: int) -> dict[str, float]:
+    """Wall seconds of one decision at n observations: conditioned, and with a forced refit."""
+    approach = APPROACH[name]()
+    out = {}
+    for label, refit_z in (("conditioned", 1e9), ("refit", 1e-9)):
+        settings = Settings(approach=name, objective="synthetic", batch=2, refit_z=refit_z)
+        full = data(n)
+        size = approach.batch_size(settings)
+        evals = _evals(full)
+        if approach.uses_model:
+            prev = Data(full.x[:-size], full.task[:-size], full.y[:-size], None)
+            state = build_model(prev, settings, 1, None)[0].state_bytes()
+        else:
+            state = None
+        t0 = time.perf_counter()
+        decide(approach, settings, evals, [], 2, size, state, n - size)
+        out[label] = time.perf_counter() - t0
+    return out
+
+
+_OLD_DECISION = """
+import json, sys, time, torch
+torch.set_num_threads(1)
+sys.path.insert(0, "benchmarks")
+import importlib.util
+spec = importlib.util.spec_from_file_location("old_bench", "benchmarks/tuning.py")
+mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
+from tuning.average import AverageApproach
+from tuning.single import SingleTaskApproach
+out = {}
+for ap in (AverageApproach(), SingleTaskApproach()):
+    for n in json.loads(sys.argv[1]):
+        out[f"{ap.name}/{n}"] = mod.optimiser_seconds(ap, n)
+print(json.dumps(out))
+"""
+
+
+def export_baseline(ref: str, into: Path) -> Path:
+    """``git archive`` of ``ref`` (tuning, mjswarm, models, scenarios, benchmarks) into a folder."""
+    archive = subprocess.run(
+        ["git", "-C", str(REPO), "archive", ref, "tuning", "mjswarm", "models", "scenarios",
+         "benchmarks"],
+        check=True, capture_output=True,
+    ).stdout  # fmt: skip
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into
+
+
+def baseline_decisions(root: Path, sizes: list[int]) -> dict[str, float]:
+    """Old code's seconds per decision (its own benchmarks/tuning.py measure) per approach/size."""
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    res = subprocess.run(
+        [sys.executable, "-c", _OLD_DECISION, json.dumps(sizes)],
+        cwd=root, env=env, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def _campaign_flags(name: str, evaluations: int, init: int, workers: int, objective: str) -> list:
+    per = 6 if name == "single" else 1
+    iterations = max(0, (evaluations - 6 * init) // per)
+    return [
+        "--init-per-task", str(init), "--iterations", str(iterations), "--workers", str(workers),
+        "--executor", "local", "--objective", objective, "--quiet", "--json",
+    ]  # fmt: skip
+
+
+def run_campaign(
+    root: Path, name: str, flags: list[str], storage: Path, study: str
+) -> tuple[dict, float]:
+    """Run ``python -m tuning.<name>`` from ``root``; returns its JSON summary and wall seconds."""
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    cmd = [sys.executable, "-m", f"tuning.{name}", "--study", study, "--storage", str(storage),
+           "--out", str(storage.with_suffix(".yaml")), *flags]  # fmt: skip
+    t0 = time.perf_counter()
+    res = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if res.returncode != 0:
+        raise RuntimeError(f"{name} campaign failed: {res.stderr.strip()[-400:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1]), wall
+
+
+def pure_throughput(storage: Path, study: str, workers: int) -> float:
+    """Evaluations per hour of the study's own evaluations flown again with no optimiser."""
+    import sqlite3
+
+    from tuning.objective import EvalSpec
+
+    with sqlite3.connect(storage) as con:
+        rows = con.execute(
+            "SELECT idx, m, T, delta_opt, task, seed, objective FROM evaluations WHERE study = ? "
+            "ORDER BY idx",
+            (study,),
+        ).fetchall()
+    specs = [
+        EvalSpec(i, {"m": int(m), "T": t_h, "delta_opt": d}, task, seed, obj)
+        for i, m, t_h, d, task, seed, obj in rows
+    ]
+    ex = LocalExecutor(workers)
+    try:
+        ex.run(specs[:workers])  # start the workers (imports) outside the timing, as a campaign
+        t0 = time.perf_counter()
+        ex.run(specs)
+        return 3600.0 * len(specs) / (time.perf_counter() - t0)
+    finally:
+        ex.close()
+
+
+def campaign_row(
+    root: Path, label: str, name: str, flags: list[str], tmp: Path, workers: int
+) -> dict:
+    """One campaign and the pure throughput of its evaluations."""
+    storage = tmp / f"{label.replace('/', '_')}.db"
+    summary, wall = run_campaign(root, name, flags, storage, "bench")
+    pure = pure_throughput(storage, "bench", workers)
+    opt, ev = summary["optimiser_cpu_s"], summary["eval_cpu_s"]
+    row = {
+        "approach": label,
+        "evaluations": summary["evaluations"],
+        "optimiser_share": round(opt / (opt + ev), 4),
+        "campaign_evals_per_hour": round(3600.0 * summary["evaluations"] / wall, 1),
+        "pure_evals_per_hour": round(pure, 1),
+        "optimiser_cpu_s": round(opt, 2),
+        "eval_cpu_s": round(ev, 2),
+        "wall_s": round(wall, 1),
+    }
+    print(
+        f"{label:22s} {row['evaluations']:4d} evals: optimiser {100 * row['optimiser_share']:5.1f} %"
+        f" of CPU ({opt:.1f} s vs {ev:.1f} s), {row['campaign_evals_per_hour']:7.0f} evals/h vs"
+        f" pure {row['pure_evals_per_hour']:7.0f} "
+        f"({100 * row['campaign_evals_per_hour'] / row['pure_evals_per_hour']:.0f} %)",
+        flush=True,
+    )
+    return row
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--evaluations", type=int, default=108, help="evaluations per campaign")
+    p.add_argument("--init-per-task", type=int, default=4)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--objective", default="mission")
+    p.add_argument("--sizes", default="108,500,2100")
+    p.add_argument("--baseline-sizes", default="108,500", help="old decisions (2,100: minutes)")
+    p.add_argument("--approaches", default="average,single,random")
+    p.add_argument("--baseline-ref", default=BASELINE_REF)
+    p.add_argument("--no-baseline", action="store_true")
+    p.add_argument("--no-campaigns", action="store_true")
+    p.add_argument("--independent", action="store_true", help="also --model independent")
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    sizes = [int(s) for s in args.sizes.split(",") if s]
+    decision: dict[str, dict[str, float]] = {}
+    for n in sizes:
+        for name in ("average", "single"):
+            s = decision_seconds(name, n)
+            decision[f"{name}/{n}"] = s
+            print(
+                f"decision {name:8s} n={n:5d}: {s['conditioned']:6.3f} s conditioned, "
+                f"{s['refit']:6.3f} s with refit",
+                flush=True,
+            )
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        old_root = None
+        baseline: dict[str, float] = {}
+        if not args.no_baseline:
+            old_root = export_baseline(args.baseline_ref, tmp / "baseline")
+            bsizes = [int(s) for s in args.baseline_sizes.split(",") if s]
+            baseline = baseline_decisions(old_root, bsizes)
+            for key, s in baseline.items():
+                print(f"baseline decision {key}: {s:.3f} s", flush=True)
+        rows = []
+        if not args.no_campaigns:
+            for name in args.approaches.split(","):
+                flags = _campaign_flags(
+                    name, args.evaluations, args.init_per_task, args.workers, args.objective
+                )
+                rows.append(campaign_row(REPO, name, name, flags, tmp, args.workers))
+                if args.independent and name != "random":
+                    rows.append(
+                        campaign_row(
+                            REPO, f"{name}/independent", name, [*flags, "--model", "independent"],
+                            tmp, args.workers,
+                        )
+                    )  # fmt: skip
+                if old_root is not None and name != "random":
+                    rows.append(
+                        campaign_row(old_root, f"{name}/baseline", name, flags, tmp, args.workers)
+                    )
+    decision_s = {
+        str(n): round(max(decision[f"{a}/{n}"]["conditioned"] for a in ("average", "single")), 3)
+        for n in sizes
+    }
+    print(
+        json.dumps(
+            {
+                "benchmark": "campaign",
+                "rows": rows,
+                "decision_s": decision_s,
+                "decision_detail": {k: {kk: round(v, 3) for kk, v in d.items()}
+                                    for k, d in decision.items()},
+                "baseline_decision_s": {k: round(v, 3) for k, v in baseline.items()},
+                "baseline_ref": None if args.no_baseline else args.baseline_ref,
+            }
+        )
+    )  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
