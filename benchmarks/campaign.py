@@ -82,9 +82,12 @@ def decision_seconds(name: str, n: int) -> dict[str, float]:
         full = data(n)
         size = approach.batch_size(settings)
         evals = _evals(full)
-        if approach.uses_model:
+        if approach.uses_model:  # warm start: a fit without the last round (10 steps past 1,000)
             prev = Data(full.x[:-size], full.task[:-size], full.y[:-size], None)
-            state = build_model(prev, settings, 1, None)[0].state_bytes()
+            cold = Settings(
+                approach=name, objective="synthetic", fit_maxiter=50 if n <= 1000 else 10
+            )
+            state = build_model(prev, cold, 1, None)[0].state_bytes()
         else:
             state = None
         t0 = time.perf_counter()

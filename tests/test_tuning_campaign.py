@@ -105,7 +105,7 @@ def test_single_task_approach_beats_random_search(tmp_path):
 
 def test_beta_grows_with_rounds_and_scales():
     assert beta(2) > beta(1) > 0
-    assert beta(3, scale=1.0) == pytest.approx(5 * beta(3, scale=0.2))
+    assert beta(3, scale=1.0) == pytest.approx(20 * beta(3, scale=0.05))
 
 
 def test_failures_get_the_penalty_below_the_worst_success(tmp_path):

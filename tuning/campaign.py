@@ -18,14 +18,18 @@ only on evidence: the standardised one-step-ahead prediction errors z_i of the o
 the last fit (free from the Cholesky factor, z = L⁻¹y in evaluation order) should be N(0, 1) if the
 hyperparameters are right; when |Σ(z_i² − 1)| / √(2k) over those k observations exceeds
 ``refit_z``, the model is refitted (at most ``fit_maxiter`` L-BFGS iterations), otherwise it is only
-conditioned on the new data. Decisions use ``max(1, cores − workers)`` torch threads.
+conditioned on the new data.
+
+Decisions run on one torch (and BLAS) thread. With overlap the other cores fly missions (the
+default ``--workers`` is the number of cores, which leaves none free), and the thread count changes
+floating-point reductions: measured here, 1 vs 2 threads moved a decided θ by up to 1e-3, which
+would make the answers depend on the machine and the executor's worker count.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-import os
 import threading
 import time
 from collections.abc import Sequence
@@ -61,7 +65,7 @@ class Settings:
     seed: int = 0  # design, torch and evaluation seeds
     objective: str = "mission"  # objective name or module:function
     penalty: float | None = None  # failure reward; None = from the initial design
-    beta_scale: float = 0.2  # single: β_n multiplier (Srinivas et al. 2010 used 1/5)
+    beta_scale: float = 0.05  # single: β_n multiplier (see tuning.single)
     batch: int = 1  # average: evaluations decided per round (= workers)
     model: str = "mtgp"  # mtgp (multi-task GP) or independent (one GP per task)
     overlap: bool = True  # decide round r+1 while round r flies (round r pending)
@@ -257,13 +261,23 @@ def build_model(
     )
     refit = state is None or innovation_score(model, n_fit) > settings.refit_z
     if refit:
-        model.fit(settings.fit_maxiter)
+        model.fit(fit_iterations(settings.fit_maxiter, len(data), warm=state is not None))
     return model, refit
 
 
-def decision_threads(workers: int) -> int:
-    """Torch threads of a decision: the cores the busy workers leave free (at least one)."""
-    return max(1, (os.cpu_count() or 1) - max(0, workers))
+def fit_iterations(maxiter: int, n_obs: int, warm: bool) -> int:
+    """L-BFGS iterations of a fit: ``maxiter``, × (500/n)² past 500 observations when warm.
+
+    One marginal-likelihood step costs ~n² to n³ (≈ 60 ms at 500, 3.5 s at 2,100 here), so a
+    warm-started refit past 500 observations costs about as much as one at 500 (never < 5 steps).
+    """
+    if not warm or n_obs <= FIT_FULL_UNTIL:
+        return maxiter
+    return max(5, int(maxiter * (FIT_FULL_UNTIL / n_obs) ** 2))
+
+
+FIT_FULL_UNTIL = 500  # observations up to which warm-started fits get all fit_maxiter iterations
+DECISION_THREADS = 1  # torch / BLAS threads of a decision (see module docstring)
 
 
 @dataclass(frozen=True)
@@ -383,7 +397,7 @@ class Campaign:
             self._console = Console(stderr=True, highlight=False)
         self._t0 = time.perf_counter()
         self._done_here = 0
-        self.threads = decision_threads(getattr(self.executor, "workers", 1))
+        self.threads = DECISION_THREADS
 
     # -- bookkeeping ------------------------------------------------------------------------
     def _n_design(self) -> int:

@@ -57,7 +57,7 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
     )
     p.add_argument("--record-dir", type=Path, help="write a .rrd recording per evaluation here")
     p.add_argument("--json", action="store_true", help="print the final summary as one JSON line")
-    p.add_argument("--beta-scale", type=float, default=0.2, help="single: β_n multiplier")
+    p.add_argument("--beta-scale", type=float, default=0.05, help="single: β_n multiplier")
     p.add_argument("--penalty", type=float, help="failure reward (default: from initial design)")
     p.add_argument(
         "--objective", default="mission", help=f"{', '.join(OBJECTIVES)} or module:function"
