@@ -203,7 +203,8 @@ def campaign_row(
         "wall_s": round(wall, 1),
     }
     print(
-        f"{label:22s} {row['evaluations']:4d} evals: optimiser {100 * row['optimiser_share']:5.1f} %"
+        f"{label:22s} {row['evaluations']:4d} evals: "
+        f"optimiser {100 * row['optimiser_share']:5.1f} %"
         f" of CPU ({opt:.1f} s vs {ev:.1f} s), {row['campaign_evals_per_hour']:7.0f} evals/h vs"
         f" pure {row['pure_evals_per_hour']:7.0f} "
         f"({100 * row['campaign_evals_per_hour'] / row['pure_evals_per_hour']:.0f} %)",
