@@ -296,3 +296,91 @@ def test_ray_campaign_completes(tmp_path):
         ex.close()
     assert summary["evaluations"] == 6 and summary["failures"] == 0
     assert set(summary["recommended"]["per_task"]) == {0, 1}
+
+
+def test_overlap_decides_each_round_while_the_previous_one_flies(tmp_path):
+    common = dict(tasks=(0, 1), init_per_task=3, objective="synthetic", batch=2)
+    camp, _ = run(tmp_path, AverageApproach(), 6, name="ov", **common)
+    rounds = camp.db.rounds()
+    evals = camp.db.evaluations()
+    before = {r["round"]: sum(e.round < r["round"] - 1 for e in evals) for r in rounds}
+    assert rounds[1]["n_obs"] == 6  # round 1: the whole design, nothing flies meanwhile
+    for r in rounds[2:]:  # round r sees rounds ≤ r−2; round r−1 was pending
+        assert r["n_obs"] == before[r["round"]]
+    camp2, _ = run(tmp_path, AverageApproach(), 6, name="seq", overlap=False, **common)
+    assert [r["n_obs"] for r in camp2.db.rounds()[1:]] == [6, 8, 10]
+
+
+@pytest.mark.parametrize("approach", [AverageApproach(), SingleTaskApproach()])
+def test_independent_gp_baseline_runs_both_approaches(tmp_path, approach):
+    camp, summary = run(
+        tmp_path,
+        approach,
+        2,
+        name="ind",
+        tasks=(0, 1),
+        init_per_task=3,
+        objective="synthetic",
+        model="independent",
+    )
+    assert summary["failures"] == 0 and summary["evaluations"] == 6 + 2 * (
+        2 if approach.name == "single" else 1
+    )
+    assert camp.db.model_state(camp.db.rounds()[-1]["round"])
+
+
+def test_random_search_flies_each_theta_on_every_task_within_the_budget(tmp_path):
+    from tuning.random import RandomApproach
+
+    camp, summary = run(
+        tmp_path, RandomApproach(), 5, name="rnd", tasks=(0, 1, 2), init_per_task=2,
+        objective="synthetic",
+    )  # fmt: skip
+    evals = camp.db.evaluations()
+    assert len(evals) == 3 * 2 + 5
+    by_theta = {}
+    for e in evals[:9]:
+        by_theta.setdefault(tuple(e.spec.params.values()), set()).add(e.spec.task)
+    assert all(tasks == {0, 1, 2} for tasks in by_theta.values()) and len(by_theta) == 3
+    shared = summary["recommended"]["params"]
+    means = {
+        th: np.mean([true_time(e.spec.planner_params, e.spec.task) for e in evals if
+                     tuple(e.spec.params.values()) == th])
+        for th in {tuple(e.spec.params.values()) for e in evals[:9]} | {
+            tuple(e.spec.params.values()) for e in evals[9:]}
+        if {e.spec.task for e in evals if tuple(e.spec.params.values()) == th} == {0, 1, 2}
+    }  # fmt: skip
+    assert tuple(shared.values()) == min(means, key=means.get)
+
+
+def test_random_search_cli_writes_a_per_task_file(tmp_path):
+    out = tmp_path / "r.yaml"
+    cmd, env = cli(
+        tmp_path, "tuning.random", "--study", "r", "--storage", str(tmp_path / "r.db"),
+        "--objective", "synthetic", "--tasks", "0,1", "--init-per-task", "2", "--iterations", "2",
+        "--executor", "inprocess", "--workers", "1", "--recommend", "single", "--out", str(out),
+        "--quiet", "--json",
+    )  # fmt: skip
+    res = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert set(load_param_file(out).per_task) == {0, 1}
+
+
+@pytest.mark.parametrize(
+    "module, flags",
+    [
+        ("tuning.average", ["--model", "gp"]),
+        ("tuning.single", ["--refit-z", "-1"]),
+        ("tuning.random", ["--recommend", "both"]),
+        ("tuning.random", ["--polish", "0"]),
+        ("tuning.average", ["--no-overlap", "yes"]),
+    ],
+)
+def test_new_flags_reject_bad_input_in_one_line(tmp_path, module, flags):
+    cmd, env = cli(
+        tmp_path, module, "--study", "x", "--storage", str(tmp_path / "x.db"),
+        "--objective", "synthetic", *flags,
+    )  # fmt: skip
+    res = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1, res.stderr
