@@ -48,7 +48,7 @@ def optimiser_seconds(approach, n: int) -> float:
     state = model.state_bytes()
     t0 = time.perf_counter()
     model, _ = build_model(d, settings, 2, state)
-    approach.propose(model, d, settings, 2, approach.batch_size(settings))
+    approach.propose(model, d, settings, 2, approach.batch_size(settings), [])
     return time.perf_counter() - t0
 
 

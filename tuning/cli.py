@@ -9,13 +9,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from mjswarm.cli import OneLineParser, bad_input
 from mjswarm.errors import ConfigError
-from mjswarm.params import N_BASE_TASKS
+from mjswarm.params import N_BASE_TASKS, PLANNER_BACKENDS, load_param_file
+from tuning import evaluate as ev
 from tuning.campaign import STUDIES_DIR, Approach, Campaign, Settings, _fmt_theta
 from tuning.executor import EXECUTORS, make_executor
 from tuning.model import MODELS
@@ -164,3 +167,138 @@ def _print_table(summary: dict[str, Any]) -> None:
         f"evaluations {summary['eval_cpu_s']:.1f}, optimiser {summary['optimiser_cpu_s']:.1f}"
     )
     console.print(f"parameter file {summary['parameter_file']}, plot {summary['plot']}")
+
+
+# -- python -m tuning.evaluate ----------------------------------------------------------------
+def _name_file(text: str) -> tuple[str, str]:
+    name, sep, path = text.partition("=")
+    if not sep or not name or not path:
+        raise argparse.ArgumentTypeError(f"expected NAME=FILE, got {text!r}")
+    if not ev._NAME.fullmatch(name):
+        raise argparse.ArgumentTypeError(
+            f"NAME in {text!r} must start with a letter or digit and use only letters, digits, "
+            "'_', '.', '-'"
+        )
+    return name, path
+
+
+def evaluate_parser(prog: str = "python -m tuning.evaluate") -> argparse.ArgumentParser:
+    """The evaluation CLI."""
+    defaults = " ".join(
+        f"{n}={p.relative_to(ev.DEFAULTS_DIR.parent.parent)}" for n, p in ev.DEFAULT_SETS.items()
+    )
+    p = OneLineParser(prog=prog, description="fly parameter sets on random circle scenarios")
+    p.add_argument(
+        "--params",
+        nargs="+",
+        type=_name_file,
+        metavar="NAME=FILE",
+        help=f"parameter sets to compare (default: {defaults})",
+    )
+    p.add_argument(
+        "--sizes", nargs="+", type=int, default=list(ev.DEFAULT_SIZES), metavar="N", help="drones"
+    )
+    p.add_argument("--scenarios", type=int, default=3, help="random scenarios per size")
+    p.add_argument("--trials", type=int, default=5, help="trials per scenario (mission seeds)")
+    p.add_argument("--seed", type=int, default=0, help="evaluation seed (fixes the scenarios)")
+    p.add_argument("--workers", type=int, default=1, help="missions in parallel")
+    p.add_argument(
+        "--executor", choices=EXECUTORS, help="default: inprocess for 1 worker, else local"
+    )
+    p.add_argument("--address", help="Ray cluster address (with --executor ray)")
+    p.add_argument("--wall-limit", type=float, help="wall-clock limit per mission (s)")
+    p.add_argument("--out", type=Path, default=Path("evaluation"), help="output folder")
+    p.add_argument("--record-dir", type=Path, help="write a .rrd recording per mission here")
+    p.add_argument("--json", action="store_true", help="print one summary JSON object on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--deterministic", type=int, help=argparse.SUPPRESS)  # fixed CCP iterations
+    p.add_argument("--planner", choices=PLANNER_BACKENDS, default=PLANNER_BACKENDS[0],
+                   help="ATOMICA subproblem solver")  # fmt: skip
+    return p
+
+
+def _evaluate_progress(count: int, total: int, row: ev.MissionRow) -> None:
+    job = row.job
+    what = f"T_m {row.mission_time:.2f} s" if row.success else f"{row.status}: {row.reason}"
+    sys.stderr.write(
+        f"[{count}/{total}] {job.set_name} n={job.size} scenario {job.scenario_index} "
+        f"trial {job.trial}: {what} ({row.wall_time:.1f} s wall)\n"
+    )
+    sys.stderr.flush()
+
+
+def evaluate_main(argv: Sequence[str] | None = None) -> int:
+    """``python -m tuning.evaluate``: bad input → one-line error, exit status 2."""
+    prog = "python -m tuning.evaluate"
+    args = evaluate_parser(prog).parse_args(argv)
+    executor = None
+    try:
+        pairs = args.params or [(n, str(p)) for n, p in ev.DEFAULT_SETS.items()]
+        names = [n for n, _ in pairs]
+        if len(set(names)) != len(names):
+            raise ValueError(f"--params: repeated NAME in {names}")
+        sets = {name: load_param_file(path) for name, path in pairs}
+        if args.workers < 1:
+            raise ValueError(f"--workers: expected ≥ 1, got {args.workers}")
+        if args.address and args.executor != "ray":
+            raise ValueError("--address: only with --executor ray")
+        jobs = ev.plan_jobs(
+            sets,
+            args.sizes,
+            args.scenarios,
+            args.trials,
+            args.seed,
+            deterministic=args.deterministic,
+            planner=args.planner,
+            record_dir=args.record_dir,
+            wall_limit=args.wall_limit,
+        )
+        if args.record_dir is not None:
+            args.record_dir.mkdir(parents=True, exist_ok=True)
+        args.out.mkdir(parents=True, exist_ok=True)
+        kind = args.executor or ("inprocess" if args.workers == 1 else "local")
+        executor = make_executor(kind, args.workers, args.address)
+    except (ConfigError, ValueError, OSError) as err:
+        if executor is not None:
+            executor.close()
+        return bad_input(prog, str(err).splitlines()[0])
+    wall0 = time.perf_counter()
+    try:
+        rows = ev.run_jobs(jobs, executor, None if args.quiet else _evaluate_progress)
+    finally:
+        executor.close()
+    wall = time.perf_counter() - wall0
+    header = (
+        f"Seed {args.seed}; sizes {' '.join(map(str, args.sizes))}; {args.scenarios} scenario(s) "
+        f"× {args.trials} trial(s) per size; circle radius {ev.RADIUS:g} m; start jitter "
+        f"{ev.START_JITTER:g} m."
+        + (
+            ""
+            if args.deterministic is None
+            else f" Deterministic planner: {args.deterministic} CCP iterations."
+        )
+    )
+    paths = ev.write_outputs(args.out, rows, header)
+    cells = ev.summarise(rows)
+    summary = {
+        "sets": {name: path for name, path in pairs},
+        "sizes": list(args.sizes),
+        "scenarios": args.scenarios,
+        "trials": args.trials,
+        "seed": args.seed,
+        "deterministic": args.deterministic,
+        "planner": args.planner,
+        "missions": len(rows),
+        "successes": sum(r.success for r in rows),
+        "failures": {s: sum(r.status == s for r in rows) for s in ("failed", "crashed", "hung")},
+        "cpu_time": sum(r.cpu_time for r in rows),
+        "wall_time": wall,
+        "cells": [c.as_dict() for c in cells],
+        "files": paths,
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(Path(paths["table"]).read_text(), end="")
+        print(f"wrote {', '.join(paths.values())}")
+    return 0
