@@ -120,6 +120,7 @@ def export_baseline(ref: str, into: Path) -> Path:
          "benchmarks"],
         check=True, capture_output=True,
     ).stdout  # fmt: skip
+    into.mkdir(parents=True, exist_ok=True)
     subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
     return into
 

@@ -1,4 +1,4 @@
-"""The paper's evaluation (§5, Table 2): parameter sets flown on random circle scenarios (CLI).
+"""The paper's evaluation (§5, Table 2): parameter sets flown on random circle scenarios.
 
 Every parameter set is flown on the *same* missions, so that the comparison is fair: for swarm size
 N and scenario index k the scenario is ``circle_scenario(N, 10 m, seed=scenario_seed(S, N, k))``,
@@ -14,7 +14,7 @@ missions ± 95 % Student-t confidence half-width, success rate, per size and set
 nothing to the mean and lowers the success rate. Missions run on the tuning executors
 (:mod:`tuning.executor`); a crashed evaluation never stops the evaluation.
 
-Usage::
+Usage (command line in :mod:`tuning.cli`)::
 
     python -m tuning.evaluate --params avg=avg.yaml single=single.yaml --sizes 2 4 6 --trials 5
 """
