@@ -5,8 +5,9 @@ iteration from what its solver did; this command measures what that work costs h
 encounters for both backends over m = 2…7 and 0…11 neighbours (neighbours on crossing courses
 around the planning drone, each with a moving commit of its own), records every CCP iteration's
 work features and thread CPU time, and fits the profile's non-negative coefficients by least
-squares on relative error, then centres them so that the median ratio modelled/measured is 1
-(measured times have a long tail on a busy machine; the median is the robust centre).
+squares on relative error, refines them on log ratios and centres them so that the median ratio
+modelled/measured is 1 (measured times have a long tail on a busy machine; the median is the
+robust centre).
 
 Examples::
 
@@ -29,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from scipy.optimize import nnls
+from scipy.optimize import least_squares, nnls
 
 from mjswarm import atomica
 from mjswarm.cli import OneLineParser, bad_input, check_outputs, write_failed
@@ -122,6 +123,11 @@ def samples(
                         yield Sample(work.backend, backend, m, k, feats, dt)
 
 
+def _log_ratios(coef: np.ndarray, x: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """log(modelled / measured) of every sample for coefficients ``coef``."""
+    return np.log(np.maximum(x @ coef, 1e-12) / t)
+
+
 def fit(data: Sequence[Sample]) -> dict[str, dict[str, float]]:
     """Non-negative coefficients per backend minimising the relative error of the charges."""
     out: dict[str, dict[str, float]] = {}
@@ -132,7 +138,16 @@ def fit(data: Sequence[Sample]) -> dict[str, dict[str, float]]:
         x = np.array([[s.features[k] for k in feats] for s in rows])
         t = np.array([s.measured for s in rows])
         coef, _ = nnls(x / t[:, None], np.ones(len(rows)))
-        coef /= float(np.median(x @ coef / t))  # centre the ratios: median modelled/measured 1
+        # Refine on log ratios (robust to the long tail of a busy machine's timings), then centre
+        # them: median modelled/measured 1.
+        fit_log = least_squares(
+            _log_ratios,
+            np.maximum(coef, 1e-12),
+            bounds=(0.0, np.inf),
+            args=(x, t),
+        )
+        coef = fit_log.x
+        coef /= float(np.median(x @ coef / t))
         out[backend] = {k: float(c) for k, c in zip(feats, coef, strict=True)}
     return out
 

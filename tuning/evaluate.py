@@ -1,4 +1,4 @@
-"""The paper's evaluation (§5, Table 2): parameter sets flown on random circle scenarios (CLI).
+"""The paper's evaluation (§5, Table 2): parameter sets flown on random circle scenarios.
 
 Every parameter set is flown on the *same* missions, so that the comparison is fair: for swarm size
 N and scenario index k the scenario is ``circle_scenario(N, 10 m, seed=scenario_seed(S, N, k))``,
@@ -14,22 +14,17 @@ missions ± 95 % Student-t confidence half-width, success rate, per size and set
 nothing to the mean and lowers the success rate. Missions run on the tuning executors
 (:mod:`tuning.executor`); a crashed evaluation never stops the evaluation.
 
-Usage::
+Usage (command line in :mod:`tuning.cli`)::
 
     python -m tuning.evaluate --params avg=avg.yaml single=single.yaml --sizes 2 4 6 --trials 5
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
 import re
-import shutil
-import sys
-import tempfile
-import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,11 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.cli import OneLineParser, bad_input, check_outputs, publish_folder, write_failed
-from mjswarm.errors import ConfigError
-from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
-from mjswarm.scenario.environment import load_environment
-from tuning.executor import EXECUTORS, Executor, make_executor
+from mjswarm.params import DEFAULT_BACKEND, ParamSet
+from tuning.executor import Executor
 from tuning.objective import EvalRecord, EvalSpec
 
 DEFAULTS_DIR = Path(__file__).resolve().parent / "defaults"
@@ -110,17 +102,25 @@ class MissionJob:
     scenario_seed: int  # seed of circle_scenario
     seed: int  # mission seed (start jitter)
     deterministic: int | None = None  # fixed CCP iterations per replan (tests); None = CPU budget
-    planner: str = "ipopt"  # ATOMICA subproblem solver (mjswarm.params.PLANNER_BACKENDS)
+    planner: str = DEFAULT_BACKEND  # ATOMICA subproblem solver (mjswarm.params.PLANNER_BACKENDS)
     record_path: str | None = None  # .rrd path or None
     wall_limit: float | None = None  # s of wall clock for the mission; None = scenario default
     environment: Any = None  # EnvironmentOptions flown under; None = undisturbed
+    compute: str = "modelled"  # compute model of the budget (mjswarm.compute.ComputeMode)
+    compute_profile: str | None = None  # compute profile name or file; None = shipped default
 
     def scenario(self) -> Any:
         """The scenario this job flies, mission seed set (:class:`mjswarm.scenario.Scenario`)."""
         scenario = make_scenario(self.size, self.scenario_seed, self.deterministic)
+        scenario = scenario.with_options(
+            seed=self.seed,
+            planner=self.planner,
+            compute=self.compute,
+            compute_profile=self.compute_profile,
+        )
         if self.environment is not None:
             scenario = scenario.with_environment(self.environment)
-        return scenario.with_options(seed=self.seed, planner=self.planner)
+        return scenario
 
 
 def make_scenario(size: int, seed: int, deterministic: int | None = None) -> Any:
@@ -172,10 +172,12 @@ def plan_jobs(
     seed: int = 0,
     *,
     deterministic: int | None = None,
-    planner: str = "ipopt",
+    planner: str = DEFAULT_BACKEND,
+    environment: Any = None,
+    compute: str = "modelled",
+    compute_profile: str | None = None,
     record_dir: str | Path | None = None,
     wall_limit: float | None = None,
-    environment: Any = None,
 ) -> list[MissionJob]:
     """All missions of an evaluation, ordered by size, scenario, trial, set.
 
@@ -238,9 +240,11 @@ def plan_jobs(
                             seed=mission_seed(seed, size, k, j),
                             deterministic=deterministic,
                             planner=planner,
+                            environment=environment,
+                            compute=compute,
+                            compute_profile=compute_profile,
                             record_path=record,
                             wall_limit=wall_limit,
-                            environment=environment,
                         )
                     )
     return jobs
@@ -496,155 +500,11 @@ def write_outputs(out: Path, rows: Sequence[MissionRow], header: str = "") -> di
     return {k: str(v) for k, v in paths.items()}
 
 
-def _name_file(text: str) -> tuple[str, str]:
-    name, sep, path = text.partition("=")
-    if not sep or not name or not path:
-        raise argparse.ArgumentTypeError(f"expected NAME=FILE, got {text!r}")
-    if not _NAME.fullmatch(name):
-        raise argparse.ArgumentTypeError(
-            f"NAME in {text!r} must start with a letter or digit and use only letters, digits, "
-            "'_', '.', '-'"
-        )
-    return name, path
-
-
-def parser(prog: str = "python -m tuning.evaluate") -> argparse.ArgumentParser:
-    """The evaluation CLI."""
-    defaults = " ".join(
-        f"{n}={p.relative_to(DEFAULTS_DIR.parent.parent)}" for n, p in DEFAULT_SETS.items()
-    )
-    p = OneLineParser(prog=prog, description="fly parameter sets on random circle scenarios")
-    p.add_argument(
-        "--params",
-        nargs="+",
-        type=_name_file,
-        metavar="NAME=FILE",
-        help=f"parameter sets to compare (default: {defaults})",
-    )
-    p.add_argument(
-        "--sizes", nargs="+", type=int, default=list(DEFAULT_SIZES), metavar="N", help="drones"
-    )
-    p.add_argument("--scenarios", type=int, default=3, help="random scenarios per size")
-    p.add_argument("--trials", type=int, default=5, help="trials per scenario (mission seeds)")
-    p.add_argument("--seed", type=int, default=0, help="evaluation seed (fixes the scenarios)")
-    p.add_argument("--workers", type=int, default=1, help="missions in parallel")
-    p.add_argument(
-        "--executor", choices=EXECUTORS, help="default: inprocess for 1 worker, else local"
-    )
-    p.add_argument("--address", help="Ray cluster address (with --executor ray)")
-    p.add_argument("--wall-limit", type=float, help="wall-clock limit per mission (s)")
-    p.add_argument("--out", type=Path, default=Path("evaluation"), help="output folder")
-    p.add_argument("--record-dir", type=Path, help="write a .rrd recording per mission here")
-    p.add_argument("--json", action="store_true", help="print one summary JSON object on stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.add_argument("--deterministic", type=int, help=argparse.SUPPRESS)  # fixed CCP iterations
-    p.add_argument("--planner", choices=PLANNER_BACKENDS, default=PLANNER_BACKENDS[0],
-                   help="ATOMICA subproblem solver")  # fmt: skip
-    p.add_argument("--environment", type=Path, help="environment block file to fly under")
-    return p
-
-
-def _progress(count: int, total: int, row: MissionRow) -> None:
-    job = row.job
-    what = f"T_m {row.mission_time:.2f} s" if row.success else f"{row.status}: {row.reason}"
-    sys.stderr.write(
-        f"[{count}/{total}] {job.set_name} n={job.size} scenario {job.scenario_index} "
-        f"trial {job.trial}: {what} ({row.wall_time:.1f} s wall)\n"
-    )
-    sys.stderr.flush()
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the evaluation CLI; bad input → one-line error, exit status 2."""
-    prog = "python -m tuning.evaluate"
-    args = parser(prog).parse_args(argv)
-    executor = None
-    try:
-        pairs = args.params or [(n, str(p)) for n, p in DEFAULT_SETS.items()]
-        names = [n for n, _ in pairs]
-        if len(set(names)) != len(names):
-            raise ValueError(f"--params: repeated NAME in {names}")
-        sets = {name: load_param_file(path) for name, path in pairs}
-        if args.workers < 1:
-            raise ValueError(f"--workers: expected ≥ 1, got {args.workers}")
-        if args.address and args.executor != "ray":
-            raise ValueError("--address: only with --executor ray")
-        environment = None if args.environment is None else load_environment(args.environment)
-        jobs = plan_jobs(
-            sets,
-            args.sizes,
-            args.scenarios,
-            args.trials,
-            args.seed,
-            deterministic=args.deterministic,
-            planner=args.planner,
-            record_dir=args.record_dir,
-            wall_limit=args.wall_limit,
-            environment=environment,
-        )
-        check_outputs(
-            files=[("--out", args.out / name) for name in OUTPUT_FILES.values()],
-            dirs=[("--out", args.out), ("--record-dir", args.record_dir)],
-            inputs=[path for _, path in pairs],
-        )
-        kind = args.executor or ("inprocess" if args.workers == 1 else "local")
-        executor = make_executor(kind, args.workers, args.address)
-    except (ConfigError, ValueError, OSError) as err:
-        if executor is not None:
-            executor.close()
-        return bad_input(prog, str(err).splitlines()[0])
-    wall0 = time.perf_counter()
-    try:
-        rows = run_jobs(jobs, executor, None if args.quiet else _progress)
-    finally:
-        executor.close()
-    wall = time.perf_counter() - wall0
-    header = (
-        f"Seed {args.seed}; sizes {' '.join(map(str, args.sizes))}; {args.scenarios} scenario(s) "
-        f"× {args.trials} trial(s) per size; circle radius {RADIUS:g} m; start jitter "
-        f"{START_JITTER:g} m."
-        + (
-            ""
-            if args.deterministic is None
-            else f" Deterministic planner: {args.deterministic} CCP iterations."
-        )
-        + ("" if environment is None else f" Environment: {', '.join(environment.effects())}.")
-    )
-    status, staging = 0, Path(tempfile.mkdtemp(prefix="mjswarm-evaluate-"))
-    try:  # written whole to a temporary folder first: a failed copy to --out loses nothing
-        write_outputs(staging, rows, header)
-        publish_folder(staging, args.out)
-        shutil.rmtree(staging, ignore_errors=True)
-        paths = {key: str(args.out / name) for key, name in OUTPUT_FILES.items()}
-    except OSError as err:
-        where = err.filename or args.out
-        note = f"all outputs are kept in {staging}"
-        status, paths = write_failed(prog, "the evaluation output", where, err, note), {}
-    cells = summarise(rows)
-    summary = {
-        "sets": {name: path for name, path in pairs},
-        "sizes": list(args.sizes),
-        "scenarios": args.scenarios,
-        "trials": args.trials,
-        "seed": args.seed,
-        "deterministic": args.deterministic,
-        "planner": args.planner,
-        "environment": None if environment is None else environment.to_dict(),
-        "missions": len(rows),
-        "successes": sum(r.success for r in rows),
-        "failures": {s: sum(r.status == s for r in rows) for s in ("failed", "crashed", "hung")},
-        "cpu_time": sum(r.cpu_time for r in rows),
-        "wall_time": wall,
-        "cells": [c.as_dict() for c in cells],
-        "files": paths,
-    }
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print(format_table(cells, header), end="")
-        if paths:
-            print(f"wrote {', '.join(paths.values())}")
-    return status
+    """``python -m tuning.evaluate`` (parsing and reporting live in :mod:`tuning.cli`)."""
+    from tuning.cli import evaluate_main
+
+    return evaluate_main(argv)
 
 
 if __name__ == "__main__":

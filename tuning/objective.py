@@ -52,6 +52,8 @@ class EvalSpec:
     wall_limit: float | None = None  # s, per-evaluation wall-clock limit
     payload: Any = None  # picklable job for objectives of the form fn(payload) (e.g. evaluation)
     environment: dict[str, Any] | None = None  # environment block (mission objectives); None: off
+    compute: str = "modelled"  # compute model of a mission (mjswarm.compute.ComputeMode)
+    compute_profile: str | None = None  # compute profile name or file; None: the shipped default
 
     @property
     def planner_params(self) -> PlannerParams:
@@ -115,16 +117,19 @@ def evaluate_mission(
     wall_limit: float | None = None,
     planner: str | None = None,
     environment: dict[str, Any] | None = None,
+    compute: str = "modelled",
+    compute_profile: str | None = None,
 ) -> dict[str, Any]:
     """One real mission of base task ``task`` with every drone at θ (MissionResult dict).
 
-    ``planner``: the ATOMICA backend (None: the scenario's default, DEFAULT_BACKEND).
+    ``planner``: the ATOMICA backend (None: the scenario's default, DEFAULT_BACKEND);
+    ``compute``, ``compute_profile``: the compute model of the budget (mjswarm.compute).
     """
     from mjswarm.mission import run_mission  # lazy: tuning imports without MuJoCo
     from mjswarm.scenario import base_task
     from mjswarm.scenario.environment import parse_environment
 
-    scenario = base_task(task)
+    scenario = base_task(task).with_options(compute=compute, compute_profile=compute_profile)
     if planner is not None:
         scenario = scenario.with_options(planner=planner)
     if environment is not None:
@@ -140,9 +145,12 @@ def evaluate_mission_qp(
     record_path: str | Path | None,
     wall_limit: float | None = None,
     environment: dict[str, Any] | None = None,
+    **compute: Any,
 ) -> dict[str, Any]:
     """:func:`evaluate_mission` with the QP planner backend (objective ``mission-qp``)."""
-    return evaluate_mission(params, task, seed, record_path, wall_limit, "qp", environment)
+    return evaluate_mission(
+        params, task, seed, record_path, wall_limit, "qp", environment, **compute
+    )
 
 
 def is_mission(objective: str) -> bool:
@@ -157,9 +165,12 @@ def evaluate_mission_ipopt(
     record_path: str | Path | None,
     wall_limit: float | None = None,
     environment: dict[str, Any] | None = None,
+    **compute: Any,
 ) -> dict[str, Any]:
     """:func:`evaluate_mission` with the Ipopt planner backend (objective ``mission-ipopt``)."""
-    return evaluate_mission(params, task, seed, record_path, wall_limit, "ipopt", environment)
+    return evaluate_mission(
+        params, task, seed, record_path, wall_limit, "ipopt", environment, **compute
+    )
 
 
 def run_spec(spec: EvalSpec) -> EvalRecord:
@@ -172,7 +183,8 @@ def run_spec(spec: EvalSpec) -> EvalRecord:
             raw = func(spec.payload)
         elif OBJECTIVES.get(spec.objective, spec.objective) in _MISSION_TARGETS:
             env = {} if spec.environment is None else {"environment": spec.environment}
-            raw = func(*args, wall_limit=spec.wall_limit, **env)
+            compute = {"compute": spec.compute, "compute_profile": spec.compute_profile}
+            raw = func(*args, wall_limit=spec.wall_limit, **env, **compute)
         else:
             raw = func(*args)
         result = dict(raw.to_dict() if hasattr(raw, "to_dict") else raw)
