@@ -138,39 +138,33 @@ def evaluate_mission(
     return result.to_dict()
 
 
-def evaluate_mission_qp(
-    params: PlannerParams,
-    task: int,
-    seed: int,
-    record_path: str | Path | None,
-    wall_limit: float | None = None,
-    environment: dict[str, Any] | None = None,
-    **compute: Any,
-) -> dict[str, Any]:
-    """:func:`evaluate_mission` with the QP planner backend (objective ``mission-qp``)."""
-    return evaluate_mission(
-        params, task, seed, record_path, wall_limit, "qp", environment, **compute
-    )
+def _with_planner(planner: str) -> Callable[..., dict[str, Any]]:
+    """:func:`evaluate_mission` with the ATOMICA backend fixed (objective ``mission-<planner>``)."""
+
+    def evaluate(
+        params: PlannerParams,
+        task: int,
+        seed: int,
+        record_path: str | Path | None,
+        wall_limit: float | None = None,
+        environment: dict[str, Any] | None = None,
+        **compute: Any,
+    ) -> dict[str, Any]:
+        return evaluate_mission(
+            params, task, seed, record_path, wall_limit, planner, environment, **compute
+        )
+
+    evaluate.__doc__ = f"One base-task mission with the {planner} backend (mission-{planner})."
+    return evaluate
+
+
+evaluate_mission_qp = _with_planner("qp")
+evaluate_mission_ipopt = _with_planner("ipopt")
 
 
 def is_mission(objective: str) -> bool:
     """True for the objectives that fly a real mission (they take a wall limit, an environment)."""
     return OBJECTIVES.get(objective, objective) in _MISSION_TARGETS
-
-
-def evaluate_mission_ipopt(
-    params: PlannerParams,
-    task: int,
-    seed: int,
-    record_path: str | Path | None,
-    wall_limit: float | None = None,
-    environment: dict[str, Any] | None = None,
-    **compute: Any,
-) -> dict[str, Any]:
-    """:func:`evaluate_mission` with the Ipopt planner backend (objective ``mission-ipopt``)."""
-    return evaluate_mission(
-        params, task, seed, record_path, wall_limit, "ipopt", environment, **compute
-    )
 
 
 def run_spec(spec: EvalSpec) -> EvalRecord:
