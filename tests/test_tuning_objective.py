@@ -1,5 +1,6 @@
 import pytest
 
+from mjswarm.params import DEFAULT_BACKEND
 from tuning.objective import EvalSpec, penalty_from, resolve, reward, run_spec
 from tuning.synthetic import true_time
 
@@ -39,7 +40,10 @@ def test_unknown_objective_names_the_argument():
         resolve("tuning.synthetic:missing")
 
 
-@pytest.mark.parametrize(("objective", "planner"), [("mission", "ipopt"), ("mission-qp", "qp")])
+@pytest.mark.parametrize(
+    ("objective", "planner"),
+    [("mission", DEFAULT_BACKEND), ("mission-qp", "qp"), ("mission-ipopt", "ipopt")],
+)
 def test_mission_objectives_fly_the_base_task_with_their_planner(objective, planner):
     rec = run_spec(spec(objective, task=0))
     assert rec.status == "ok", rec.reason
