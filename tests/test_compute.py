@@ -214,3 +214,18 @@ def test_modelled_missions_are_identical_across_processes_and_under_load(tmp_pat
     assert first["compute"] == "modelled"
     assert _outcome(first) == _outcome(loaded)
     assert _outcome(first) == _outcome(here)
+
+
+@pytest.mark.parametrize("module", ["tuning.average", "tuning.single", "tuning.evaluate"])
+def test_tuning_clis_refuse_a_bad_compute_profile_in_one_line(tmp_path, module) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("machine: x\n")
+    study = ["--study", "s", "--storage", str(tmp_path / "s.db")]
+    flags = [] if module == "tuning.evaluate" else study
+    out = subprocess.run(
+        [sys.executable, "-m", module, *flags, "--compute-profile", str(bad)],
+        capture_output=True, text=True, env=ENV, cwd=tmp_path, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 2, out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "compute-profile" in out.stderr
+    assert not (tmp_path / "s.db").exists() and not (tmp_path / "evaluation").exists()

@@ -1,3 +1,4 @@
+import dataclasses
 import os
 import signal
 import sqlite3
@@ -9,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mjswarm.compute import resolve_profile, write_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import load_param_file
 from tuning.average import AverageApproach
@@ -176,6 +178,19 @@ def test_study_with_different_settings_is_refused(tmp_path):
             objective="synthetic",
             rank=1,
         )
+
+
+def test_study_refuses_to_resume_under_another_compute_profile(tmp_path):
+    base = dict(tasks=(0, 1), init_per_task=2, objective="synthetic")
+    run(tmp_path, AverageApproach(), 0, **base)
+    other = tmp_path / "other.yaml"
+    faster = dataclasses.replace(resolve_profile(None), speedup=6.0)
+    write_profile(other, faster)
+    with pytest.raises(ConfigError, match="different settings.*compute_profile"):
+        run(tmp_path, AverageApproach(), 0, compute_profile=str(other), **base)
+    with pytest.raises(ConfigError, match="different settings.*compute"):
+        run(tmp_path, AverageApproach(), 0, compute="measured", **base)
+    run(tmp_path, AverageApproach(), 0, **base)  # the same profile resumes
 
 
 def test_rerun_of_a_finished_study_evaluates_nothing_twice(tmp_path):
