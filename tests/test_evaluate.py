@@ -12,6 +12,7 @@ import pytest
 from scipy import stats
 
 from mjswarm.params import (
+    DEFAULT_BACKEND,
     DEFAULT_PARAMS,
     N_BASE_TASKS,
     ParamSet,
@@ -336,7 +337,21 @@ def test_cli_module_bad_size_exits_2_with_one_line():
 
 def test_planner_choice_reaches_every_mission():
     sets = {"a": ParamSet(shared=DEFAULT_PARAMS)}
-    jobs = evaluate.plan_jobs(sets, sizes=(2, 3), scenarios=1, trials=1, seed=0, planner="qp")
-    assert {job.scenario().sim.planner for job in jobs} == {"qp"}
+    jobs = evaluate.plan_jobs(sets, sizes=(2, 3), scenarios=1, trials=1, seed=0, planner="ipopt")
+    assert {job.scenario().sim.planner for job in jobs} == {"ipopt"}
     default = evaluate.plan_jobs(sets, sizes=(2,), scenarios=1, trials=1, seed=0)
-    assert default[0].scenario().sim.planner == "ipopt"
+    assert default[0].scenario().sim.planner == DEFAULT_BACKEND
+
+
+def test_compute_options_reach_every_mission(tmp_path):
+    sets = {"a": ParamSet(shared=DEFAULT_PARAMS)}
+    jobs = evaluate.plan_jobs(
+        sets, sizes=(2, 3), scenarios=1, trials=1, seed=0, compute="measured",
+        compute_profile="default",
+    )  # fmt: skip
+    assert {(j.scenario().sim.compute, j.scenario().sim.compute_profile) for j in jobs} == {
+        ("measured", "default")
+    }
+    assert evaluate.plan_jobs(sets, sizes=(2,), scenarios=1, trials=1, seed=0)[
+        0
+    ].scenario().sim.compute == "modelled"
