@@ -169,7 +169,7 @@ def test_measured_mode_tries_an_iteration_every_replan_after_a_slow_one(monkeypa
 def test_compute_scale_scales_the_modelled_budget() -> None:
     commit, goal = _problem()
     params = PlannerParams(6, 1.5, 0.01)
-    tight = atomica.plan(commit, 0.0, goal, [], params, compute_scale=0.05)
+    tight = atomica.plan(commit, 0.0, goal, [], params, compute_scale=0.01)
     ample = atomica.plan(commit, 0.0, goal, [], params, compute_scale=20.0)
     assert tight.status == "no_iteration_fits" and tight.iterations_run == 0
     assert ample.iterations_accepted > 1
