@@ -12,9 +12,10 @@ Adding a backend: one module with a class that has ``name`` and ``open``, regist
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Generic, Protocol, TypeVar
 
 import numpy as np
 
@@ -88,3 +89,31 @@ class Backend(Protocol):
     def clear(self) -> None:
         """Forget every compiled solver."""
         ...
+
+
+Pattern = tuple[tuple[int, ...], ...]  # intervals per own segment, per neighbour slot
+ShapeT = TypeVar("ShapeT")
+
+
+class ShapeCache(Generic[ShapeT]):
+    """Compiled problem shapes by (m, interval pattern), built once per process.
+
+    Never rebuild per call: building costs more than solving (DESIGN §5.5).
+    """
+
+    def __init__(self, build: Callable[[int, Pattern], ShapeT]) -> None:
+        self._build = build
+        self._shapes: dict[tuple[int, Pattern], ShapeT] = {}
+
+    def get(self, m: int, pattern: Pattern) -> tuple[ShapeT, float]:
+        """The shape for (m, pattern) and the s of thread CPU time spent building it (0: cached)."""
+        key = (m, pattern)
+        if key in self._shapes:
+            return self._shapes[key], 0.0
+        t0 = time.thread_time()
+        shape = self._shapes[key] = self._build(m, pattern)
+        return shape, time.thread_time() - t0
+
+    def clear(self) -> None:
+        """Forget every shape."""
+        self._shapes.clear()

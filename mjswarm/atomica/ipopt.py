@@ -7,18 +7,16 @@ multipliers, with a cold solve as the fallback (warm starts diverge at m = 7, DE
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterator
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from mjswarm.atomica.backend import SolverWork, Step
+from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
 from mjswarm.atomica.problem import N_FIXED_P, NP, SEP_MARGIN, SNAP_H, N, Subproblem, layout
 
 P_PER_INTERVAL = NP * NP + 3 + NP  # R (8×8), a (3), rhs (8)
-Pattern = tuple[tuple[int, ...], ...]
 
 
 class IpoptShape:
@@ -159,25 +157,25 @@ class IpoptSession:
             yield np.asarray(sol["x"]).ravel()
 
 
+def _compiled(m: int, pattern: Pattern) -> IpoptShape:
+    """A shape with both solver flavours compiled (warm and cold)."""
+    shape = IpoptShape(m, pattern)
+    shape.solver(False)
+    shape.solver(True)
+    return shape
+
+
 class IpoptBackend:
     """The exact subproblem (v/a balls) solved by Ipopt; the reference backend."""
 
     name = "ipopt"
 
     def __init__(self) -> None:
-        self._cache: dict[tuple[int, Pattern], IpoptShape] = {}
+        self._cache = ShapeCache(_compiled)
 
     def shape(self, m: int, pattern: Pattern) -> tuple[IpoptShape, float]:
         """The cached shape for m and the interval pattern; s of build time (0 when cached)."""
-        key = (m, pattern)
-        if key in self._cache:
-            return self._cache[key], 0.0
-        t0 = time.thread_time()
-        shape = IpoptShape(m, pattern)
-        shape.solver(False)
-        shape.solver(True)
-        self._cache[key] = shape
-        return shape, time.thread_time() - t0
+        return self._cache.get(m, pattern)
 
     def open(self, sub: Subproblem) -> tuple[IpoptSession, float]:
         """A session on ``sub``; s spent compiling its shape."""

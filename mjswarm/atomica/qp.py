@@ -19,15 +19,14 @@ candidate against the exact problem):
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from mjswarm.atomica.backend import SolverWork, Step
-from mjswarm.atomica.ipopt import IpoptBackend, IpoptSession, Pattern
+from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
+from mjswarm.atomica.ipopt import IpoptBackend, IpoptSession
 from mjswarm.atomica.problem import NP, SEP_MARGIN, SNAP_H, N, Subproblem, layout
 
 
@@ -332,17 +331,11 @@ class QPBackend:
 
     def __init__(self, ipopt: IpoptBackend) -> None:
         self.ipopt = ipopt
-        self._cache: dict[tuple[int, Pattern], QPShape] = {}
+        self._cache = ShapeCache(QPShape)
 
     def shape(self, m: int, pattern: Pattern) -> tuple[QPShape, float]:
         """The cached QP shape for m and the interval pattern; s of build time."""
-        key = (m, pattern)
-        if key in self._cache:
-            return self._cache[key], 0.0
-        t0 = time.thread_time()
-        shape = QPShape(m, pattern)
-        self._cache[key] = shape
-        return shape, time.thread_time() - t0
+        return self._cache.get(m, pattern)
 
     def open(self, sub: Subproblem) -> tuple[QPSession, float]:
         """A session on ``sub``; s spent building its shape."""
