@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mjswarm.errors import ConfigError
@@ -169,6 +169,7 @@ def test_touch_is_robust_to_rounding_either_side() -> None:
     pts=st.lists(st.tuples(*[st.floats(-10, 10, allow_nan=False)] * 4), min_size=2, max_size=6),
     seed=st.integers(0, 1000),
 )
+@example(pts=[(0.0, 0.0, 0.0, 1e-6), (0.0, -1.0, 5.96e-08, 0.0)], seed=0)  # a sub-tolerance path
 def test_crossing_counts_ignore_drone_order_and_direction(pts, seed) -> None:
     s, g = paths(*[((a, b), (c, d)) for a, b, c, d in pts])
     counts = crossing_counts(s, g)

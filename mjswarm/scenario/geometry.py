@@ -57,9 +57,9 @@ def _segment_crossing(
     """
     r, s = b - a, d - c
     la, lc = float(np.linalg.norm(r)), float(np.linalg.norm(s))
-    if la <= tol or lc <= tol:  # at least one degenerate (point) path
-        p, seg = (a, (c, d)) if la <= tol else (c, (a, b))
-        dist, q = _point_segment(p, *seg)
+    if la <= tol or lc <= tol:  # at least one degenerate (point) path: its nearer end counts,
+        ends, seg = ((a, b), (c, d)) if la <= tol else ((c, d), (a, b))  # whatever its direction
+        (dist, q), p = min(((_point_segment(p, *seg), p) for p in ends), key=lambda x: x[0][0])
         return (p + q) / 2 if dist <= tol else None
     d1, d2 = _cross2(r, c - a) / la, _cross2(r, d - a) / la  # c, d relative to line ab
     d3, d4 = _cross2(s, a - c) / lc, _cross2(s, b - c) / lc  # a, b relative to line cd
