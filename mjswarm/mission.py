@@ -208,6 +208,7 @@ class _Mission:
     ) -> None:
         self.sc = scenario
         self.limits = scenario.limits
+        self.sep_scale = None if self.limits.vertical_ratio == 1.0 else self.limits.separation_scale
         self.n = scenario.n_drones
         self.tasks = scenario.tasks()
         starts = scenario.initial_positions()
@@ -376,7 +377,11 @@ class _Mission:
             newer = np.flatnonzero(self.versions != pend.snapshot)
             rejected = any(
                 not separation.hull_separated(
-                    pend.commit, self.drones[j].commit, pend.t_s, self.limits.d_min
+                    pend.commit,
+                    self.drones[j].commit,
+                    pend.t_s,
+                    self.limits.d_min,
+                    scale=self.sep_scale,
                 )
                 for j in newer
                 if j != i
@@ -403,7 +408,9 @@ class _Mission:
         tol = 1e-6
         for j, o in enumerate(self.drones):
             if j != i:
-                sep = separation.sampled_separation(self.drones[i].commit, o.commit, self.t)
+                sep = separation.sampled_separation(
+                    self.drones[i].commit, o.commit, self.t, scale=self.sep_scale
+                )
                 if sep < self.limits.d_min - tol:
                     self.invariant_violations += 1
 

@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from mjswarm.errors import ConfigError, read_yaml
@@ -45,6 +46,16 @@ class PlannerLimits:
     d_min: float = 0.4  # m, centre-to-centre separation between drones
     rho: float = 10.0  # terminal-distance weight, relative to the normalised snap energy
     eps: float = 0.1  # m, smoothing of the terminal distance √(‖e‖² + ε²) − ε
+    # Separation shape: an ellipsoid of horizontal radius d_min and vertical radius
+    # vertical_ratio·d_min (1: a sphere). Crazyswarm flies taller-than-wide shapes because of
+    # downwash; with the environment's downwash on, a ratio of 2–3 keeps drones out of each
+    # other's wake.
+    vertical_ratio: float = 1.0
+
+    @property
+    def separation_scale(self) -> np.ndarray:
+        """(3,) the map S with ‖S (p_i − p_j)‖ >= d_min the separation constraint."""
+        return np.array([1.0, 1.0, 1.0 / self.vertical_ratio])
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():

@@ -36,12 +36,23 @@ def window(a: Trajectory, b: Trajectory, t0: float) -> tuple[float, float]:
 
 
 def hull_separated(
-    a: Trajectory, b: Trajectory, t0: float, d_min: float, depth: int = 3, tol: float = 1e-6
+    a: Trajectory,
+    b: Trajectory,
+    t0: float,
+    d_min: float,
+    depth: int = 3,
+    tol: float = 1e-6,
+    scale: np.ndarray | None = None,
 ) -> bool:
-    """True if ``a`` and ``b`` are proven ≥ d_min − tol (m) apart for every t ≥ t0 (s)."""
+    """True if ``a`` and ``b`` are proven ≥ d_min − tol (m) apart for every t ≥ t0 (s).
+
+    ``scale`` (3,): the distance is ‖scale ⊙ (a − b)‖ (an ellipsoidal separation shape).
+    """
     t0, t1 = window(a, b, t0)
     _, pa, pb = common_intervals(a, b, t0, t1)
     rel = pa - pb  # (Q, n+1, 3) control points of the difference curve on each interval
+    if scale is not None:
+        rel = rel * scale
     bound = d_min - tol
     for _ in range(depth + 1):
         dist = np.linalg.norm(bernstein.hull_closest_points(rel), axis=-1)
@@ -52,9 +63,14 @@ def hull_separated(
     return False
 
 
-def sampled_separation(a: Trajectory, b: Trajectory, t0: float, dt: float = 0.005) -> float:
-    """Minimum of ‖a(t) − b(t)‖ (m) over t ≥ t0 sampled every ``dt`` s (plus every knot)."""
+def sampled_separation(
+    a: Trajectory, b: Trajectory, t0: float, dt: float = 0.005, scale: np.ndarray | None = None
+) -> float:
+    """Minimum of ‖scale ⊙ (a(t) − b(t))‖ (m) over t ≥ t0 sampled every ``dt`` s (and knots)."""
     t0, t1 = window(a, b, t0)
     knots = np.concatenate((a.knots, b.knots))
     t = np.unique(np.concatenate((np.arange(t0, t1, dt), knots[(knots >= t0) & (knots <= t1)])))
-    return float(np.min(np.linalg.norm(a.sample(t, 0)[0] - b.sample(t, 0)[0], axis=-1)))
+    rel = a.sample(t, 0)[0] - b.sample(t, 0)[0]
+    if scale is not None:
+        rel = rel * scale
+    return float(np.min(np.linalg.norm(rel, axis=-1)))

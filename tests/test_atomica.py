@@ -400,3 +400,25 @@ def test_structured_qp_row_values_match_the_dense_rows(monkeypatch):
         params = PlannerParams(m, 1.0, 0.1)
         plan(commit, 0.0, np.array([2.0, 1, 0]), nbs, params, max_iterations=2, backend="qp")
     assert len(checked) >= 2
+
+
+@BACKENDS
+def test_ellipsoidal_separation_keeps_the_taller_shape_for_all_t(backend):
+    """vertical_ratio k: ‖(dx, dy, dz/k)‖ >= d_min, so a drone passing below keeps k·d_min."""
+    lim = replace(LIM, vertical_ratio=2.5)
+    start, goal = np.array([-1.5, 0.0, 1.0]), np.array([1.5, 0.0, 1.0])
+    above = Trajectory.hover(np.array([0.0, 0.0, 1.6]), 0.0, 6.0)  # 0.6 m above the straight path
+    commit = Trajectory.hover(start, 0.0, 1.0)
+    params = PlannerParams(4, 2.0, 0.1)
+    t_s = 0.0
+    for _ in range(6):
+        res = plan(commit, t_s, goal, [above], params, lim, max_iterations=6, backend=backend)
+        commit = commit.splice(res.trajectory, t_s)
+        t_s += params.h
+    t = np.linspace(0.0, commit.t_end + 0.5, 3000)
+    rel = commit.sample(t, 0)[0] - above.sample(t, 0)[0]
+    scaled = np.linalg.norm(rel * lim.separation_scale, axis=1)
+    assert scaled.min() >= lim.d_min - TOL
+    # The straight path (0.6 m below, enough for the sphere) violates the shape: it steered clear.
+    assert np.linalg.norm(rel, axis=1).min() > 0.62
+    assert commit.sample(commit.t_end, 0)[0][0] > 0.0  # and it still went past

@@ -6,6 +6,7 @@ encounters (vertical and diagonal swaps, many-way antipodal standoffs) with both
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -96,3 +97,13 @@ THREE_D = [encounters.vertical_swap(), _diagonal_swap(), encounters.antipodal(8,
 def test_encounters_in_3d_succeed_with_both_backends(scenario: Scenario, backend: str) -> None:
     res = run_mission(scenario.with_options(planner=backend), check_invariant=True)
     assert_safe_success(res, scenario)
+
+
+@pytest.mark.slow
+def test_a_taller_separation_shape_flies_a_vertical_swap_safely() -> None:
+    sc = encounters.vertical_swap(0.05)
+    tall = dataclasses.replace(sc.limits, vertical_ratio=2.0)
+    sc = Scenario(name=sc.name, starts=sc.starts, goals=sc.goals, drone_params=sc.drone_params,
+                  limits=tall, sim=sc.sim)  # fmt: skip
+    res = run_mission(sc, check_invariant=True)  # invariant in the ellipsoidal metric
+    assert res.success and res.invariant_violations == 0, res.detail

@@ -251,7 +251,7 @@ def _iterate(
     floor = budget.profile.minimum(backend.name, sub.n_intervals)
     while budget.may_start(log.run, floor):
         t_iter = time.thread_time()
-        a_dir, rhs = linearise(current, sub.iv, sub.limits.d_min)
+        a_dir, rhs = linearise(current, sub.iv, sub.limits.d_min, sub.scale)
         sub.fixed[8] = sub.length**2 / max(cost_cur, 1e-6)  # the solver sees an objective of 1
         try:
             step = session.step(sub.z_of(current), a_dir, rhs)

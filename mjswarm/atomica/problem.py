@@ -200,6 +200,7 @@ def intervals(
     """Common intervals with every neighbour, culled, laid out as (slot, segment, k) in order."""
     t_hor = t_s + m * h
     own_knots = t_s + h * np.arange(m + 1)
+    scale = limits.separation_scale
     per_nb = []
     for nb in neighbours:
         t_hi = max(t_hor, nb.t_end)
@@ -209,9 +210,11 @@ def intervals(
         ks[0], ks[-1] = t_s, t_hi
         a, b = ks[:-1], ks[1:]
         q = nb.pieces_on(ks)
-        # Cull: the own curve stays within v_max·(t − t_s) of p0 (and hovers after the horizon).
-        reach = limits.v_max * (np.minimum(b, t_hor) - t_s) + limits.d_min
-        dist = np.linalg.norm(bernstein.hull_closest_points(q - p0), axis=1)
+        # Cull: the own curve stays within v_max·(t − t_s) of p0 (and hovers after the horizon);
+        # distances in the separation metric ‖S x‖ <= max(S)·‖x‖.
+        reach = max(1.0, float(scale.max())) * limits.v_max * (np.minimum(b, t_hor) - t_s)
+        reach = reach + limits.d_min
+        dist = np.linalg.norm(bernstein.hull_closest_points((q - p0) * scale), axis=1)
         if not np.any(dist <= reach + 1e-9):
             continue  # culled: it cannot come within d_min during the horizon
         mid = 0.5 * (a + b)
@@ -265,11 +268,17 @@ def sidestep_directions(a_dir: np.ndarray) -> np.ndarray:
 
 
 def linearise(
-    ctrl: np.ndarray, iv: Intervals, d_min: float
+    ctrl: np.ndarray, iv: Intervals, d_min: float, scale: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Hull-closest-point half-spaces at iterate ``ctrl`` (m, 8, 3): a (Q, 3), rhs (Q,) m."""
+    """Hull-closest-point half-spaces at iterate ``ctrl`` (m, 8, 3): a (Q, 3), rhs (Q,) m.
+
+    With ``scale`` S (3,) the separation is ‖S (p_i − p_j)‖ >= d_min (an ellipsoid): the
+    half-space is found in the scaled space and returned as (S a)ᵀ (P − Q) >= rhs.
+    """
     own = np.einsum("qij,qjd->qid", iv.rmat, ctrl[iv.seg])
     rel = own - iv.nb_ctrl
+    if scale is not None:
+        rel = rel * scale
     c = bernstein.hull_closest_points(rel)
     norm = np.linalg.norm(c, axis=1)
     safe = norm > 1e-12
@@ -282,6 +291,8 @@ def linearise(
         t_support = np.einsum("qkd,qd->qk", rel, tilted).min(axis=1)
         use = t_support >= d_min
         a_dir[use], support[use] = tilted[use], t_support[use]
+    if scale is not None:
+        a_dir = a_dir * scale
     return a_dir, np.minimum(d_min, support)
 
 
@@ -363,6 +374,11 @@ class Subproblem:
     def m(self) -> int:
         """Segments."""
         return self.layout.m
+
+    @property
+    def scale(self) -> np.ndarray | None:
+        """(3,) separation scale S of an ellipsoidal shape, None for the sphere."""
+        return None if self.limits.vertical_ratio == 1.0 else self.limits.separation_scale
 
     @property
     def n_intervals(self) -> int:
@@ -457,7 +473,7 @@ def check_inputs(
         raise ValueError(f"params.m: expected {M_RANGE[0]}..{M_RANGE[1]}, got {params.m}")
     if not isinstance(limits, PlannerLimits):
         raise ValueError(f"limits: expected PlannerLimits, got {type(limits).__name__}")
-    for field in ("v_max", "a_max", "d_min", "rho", "eps"):
+    for field in ("v_max", "a_max", "d_min", "rho", "eps", "vertical_ratio"):
         v = getattr(limits, field)
         if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
             raise ValueError(f"limits.{field}: expected a finite number > 0, got {v!r}")
