@@ -34,7 +34,7 @@ from scipy.optimize import least_squares, nnls
 
 from mjswarm import atomica
 from mjswarm.cli import OneLineParser, bad_input, check_outputs, write_failed
-from mjswarm.compute import FEATURES, ComputeProfile, write_profile
+from mjswarm.compute import FEATURES, ComputeProfile, work_features, write_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import M_RANGE, PlannerLimits, PlannerParams
 from mjswarm.trajectory import Trajectory
@@ -116,11 +116,7 @@ def samples(
                         compute="measured",
                     )
                     for work, dt in zip(res.work, res.iteration_times, strict=True):
-                        feats = {
-                            key: 1.0 if attr is None else float(getattr(work, attr))
-                            for key, (attr, _) in FEATURES[work.backend].items()
-                        }
-                        yield Sample(work.backend, backend, m, k, feats, dt)
+                        yield Sample(work.backend, backend, m, k, work_features(work), dt)
 
 
 def _log_ratios(coef: np.ndarray, x: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -156,7 +152,7 @@ def ratios(profile: ComputeProfile, data: Sequence[Sample]) -> dict[tuple[str, i
     """Median modelled/measured ratio per (backend, m, neighbour bucket)."""
     groups: dict[tuple[str, int, str], list[float]] = {}
     for s in data:
-        coef = profile.coefficients[s.backend]
+        coef = profile.coefficients[s.backend]  # at the calibration machine's speed
         modelled = sum(coef[k] * v for k, v in s.features.items())
         bucket = "0" if s.neighbours == 0 else ("1-5" if s.neighbours <= 5 else "6-11")
         groups.setdefault((s.backend, s.m, bucket), []).append(modelled / s.measured)

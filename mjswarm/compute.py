@@ -61,6 +61,14 @@ FEATURES: dict[str, dict[str, tuple[str | None, str]]] = {
 }
 
 
+def work_features(work: SolverWork) -> dict[str, float]:
+    """The work record as the feature values (FEATURES) of its backend."""
+    return {
+        key: 1.0 if attr is None else float(getattr(work, attr))
+        for key, (attr, _) in FEATURES[work.backend].items()
+    }
+
+
 @dataclass(frozen=True)
 class ComputeProfile:
     """Coefficients of the cost of a CCP iteration on one computer.
@@ -81,17 +89,10 @@ class ComputeProfile:
     coefficients: dict[str, dict[str, float]]
     speedup: float = 1.0
 
-    def features(self, work: SolverWork) -> dict[str, float]:
-        """The work record as feature values of its backend."""
-        return {
-            key: 1.0 if attr is None else float(getattr(work, attr))
-            for key, (attr, _) in FEATURES[work.backend].items()
-        }
-
     def charge(self, work: SolverWork) -> float:
         """S of compute charged for one CCP iteration that did ``work``."""
         coef = self.coefficients[work.backend]
-        return sum(coef[k] * v for k, v in self.features(work).items()) / self.speedup
+        return sum(coef[k] * v for k, v in work_features(work).items()) / self.speedup
 
     def minimum(self, backend: str, intervals: int) -> float:
         """s, a lower bound of any CCP iteration's charge (one solver call of no work).

@@ -14,7 +14,16 @@ import casadi as ca
 import numpy as np
 
 from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
-from mjswarm.atomica.problem import N_FIXED_P, NP, SEP_MARGIN, SNAP_H, N, Subproblem, layout
+from mjswarm.atomica.problem import (
+    N_FIXED_P,
+    NP,
+    SEP_MARGIN,
+    SNAP_H,
+    N,
+    Subproblem,
+    interval_segments,
+    layout,
+)
 
 P_PER_INTERVAL = NP * NP + 3 + NP  # R (8×8), a (3), rhs (8)
 
@@ -26,9 +35,7 @@ class IpoptShape:
         self.m, self.pattern, self.slots = m, pattern, len(pattern)
         self.layout = layout(m)
         self.nz = self.layout.nz
-        self.seg_of_int = np.array(
-            [seg for counts in pattern for seg in range(m) for _ in range(counts[seg])], dtype=int
-        )
+        self.seg_of_int = interval_segments(m, pattern)
         self.n_int = self.seg_of_int.size
         self.n_va = len(self.layout.v_rows) + len(self.layout.a_rows)
         self.n_g = self.n_va + NP * self.n_int

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from math import comb
 from typing import Any
@@ -79,6 +79,12 @@ class Layout:
     S_inv: np.ndarray
     v_rows: tuple[tuple[int, int], ...]
     a_rows: tuple[tuple[int, int], ...]
+    free_segment: np.ndarray = field(init=False)  # (nz,) segment of each free control point
+    free_point: np.ndarray = field(init=False)  # (nz,) index of each in its segment
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "free_segment", np.array([s for s, _ in self.free]))
+        object.__setattr__(self, "free_point", np.array([k for _, k in self.free]))
 
     @property
     def nz(self) -> int:
@@ -171,6 +177,13 @@ def _va_rows(m: int) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
         if not (s == 0 and k < 1) and not (s == m - 1 and k >= 4)
     ]
     return v, a
+
+
+def interval_segments(m: int, pattern: tuple[tuple[int, ...], ...]) -> np.ndarray:
+    """(Q,) own segment of every interval slot of an interval pattern, in slot order."""
+    return np.array(
+        [seg for counts in pattern for seg in range(m) for _ in range(counts[seg])], dtype=int
+    )
 
 
 # --------------------------------------------------------------------------- neighbour intervals
@@ -388,9 +401,8 @@ class Subproblem:
     def z_of(self, ctrl: np.ndarray) -> np.ndarray:
         """Scaled free variables (3 nz,), column-major by axis, of control points (m, 8, 3)."""
         lay = self.layout
-        free_l = np.array([s for s, _ in lay.free])
-        free_k = np.array([k for _, k in lay.free])
-        return (lay.S_inv @ ((ctrl[free_l, free_k] - self.p0) / self.length)).ravel(order="F")
+        free = ctrl[lay.free_segment, lay.free_point]
+        return (lay.S_inv @ ((free - self.p0) / self.length)).ravel(order="F")
 
     def ctrl_of(self, zv: np.ndarray) -> np.ndarray:
         """Control points (m, 8, 3) m of scaled free variables; the initial state bit-exact."""
@@ -473,10 +485,10 @@ def check_inputs(
         raise ValueError(f"params.m: expected {M_RANGE[0]}..{M_RANGE[1]}, got {params.m}")
     if not isinstance(limits, PlannerLimits):
         raise ValueError(f"limits: expected PlannerLimits, got {type(limits).__name__}")
-    for field in ("v_max", "a_max", "d_min", "rho", "eps", "vertical_ratio"):
-        v = getattr(limits, field)
+    for name in ("v_max", "a_max", "d_min", "rho", "eps", "vertical_ratio"):
+        v = getattr(limits, name)
         if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-            raise ValueError(f"limits.{field}: expected a finite number > 0, got {v!r}")
+            raise ValueError(f"limits.{name}: expected a finite number > 0, got {v!r}")
     ok = isinstance(compute_scale, int | float) and not isinstance(compute_scale, bool)
     if not ok or not math.isfinite(compute_scale) or compute_scale <= 0:
         raise ValueError(f"compute_scale: expected a finite number > 0, got {compute_scale!r}")

@@ -27,7 +27,7 @@ import numpy as np
 
 from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
 from mjswarm.atomica.ipopt import IpoptBackend, IpoptSession
-from mjswarm.atomica.problem import NP, SEP_MARGIN, SNAP_H, N, Subproblem, layout
+from mjswarm.atomica.problem import NP, SEP_MARGIN, SNAP_H, N, Subproblem, interval_segments, layout
 
 
 def ball_polytope(frequency: int = 3) -> tuple[np.ndarray, float]:
@@ -103,9 +103,7 @@ class QPShape:
         self.m, self.pattern = m, pattern
         lay = self.layout = layout(m)
         nz = self.nz = lay.nz
-        self.seg_of_int = np.array(
-            [seg for counts in pattern for seg in range(m) for _ in range(counts[seg])], dtype=int
-        )
+        self.seg_of_int = interval_segments(m, pattern)
         self.n_int = self.seg_of_int.size
         a3 = lay.A.reshape(m, NP, nz)
         f3 = lay.F.reshape(m, NP, 3)
