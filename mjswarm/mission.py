@@ -286,8 +286,10 @@ class _Mission:
             if all(d.arrival is not None for d in self.drones):
                 return self.result(None, "all drones reached their goals")
             self._tracking(state)
-            if self._deadlocked():
-                return self.result("deadlock", f"no progress in {DEADLOCK_WINDOW:g} s")
+            if self._sample_progress():
+                self._standoffs()
+                if self._deadlocked():
+                    return self.result("deadlock", f"no progress in {DEADLOCK_WINDOW:g} s")
             if self.t >= self.timeout:
                 return self.result("timeout", f"not all drones arrived by {self.timeout:.1f} s")
             if step % WALL_CHECK_STEPS == 0 and self._wall_exceeded():
@@ -476,14 +478,17 @@ class _Mission:
                 self._event(i, EventKind.RESYNC, f"tracking error {err[i]:.2f} m")
             d.alarm = high
 
-    def _deadlocked(self) -> bool:
-        """True if no drone still en route gained DEADLOCK_PROGRESS within DEADLOCK_WINDOW."""
+    def _sample_progress(self) -> bool:
+        """Every PROGRESS_PERIOD, append the best distances to the progress window; True if so."""
         if self.progress and self.t - self.progress[-1][0] < PROGRESS_PERIOD - 1e-9:
             return False
         self.progress.append((self.t, self.best_dist.copy()))
         while self.progress and self.t - self.progress[0][0] > DEADLOCK_WINDOW + 1e-9:
             self.progress.pop(0)
-        self._standoffs()
+        return True
+
+    def _deadlocked(self) -> bool:
+        """True if no drone still en route gained DEADLOCK_PROGRESS within DEADLOCK_WINDOW."""
         t_old, old = self.progress[0]
         if self.t - t_old < DEADLOCK_WINDOW - PROGRESS_PERIOD:
             return False
