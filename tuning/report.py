@@ -1,0 +1,646 @@
+"""The reproduction's report (``<out>.md``) and figures, written only from the stored data.
+
+Every number in the report is computed here from the study databases, the evaluation database
+and the paper's own values (``tuning/defaults/paper_*.yaml``); no figure is typed by hand. The
+statistics are the ones :mod:`tuning.evaluate` uses: mean mission time over successful missions
+± the 95 % Student-t half-width. A *paired* difference compares two sets on the same scenario and
+mission seed (both successful), so scenario-to-scenario spread cancels.
+
+Files in ``<out>``: ``results.csv`` (one row per evaluation mission), ``mission_time.png``,
+``convergence.png`` (all campaigns), ``convergence_<campaign>.png`` (per task), ``paired.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mjswarm.compute import resolve_profile
+from mjswarm.errors import read_yaml
+from mjswarm.params import (
+    DEFAULT_BACKEND,
+    N_BASE_TASKS,
+    ParamSet,
+    load_param_file,
+    parse_param_set,
+    write_param_file,
+)
+from tuning import evaluate as ev
+from tuning.campaign import plot_convergence
+from tuning.evalstore import StoredMission
+from tuning.store import StoredEval, Study
+
+if TYPE_CHECKING:
+    from tuning.reproduce import CampaignPlan, Reproduction
+
+PAPER_TABLE2 = ev.DEFAULTS_DIR / "paper_table2.yaml"  # the paper's Table 2 mission times
+PAPER_SETS = {"average": "paper_average", "single": "paper_single"}  # campaign → paper set
+CSV_FIELDS = (
+    "set", "size", "scenario", "trial", "scenario_seed", "seed", "success", "status", "reason",
+    "mission_time", "min_separation", "cpu_time", "wall_time",
+)  # fmt: skip
+
+
+def paper_table2() -> dict[str, dict[int, float]]:
+    """The paper's Table 2: approach (average, single) → swarm size → mean T_m (s)."""
+    raw = read_yaml(PAPER_TABLE2, "paper table")["mission_time"]
+    return {k: {int(n): float(t) for n, t in v.items()} for k, v in raw.items()}
+
+
+@dataclass(frozen=True)
+class CampaignData:
+    """One campaign as stored: its plan, settings, evaluations and rounds."""
+
+    plan: CampaignPlan
+    total: int  # evaluations at this scale
+    evals: list[StoredEval]
+    rounds: list[dict[str, Any]]
+    n_design: int
+
+    @property
+    def finished(self) -> list[StoredEval]:
+        """Evaluations with a record, in index order."""
+        return [e for e in self.evals if e.record is not None]
+
+    @property
+    def complete(self) -> bool:
+        """Every evaluation of the budget finished."""
+        return len(self.finished) >= self.total
+
+    def eval_cpu(self) -> float:
+        """s, host CPU of the finished evaluations."""
+        return float(sum(e.record.cpu_s for e in self.finished))
+
+    def optimiser_cpu(self) -> float:
+        """s, host CPU of the decisions (GP fits and acquisition) over every round."""
+        return float(sum(r["optimiser_cpu_s"] for r in self.rounds))
+
+    def cumulative(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per finished evaluation (index order): count, campaign CPU so far (s), task-mean best.
+
+        The task-mean best is the mean over the base tasks of the best successful mission time
+        observed so far on each (nan until every task has a success). The CPU charges each round's
+        decision to its first evaluation.
+        """
+        optimiser = {r["round"]: r["optimiser_cpu_s"] for r in self.rounds}
+        charged: set[int] = set()
+        best = np.full(N_BASE_TASKS, np.inf)
+        count, cpu, mean_best, spent = [], [], [], 0.0
+        for k, e in enumerate(self.finished, start=1):
+            if e.round not in charged:
+                spent += optimiser.get(e.round, 0.0)
+                charged.add(e.round)
+            spent += e.record.cpu_s
+            if e.record.success:
+                best[e.spec.task] = min(best[e.spec.task], e.record.mission_time)
+            count.append(k)
+            cpu.append(spent)
+            mean_best.append(float(best.mean()) if np.isfinite(best).all() else math.nan)
+        return np.array(count), np.array(cpu), np.array(mean_best)
+
+
+def load_campaigns(repro: Reproduction) -> list[CampaignData]:
+    """Every campaign of the reproduction as stored (studies opened with their settings)."""
+    from tuning.reproduce import CAMPAIGNS, study_path
+
+    out = []
+    for plan in CAMPAIGNS:
+        settings = repro.settings[plan.name]
+        study = Study(study_path(repro.out, plan.name), plan.name, plan.approach,
+                      settings.identity())  # fmt: skip
+        try:
+            evals, rounds = study.evaluations(), study.rounds()
+        finally:
+            study.close()
+        n_design = settings.init_per_task * len(settings.tasks)
+        out.append(CampaignData(plan, repro.campaign_total(plan), evals, rounds, n_design))
+    return out
+
+
+@dataclass(frozen=True)
+class Stat:
+    """Mean ± 95 % t half-width of successful mission times, and success counts."""
+
+    n: int  # values (successful missions, or pairs)
+    flown: int  # missions flown (or pairs attempted)
+    mean: float | None
+    ci95: float | None
+
+    def text(self, with_success: bool = True) -> str:
+        """``mean ± ci (succ/flown)`` as the tables print it."""
+        if self.mean is None:
+            value = "—"
+        elif self.ci95 is None:
+            value = f"{self.mean:.2f}"
+        else:
+            value = f"{self.mean:.2f} ± {self.ci95:.2f}"
+        return f"{value} ({self.n}/{self.flown})" if with_success else value
+
+
+def stat(values: Sequence[float], flown: int) -> Stat:
+    """:class:`Stat` of ``values`` out of ``flown``."""
+    if not values:
+        return Stat(0, flown, None, None)
+    mean, ci = ev.t_interval(values)
+    return Stat(len(values), flown, mean, ci)
+
+
+def table2(missions: Sequence[StoredMission]) -> dict[tuple[str, int], Stat]:
+    """(set, size) → statistics of its missions."""
+    groups: dict[tuple[str, int], list[StoredMission]] = {}
+    for m in missions:
+        groups.setdefault((m.set_name, m.size), []).append(m)
+    return {
+        key: stat([m.mission_time for m in rows if m.success], len(rows))
+        for key, rows in groups.items()
+    }
+
+
+def paired(missions: Sequence[StoredMission], a: str, b: str) -> dict[int, Stat]:
+    """Per size, statistics of T_m(a) − T_m(b) over (scenario, trial) where both flew.
+
+    ``n`` counts the pairs in which both succeeded (the differences), ``flown`` the pairs flown.
+    """
+    by_key = {m.key: m for m in missions}
+    out: dict[int, Stat] = {}
+    sizes = sorted({m.size for m in missions if m.set_name == a})
+    for size in sizes:
+        diffs, flown = [], 0
+        for m in missions:
+            if m.set_name != a or m.size != size:
+                continue
+            other = by_key.get((b, size, m.scenario, m.trial))
+            if other is None:
+                continue
+            flown += 1
+            if m.success and other.success:
+                diffs.append(m.mission_time - other.mission_time)
+        if flown:
+            out[size] = stat(diffs, flown)
+    return out
+
+
+def write_csv(path: Path, missions: Sequence[StoredMission]) -> None:
+    """results.csv: one row per stored evaluation mission (columns :data:`CSV_FIELDS`)."""
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+        writer.writeheader()
+        for m in missions:
+            res = m.result or {}
+            row = {
+                "set": m.set_name, "size": m.size, "scenario": m.scenario, "trial": m.trial,
+                "scenario_seed": m.scenario_seed, "seed": m.seed,
+                "success": str(m.success).lower(), "status": m.status, "reason": m.reason,
+                "mission_time": m.mission_time, "min_separation": res.get("min_separation"),
+                "cpu_time": round(m.cpu_s, 4), "wall_time": round(m.wall_s, 4),
+            }  # fmt: skip
+            writer.writerow({k: "" if v is None else v for k, v in row.items()})
+
+
+def _theta(p: dict[str, Any] | None) -> list[str]:
+    if p is None:
+        return ["", "", ""]
+    return [str(int(p["m"])), f"{p['T']:.3f}", f"{p['delta_opt']:.3f}"]
+
+
+def _theta_of(param_set: ParamSet | None, task: int | None) -> dict[str, Any] | None:
+    """θ of ``task`` (None: the shared θ) in ``param_set`` as a dict, or None."""
+    if param_set is None:
+        return None
+    if param_set.shared is not None:
+        return param_set.shared.as_dict()
+    if task is None or param_set.per_task is None or task not in param_set.per_task:
+        return None
+    return param_set.per_task[task].as_dict()
+
+
+def _rows_table1(sets: dict[str, dict[str, Any]], campaigns: Sequence[CampaignData]) -> list[str]:
+    paper = {k: load_param_file(ev.DEFAULT_SETS[v]) for k, v in PAPER_SETS.items()}
+    lines = [
+        "| method | task | m | T [s] | δ_opt [s] | paper m | paper T [s] | paper δ_opt [s] |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for c in campaigns:
+        raw = sets.get(c.plan.name)
+        found = None if raw is None else parse_param_set(raw, c.plan.name)
+        ref = paper.get(c.plan.name)
+        status = "" if c.complete else " (campaign not finished)"
+        per_task = [ps.per_task for ps in (found, ref) if ps is not None and ps.per_task]
+        keys: list[int | None] = sorted(per_task[0]) if per_task else [None]
+        for k, key in enumerate(keys):
+            label = c.plan.label + status if k == 0 else ""
+            cols = _theta(_theta_of(found, key)) + _theta(_theta_of(ref, key))
+            lines.append(
+                f"| {label} | {'all' if key is None else key} | " + " | ".join(cols) + " |"
+            )
+    return lines
+
+
+def set_labels(campaigns: Sequence[CampaignData]) -> dict[str, str]:
+    """Evaluation set name → column label."""
+    labels = {"hand_tuned": "hand-tuned", "paper_average": "paper's average θ",
+              "paper_single": "paper's single θ"}  # fmt: skip
+    labels.update({c.plan.name: c.plan.label for c in campaigns})
+    return labels
+
+
+def _rows_table2(
+    cells: dict[tuple[str, int], Stat], names: Sequence[str], sizes: Sequence[int],
+    labels: dict[str, str],
+) -> list[str]:  # fmt: skip
+    paper = paper_table2()
+    cols = ["size"] + [labels[n] for n in names] + ["paper: average", "paper: single"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---:|" * len(cols)]
+    for size in sizes:
+        row = [str(size)]
+        for name in names:
+            cell = cells.get((name, size))
+            row.append("not flown" if cell is None else cell.text())
+        row += [_num(paper["average"].get(size)), _num(paper["single"].get(size))]
+        lines.append("| " + " | ".join(row) + " |")
+    return lines
+
+
+def _num(value: float | None, digits: int = 2) -> str:
+    return "" if value is None else f"{value:.{digits}f}"
+
+
+def _signed(s: Stat) -> str:
+    if s.mean is None:
+        return "—"
+    return f"{s.mean:+.2f}" + ("" if s.ci95 is None else f" ± {s.ci95:.2f}")
+
+
+def _rows_paired(pairs: dict[int, Stat], sizes: Sequence[int]) -> list[str]:
+    paper = paper_table2()
+    lines = [
+        "| size | pairs (both succeeded / flown) | single − average [s] | significant | "
+        "paper: single − average [s] |",
+        "|---:|---:|---:|---|---:|",
+    ]
+    for size in sizes:
+        s = pairs.get(size)
+        p_diff = None
+        if size in paper["single"] and size in paper["average"]:
+            p_diff = paper["single"][size] - paper["average"][size]
+        if s is None:
+            lines.append(f"| {size} | not flown | | | {_num(p_diff)} |")
+            continue
+        lines.append(
+            f"| {size} | {s.n}/{s.flown} | {_signed(s)} | {_significance(s)} | "
+            f"{'' if p_diff is None else f'{p_diff:+.2f}'} |"
+        )
+    return lines
+
+
+def _significance(s: Stat, first: str = "single", second: str = "average") -> str:
+    """Which of a − b is faster when the 95 % interval excludes 0 ("no" if it does not)."""
+    if s.mean is None or s.ci95 is None:
+        return "—"
+    if s.mean + s.ci95 < 0:
+        return f"yes: {first} faster"
+    if s.mean - s.ci95 > 0:
+        return f"yes: {second} faster"
+    return "no"
+
+
+def _rows_cost(campaigns: Sequence[CampaignData]) -> list[str]:
+    lines = [
+        "| campaign | evaluations | failures | CPU of missions [s] | CPU of the optimiser [s] | "
+        "campaign CPU [s] | × average |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    base = next((c for c in campaigns if c.plan.name == "average"), None)
+    base_cpu = None if base is None else base.eval_cpu() + base.optimiser_cpu()
+    for c in campaigns:
+        total = c.eval_cpu() + c.optimiser_cpu()
+        fails = sum(1 for e in c.finished if not e.record.success)
+        ratio = f"{total / base_cpu:.2f}" if base_cpu else ""
+        lines.append(
+            f"| {c.plan.label} | {len(c.finished)}/{c.total} | {fails} | {c.eval_cpu():.0f} | "
+            f"{c.optimiser_cpu():.0f} | {total:.0f} | {ratio} |"
+        )
+    return lines
+
+
+def _plot_convergence_all(path: Path, campaigns: Sequence[CampaignData]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_n, ax_cpu) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for c in campaigns:
+        count, cpu, best = c.cumulative()
+        if not np.isfinite(best).any():
+            continue
+        ax_n.step(count, best, where="post", label=c.plan.label)
+        ax_cpu.step(cpu, best, where="post", label=c.plan.label)
+    ax_n.set_xlabel("evaluations")
+    ax_cpu.set_xlabel("campaign CPU [s]: missions + optimiser")
+    ax_cpu.set_xscale("log")
+    ax_n.set_ylabel("mean over the six base tasks of the best T_m so far [s]")
+    ax_n.legend(fontsize=8)
+    for ax in (ax_n, ax_cpu):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _plot_paired(path: Path, pairs: dict[str, dict[int, Stat]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for i, (label, per) in enumerate(pairs.items()):
+        sizes = [s for s, v in sorted(per.items()) if v.mean is not None]
+        x = np.array(sizes, dtype=float) + 0.1 * (i - (len(pairs) - 1) / 2)
+        y = [per[s].mean for s in sizes]
+        err = [per[s].ci95 or 0.0 for s in sizes]
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=label)
+    paper = paper_table2()
+    sizes = sorted(paper["single"])
+    ax.plot(sizes, [paper["single"][s] - paper["average"][s] for s in sizes], "k--", marker="x",
+            label="paper: single − average")  # fmt: skip
+    ax.axhline(0.0, color="grey", linewidth=0.8)
+    ax.set_xlabel("swarm size [drones]")
+    ax.set_ylabel("paired difference of T_m [s] (95 % CI)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _stat_cells(cells: dict[tuple[str, int], Stat], names: Sequence[str]) -> list[ev.Cell]:
+    return [
+        ev.Cell(name, size, s.flown, s.n, s.mean, s.ci95, None)
+        for name in names
+        for (n, size), s in sorted(cells.items(), key=lambda kv: kv[0][1])
+        if n == name
+    ]
+
+
+def _when(t: float | None) -> str:
+    if t is None:
+        return "—"
+    return dt.datetime.fromtimestamp(t, tz=dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+
+
+def _paper_diffs(paper: dict[str, dict[int, float]], sizes: Sequence[int]) -> str:
+    """The paper's single − average per size, as text."""
+    return ", ".join(
+        f"{paper['single'][n] - paper['average'][n]:+.2f} s at {n}"
+        for n in sizes
+        if n in paper["single"] and n in paper["average"]
+    )
+
+
+def findings(
+    campaigns: Sequence[CampaignData],
+    cells: dict[tuple[str, int], Stat],
+    pairs: dict[int, Stat],
+    transfer: dict[int, Stat],
+    sizes: Sequence[int],
+) -> list[str]:
+    """The point-by-point comparison with the paper, as sentences computed from the data."""
+    paper = paper_table2()
+    out: list[str] = []
+    small = [s for s in sizes if s <= 4 and s in pairs and pairs[s].mean is not None]
+    large = [s for s in sizes if s >= 8 and s in pairs and pairs[s].mean is not None]
+    if small:
+        text = ", ".join(f"{_signed(pairs[s])} s at {s}" for s in small)
+        sig = [s for s in small if _significance(pairs[s]).startswith("yes")]
+        verdict = (
+            "agrees (no size with a 95 % interval excluding 0)"
+            if not sig
+            else f"differs at {', '.join(map(str, sig))} drones (interval excludes 0)"
+        )
+        out.append(
+            "**Small swarms (2–4 drones).** The paper: comparable, a slight advantage for the "
+            f"average set (single − average {_paper_diffs(paper, small)}). "
+            f"Here single − average is {text}: {verdict}."
+        )
+    if large:
+        text = ", ".join(f"{_signed(pairs[s])} s at {s}" for s in large)
+        faster = [s for s in large if _significance(pairs[s]) == "yes: single faster"]
+        slower = [s for s in large if _significance(pairs[s]) == "yes: average faster"]
+        means = [pairs[s].mean for s in large]
+        growing = all(b <= a for a, b in zip(means, means[1:], strict=False))
+        if len(faster) == len(large):
+            verdict = "agrees: the single-task set is faster at every size, significantly"
+        elif slower:
+            verdict = (f"does not agree: the average set is significantly faster at "
+                       f"{', '.join(map(str, slower))} drones")  # fmt: skip
+        elif faster:
+            verdict = (f"agrees in part: significant at {', '.join(map(str, faster))} drones, "
+                       "within the noise elsewhere")  # fmt: skip
+        else:
+            verdict = "not reproduced: no size with a 95 % interval excluding 0"
+        gap = "the gap grows with the swarm" if growing else "the gap does not grow monotonically"
+        out.append(
+            "**Large swarms (8–12 drones).** The paper: the single-task set is consistently faster "
+            "and the gap grows with the swarm "
+            f"({_paper_diffs(paper, large)}). "
+            f"Here single − average is {text}: {verdict}; {gap}."
+        )
+    by = {c.plan.name: c for c in campaigns}
+    if "average" in by and "single" in by and by["average"].finished and by["single"].finished:
+        a, s = by["average"], by["single"]
+        ratio = (s.eval_cpu() + s.optimiser_cpu()) / max(a.eval_cpu() + a.optimiser_cpu(), 1e-9)
+        per_eval = (s.eval_cpu() / len(s.finished)) / max(a.eval_cpu() / len(a.finished), 1e-9)
+        state = "" if a.complete and s.complete else " (so far; a campaign is not finished)"
+        out.append(
+            "**Cost.** The paper: the single-task approach needs nearly an order of magnitude more "
+            f"computation. Here its campaign CPU is {ratio:.1f}× the average approach's{state}: "
+            f"{len(s.finished)} vs {len(a.finished)} missions, {per_eval:.2f}× the CPU per "
+            "mission, and the optimiser's share is small in both (table above)."
+        )
+    if transfer:
+        text = ", ".join(f"{_signed(v)} s at {k}" for k, v in sorted(transfer.items()))
+        sig = [k for k, v in transfer.items() if _significance(v).startswith("yes")]
+        out.append(
+            "**Transfer of the multi-task GP** (not in the paper). The same average approach with "
+            "one independent GP per task, at the same number of evaluations: MTGP − independent "
+            f"is {text}"
+            + (
+                "; no size with a 95 % interval excluding 0 — at this budget the task "
+                "covariance buys no measurable mission time."
+                if not sig
+                else f"; significant at {', '.join(map(str, sorted(sig)))} drones."
+            )
+        )
+    for c in campaigns:
+        count, _, best = c.cumulative()
+        if len(best) and np.isfinite(best[-1]):
+            design = best[min(c.n_design, len(best)) - 1]
+            out.append(
+                f"**Convergence, {c.plan.label}.** Mean over tasks of the best T_m observed: "
+                + (f"{design:.2f} s after the initial design, " if np.isfinite(design) else "")
+                + f"{best[-1]:.2f} s after {count[-1]} evaluations."
+            )
+    return out
+
+
+def write_report(repro: Reproduction) -> Path:
+    """Write ``<out>.md``, ``results.csv`` and the figures from the stored data; the report path."""
+    from tuning.reproduce import FIXED_SETS, report_path
+
+    out = repro.out
+    out.mkdir(parents=True, exist_ok=True)
+    campaigns = load_campaigns(repro)
+    missions = repro.evaluation.missions()
+    sets = repro.evaluation.sets()
+    runs = repro.evaluation.runs()
+    scale = repro.scale
+    labels = set_labels(campaigns)
+    names = ["hand_tuned", *[c.plan.name for c in campaigns], *PAPER_SETS.values()]
+    names = [n for n in names if n in sets]
+    cells = table2(missions)
+    pairs = paired(missions, "single", "average")
+    transfer = paired(missions, "average", "independent")
+    write_csv(out / "results.csv", missions)
+    for c in campaigns:
+        if c.plan.name in sets:
+            comment = (
+                f"{c.plan.label}: recommendation of study {c.plan.name!r} ({scale.name} scale)"
+            )
+            write_param_file(
+                out / f"{c.plan.name}_params.yaml",
+                parse_param_set(sets[c.plan.name], c.plan.name),
+                comment,
+            )
+    _plot_convergence_all(out / "convergence.png", campaigns)
+    for c in campaigns:
+        if c.finished:
+            plot_convergence(c.evals, c.rounds, repro.settings[c.plan.name],
+                             out / f"convergence_{c.plan.name}.png", c.plan.label)  # fmt: skip
+    if cells:
+        ev.write_plot(out / "mission_time.png", _stat_cells(cells, names))
+    _plot_paired(out / "paired.png", {"single − average": pairs, "MTGP − independent": transfer})
+
+    per_set = len(scale.sizes) * scale.scenarios * scale.trials
+    expected = per_set * (len(FIXED_SETS) + len(campaigns))
+    done_campaigns = sum(c.complete for c in campaigns)
+    complete = done_campaigns == len(campaigns) and len(missions) >= expected
+    wall = sum((r["ended"] or r["started"]) - r["started"] for r in runs)
+    eval_cpu = sum(m.cpu_s for m in missions)
+    versions = sorted({r["code_version"] for r in runs if r["code_version"]})
+    hosts = sorted({r["host"] for r in runs if r["host"]})
+    profile = resolve_profile(repro.compute_profile).name
+    lines = [
+        f"# Reproduction of the paper at {scale.name} scale",
+        "",
+        "Written by `python -m tuning.reproduce --out " + _rel(out) + f" --scale {scale.name}` "
+        "from the stored data only (studies and evaluation in "
+        f"[{out.name}/]({out.name}/)): rerunning the command continues the runs and rewrites "
+        "this file.",
+        "",
+        "**Status: complete.**"
+        if complete
+        else (
+            f"**Status: partial** — {done_campaigns} of {len(campaigns)} campaigns finished, "
+            f"{len(missions)} of {expected} evaluation missions flown; the tables below hold what "
+            "is stored so far."
+        ),
+        "",
+        "## What was run",
+        "",
+        f"- Campaigns (seed {repro.settings['average'].seed}, the six base tasks, "
+        f"{scale.init_per_task} initial points per task, N_max = {scale.iterations}; the "
+        f"average approaches decide {repro.settings['average'].batch} points per round):",
+    ]
+    for c in campaigns:
+        lines.append(f"  - {c.plan.label} (`{c.plan.name}.db`): {len(c.finished)} of {c.total} "
+                     f"evaluations, {len(c.rounds)} decisions")  # fmt: skip
+    lines += [
+        f"- Evaluation (`evaluation.db`): {len(scale.sizes)} sizes "
+        f"({', '.join(map(str, scale.sizes))} drones) × {scale.scenarios} random circle scenarios "
+        f"(r = {ev.RADIUS:g} m) × {scale.trials} trials, the same scenarios and mission seeds for "
+        f"every set; {len(missions)} of {expected} missions flown.",
+        f"- Missions: ATOMICA with the {DEFAULT_BACKEND} backend, compute `{repro.compute}` "
+        f"(profile `{profile}`): the outcomes do not depend on the machine that flew them.",
+        f"- Host: {'; '.join(hosts) or '—'}; {len(runs)} run(s) between "
+        f"{_when(runs[0]['started'] if runs else None)} and "
+        f"{_when(max((r['ended'] or r['started']) for r in runs) if runs else None)}, "
+        f"{wall / 3600:.2f} h of wall clock in all; code {', '.join(versions) or '—'}.",
+        "",
+        "## Parameters found (the paper's Table 1 layout)",
+        "",
+        *_rows_table1(sets, campaigns),
+        "",
+        "Parameter files: "
+        + ", ".join(
+            f"[{c.plan.name}]({out.name}/{c.plan.name}_params.yaml)"
+            for c in campaigns
+            if c.plan.name in sets
+        )  # fmt: skip
+        + ". Average-type campaigns recommend one θ for every drone, the single-task campaign "
+        "one θ per base task (each drone loads the θ of the base task its path crossings give it).",
+        "",
+        "## Mission time by swarm size (the paper's Table 2 layout)",
+        "",
+        "Mean T_m over successful missions ± 95 % Student-t half-width (successful / flown "
+        "missions), [results.csv](" + out.name + "/results.csv): one row per mission. The last "
+        "two columns are the paper's Table 2 (its Table 1 sets flown on its own testbed).",
+        "",
+        *_rows_table2(cells, names, scale.sizes, labels),
+        "",
+        f"![mission time]({out.name}/mission_time.png)",
+        "",
+        "## Single-task − average, paired",
+        "",
+        "Per size, the difference of T_m on the same scenario and mission seed (both successful), "
+        "mean ± 95 % t half-width; negative: the single-task set is faster.",
+        "",
+        *_rows_paired(pairs, scale.sizes),
+        "",
+        f"![paired differences]({out.name}/paired.png)",
+        "",
+        "## Convergence and cost",
+        "",
+        "Mean over the six base tasks of the best successful T_m observed so far, against "
+        "evaluations and against campaign CPU (missions + optimiser). This is each campaign's "
+        "*search* progress; the average-type campaigns optimise one θ for all tasks, so their "
+        "per-task bests need not be flown at their recommendation.",
+        "",
+        f"![convergence]({out.name}/convergence.png)",
+        "",
+        *_rows_cost(campaigns),
+        "",
+        "CPU figures are host measurements (they scale with the machine); the mission outcomes "
+        f"are modelled. Evaluation missions: {eval_cpu:.0f} s of CPU.",
+        "",
+        "## Compared with the paper, point by point",
+        "",
+    ]
+    lines += [f"- {text}" for text in findings(campaigns, cells, pairs, transfer, scale.sizes)]
+    failures = [m for m in missions if not m.success]
+    if failures:
+        reasons: dict[str, int] = {}
+        for m in failures:
+            reasons[f"{labels.get(m.set_name, m.set_name)}: {m.reason}"] = (
+                reasons.get(f"{labels.get(m.set_name, m.set_name)}: {m.reason}", 0) + 1
+            )
+        lines.append("- **Failed evaluation missions**: " + "; ".join(
+            f"{k} × {v}" for k, v in sorted(reasons.items())) + ".")  # fmt: skip
+    path = report_path(out)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _rel(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return path.name

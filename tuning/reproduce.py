@@ -1,0 +1,523 @@
+"""The paper at its own scale: both campaigns, the baselines and the evaluation, then the report.
+
+``python -m tuning.reproduce --out docs/results [--scale paper|reduced|tiny] [--workers N]``
+runs, each stage resumable from its SQLite file in ``--out``:
+
+1. the campaigns (:data:`CAMPAIGNS`), one study file each: the average approach (18 initial points
+   per task, N_max = 350: 458 evaluations), the single-task approach (350 rounds of 6: 2,208), and
+   at the average approach's evaluation count the baselines random search and the average approach
+   with one independent GP per task;
+2. after each campaign, the evaluation (``evaluation.db``, :mod:`tuning.evalstore`) of every set
+   that is ready — the hand-tuned baseline and the paper's Table 1 sets at once, each campaign's
+   recommendation when it is complete — on the same random circle scenarios and mission seeds;
+3. the report (``<out>.md`` and the figures in ``--out``, :mod:`tuning.report`), rewritten after
+   every stage from the stored data only.
+
+Rerunning the same command continues where it stopped (nothing finished is flown again) and
+regenerates the report; ``--report-only`` regenerates it without flying. Missions run in the
+modelled compute mode by default, so the results do not depend on the machine or on ``--workers``:
+the average approach decides :data:`BATCH` points per round whatever the worker count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_outputs
+from mjswarm.compute import resolve_profile
+from mjswarm.errors import ConfigError
+from mjswarm.params import DEFAULT_BACKEND, ParamSet, load_param_file, parse_param_set
+from tuning import evaluate as ev
+from tuning.campaign import Approach, Campaign, Settings
+from tuning.evalstore import EvaluationStore, StoredMission
+from tuning.executor import EXECUTORS, Executor, OnDone, make_executor
+from tuning.objective import EvalRecord, EvalSpec
+from tuning.store import check_storage
+
+PROG = "python -m tuning.reproduce"
+
+
+@dataclass(frozen=True)
+class Scale:
+    """Size of a reproduction: campaign budgets and the evaluation grid."""
+
+    name: str
+    init_per_task: int  # initial design points per base task (paper: 18)
+    iterations: int  # N_max (paper: 350): evaluations after the design; single: rounds of 6
+    sizes: tuple[int, ...]  # swarm sizes of the evaluation (paper: 2..12 by 2)
+    scenarios: int  # random circle scenarios per size (paper: 3)
+    trials: int  # mission seeds per scenario (paper: 5)
+
+
+SCALES: dict[str, Scale] = {
+    "paper": Scale("paper", 18, 350, ev.DEFAULT_SIZES, 3, 5),
+    "reduced": Scale("reduced", 3, 35, ev.DEFAULT_SIZES, 3, 1),  # ~1/10 of the campaigns' cost
+    "tiny": Scale("tiny", 1, 1, (2, 4), 1, 2),  # the whole pipeline in a few minutes (tests)
+}
+
+
+@dataclass(frozen=True)
+class CampaignPlan:
+    """One campaign of the reproduction: its study (and set) name, approach and GP model."""
+
+    name: str  # study name, storage <out>/<name>.db and evaluation set name
+    approach: str  # average | single | random
+    model: str  # mtgp | independent (unused by random)
+    label: str  # how the report names it
+
+
+CAMPAIGNS: tuple[CampaignPlan, ...] = (
+    CampaignPlan("average", "average", "mtgp", "average MTBO"),
+    CampaignPlan("single", "single", "mtgp", "single-task MTBO"),
+    CampaignPlan("random", "random", "mtgp", "random search"),
+    CampaignPlan("independent", "average", "independent", "average, independent GPs"),
+)
+FIXED_SETS: dict[str, Path] = dict(ev.DEFAULT_SETS)  # hand-tuned and the paper's Table 1 sets
+CAMPAIGN_SEED = 0  # one seed for every campaign: average, single and independent share a design
+EVALUATION_SEED = 0  # fixes the evaluation's circle scenarios and mission seeds
+BATCH = 2  # average approach: points decided per round (fixed: decisions independent of --workers)
+EVAL_TIMEOUT = 900.0  # s of wall clock per campaign evaluation: a safety net, never reached here
+MISSION_WALL_LIMIT = 1800.0  # s of wall clock per evaluation mission (same)
+
+
+def study_path(out: Path, name: str) -> Path:
+    """The SQLite file of campaign ``name``."""
+    return out / f"{name}.db"
+
+
+def evaluation_path(out: Path) -> Path:
+    """The SQLite file of the evaluation."""
+    return out / "evaluation.db"
+
+
+def report_path(out: Path) -> Path:
+    """The report: ``<out>.md`` beside the folder (``docs/results`` → ``docs/results.md``)."""
+    return out.with_name(out.name + ".md")
+
+
+def approach_of(plan: CampaignPlan) -> Approach:
+    """The campaign approach object of ``plan``."""
+    if plan.approach == "average":
+        from tuning.average import AverageApproach
+
+        return AverageApproach()
+    if plan.approach == "single":
+        from tuning.single import SingleTaskApproach
+
+        return SingleTaskApproach()
+    from tuning.random import RandomApproach
+
+    return RandomApproach()
+
+
+def settings_of(plan: CampaignPlan, scale: Scale, compute: str, profile: str | None) -> Settings:
+    """The study settings of ``plan`` at ``scale`` (every other setting is the paper's default)."""
+    return Settings(
+        approach=plan.approach,
+        init_per_task=scale.init_per_task,
+        seed=CAMPAIGN_SEED,
+        batch=BATCH,
+        model=plan.model,
+        recommend="average",
+        eval_timeout=EVAL_TIMEOUT,
+        compute=compute,
+        compute_profile=profile,
+    )
+
+
+def evaluation_meta(scale: Scale, compute: str, profile: str | None) -> dict[str, Any]:
+    """What fixes the evaluation's missions (stored in ``evaluation.db``, compared on resume)."""
+    return {
+        "sizes": list(scale.sizes),
+        "scenarios": scale.scenarios,
+        "trials": scale.trials,
+        "seed": EVALUATION_SEED,
+        "radius": ev.RADIUS,
+        "start_jitter": ev.START_JITTER,
+        "planner": DEFAULT_BACKEND,
+        "compute": compute,
+        "compute_profile": resolve_profile(profile).to_dict(),
+        "wall_limit": MISSION_WALL_LIMIT,
+    }
+
+
+def set_dict(param_set: ParamSet) -> dict[str, Any]:
+    """A parameter set as its parameter-file dict (JSON-ready, what ``sets`` stores)."""
+    return param_set.to_yaml_dict()
+
+
+class Progress:
+    """One line per finished evaluation or mission (stderr) with the whole pipeline's ETA.
+
+    The ETA charges every remaining campaign evaluation at the mean wall time per evaluation
+    measured in this run, and every remaining evaluation mission at the mean wall time per
+    drone-mission measured in this run (before the first, at the campaign rate per drone of a
+    base task's typical six drones).
+    """
+
+    BASE_TASK_DRONES = 6.0
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.t0 = time.perf_counter()
+        self.campaign_left = 0  # evaluations
+        self.mission_drones_left = 0.0  # Σ size over remaining evaluation missions
+        self.campaign_wall = self.campaign_done = 0.0
+        self.mission_wall = self.mission_drones = 0.0
+        self._last = time.perf_counter()
+
+    def _tick(self) -> float:
+        now = time.perf_counter()
+        dt, self._last = now - self._last, now
+        return dt
+
+    def mark(self) -> None:
+        """Restart the interval clock (after work that is not an evaluation, e.g. a report)."""
+        self._last = time.perf_counter()
+
+    def eta(self) -> float:
+        """Seconds of wall clock still needed (nan before anything finished)."""
+        if not self.campaign_done and not self.mission_drones:
+            return math.nan
+        per_eval = self.campaign_wall / self.campaign_done if self.campaign_done else math.nan
+        per_drone = (
+            self.mission_wall / self.mission_drones
+            if self.mission_drones
+            else per_eval / self.BASE_TASK_DRONES
+        )
+        return self.campaign_left * (per_eval if self.campaign_done else 0.0) + (
+            self.mission_drones_left * per_drone if math.isfinite(per_drone) else 0.0
+        )
+
+    def campaign(
+        self, stage: str, done: int, total: int, record: EvalRecord, spec: EvalSpec
+    ) -> None:
+        """A campaign evaluation finished."""
+        self.campaign_wall += self._tick()
+        self.campaign_done += 1
+        self.campaign_left = max(0, self.campaign_left - 1)
+        what = f"{record.mission_time:.3f} s" if record.success else record.status
+        p = spec.params
+        self._line(
+            f"{stage} {done}/{total}: task {spec.task} m={int(p['m'])} T={p['T']:.3f} "
+            f"δ={p['delta_opt']:.3f} → {what}"
+        )
+
+    def mission(self, done: int, total: int, row: ev.MissionRow) -> None:
+        """An evaluation mission finished."""
+        self.mission_wall += self._tick()
+        self.mission_drones += row.job.size
+        self.mission_drones_left = max(0.0, self.mission_drones_left - row.job.size)
+        what = f"T_m {row.mission_time:.2f} s" if row.success else f"{row.status} ({row.reason})"
+        job = row.job
+        self._line(
+            f"evaluation {done}/{total}: {job.set_name} n={job.size} scenario "
+            f"{job.scenario_index} trial {job.trial} → {what}"
+        )
+
+    def note(self, text: str) -> None:
+        """A line about the pipeline itself."""
+        self._line(text)
+
+    def _line(self, text: str) -> None:
+        if not self.enabled:
+            return
+        eta = self.eta()
+        left = "ETA —" if not math.isfinite(eta) else f"ETA {_clock(eta)}"
+        sys.stderr.write(f"[{_clock(time.perf_counter() - self.t0)} | {left}] {text}\n")
+        sys.stderr.flush()
+
+
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+class _Counted:
+    """An executor wrapper that reports every finished campaign evaluation to :class:`Progress`."""
+
+    def __init__(self, inner: Executor, progress: Progress, stage: str, total: int, done: int):
+        self.inner, self.progress, self.stage = inner, progress, stage
+        self.total, self.done = total, done
+        self.workers = inner.workers
+
+    def run(self, specs: Sequence[EvalSpec], on_done: OnDone | None = None) -> list[EvalRecord]:
+        spec_of = {s.index: s for s in specs}
+
+        def counted(record: EvalRecord) -> None:
+            if on_done is not None:
+                on_done(record)
+            self.done += 1
+            self.progress.campaign(self.stage, self.done, self.total, record, spec_of[record.index])
+
+        return self.inner.run(specs, counted)
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+@dataclass
+class Reproduction:
+    """The pipeline over one output folder; opening it checks every stored file (no flight).
+
+    Args:
+        out: output folder (studies, evaluation, figures); the report is ``<out>.md``.
+        scale: the reproduction's size.
+        compute: compute mode of every mission.
+        compute_profile: compute profile name or file (None: the shipped default).
+
+    Raises:
+        ConfigError: an output that cannot be written, or a stored file of other settings.
+    """
+
+    out: Path
+    scale: Scale
+    compute: str = "modelled"
+    compute_profile: str | None = None
+
+    def __post_init__(self) -> None:
+        files = [("report", report_path(self.out))]
+        files += [(f"study {p.name}", study_path(self.out, p.name)) for p in CAMPAIGNS]
+        files += [("evaluation", evaluation_path(self.out))]
+        check_outputs(files=files, dirs=[("--out", self.out)])
+        for plan in CAMPAIGNS:
+            check_storage(study_path(self.out, plan.name))
+        self.settings = {
+            p.name: settings_of(p, self.scale, self.compute, self.compute_profile)
+            for p in CAMPAIGNS
+        }
+        from tuning.store import Study
+
+        for plan in CAMPAIGNS:  # refuses a study stored with other settings, before any flight
+            s = self.settings[plan.name]
+            Study(study_path(self.out, plan.name), plan.name, plan.approach, s.identity()).close()
+        meta = evaluation_meta(self.scale, self.compute, self.compute_profile)
+        self.evaluation = EvaluationStore(evaluation_path(self.out), meta)
+        for name, path in FIXED_SETS.items():
+            self.evaluation.add_set(name, set_dict(load_param_file(path)))
+
+    def campaign(self, plan: CampaignPlan, executor: Executor) -> Campaign:
+        """The campaign of ``plan`` on ``executor`` (no progress lines of its own)."""
+        return Campaign(
+            approach_of(plan),
+            self.settings[plan.name],
+            study_path(self.out, plan.name),
+            plan.name,
+            self.scale.iterations,
+            executor,
+            progress=False,
+        )
+
+    def campaign_total(self, plan: CampaignPlan) -> int:
+        """Evaluations of ``plan``'s campaign at this scale."""
+        s = self.settings[plan.name]
+        per = len(s.tasks) if plan.approach == "single" else 1
+        return s.init_per_task * len(s.tasks) + self.scale.iterations * per
+
+    def evaluation_jobs(self, sets: dict[str, ParamSet]) -> list[ev.MissionJob]:
+        """Every mission of the evaluation grid for ``sets`` (flown or not)."""
+        return ev.plan_jobs(
+            sets,
+            self.scale.sizes,
+            self.scale.scenarios,
+            self.scale.trials,
+            EVALUATION_SEED,
+            compute=self.compute,
+            compute_profile=self.compute_profile,
+            wall_limit=MISSION_WALL_LIMIT,
+        )
+
+    def run(self, executor: Executor, progress: Progress, on_stage: Callable[[str], None]) -> None:
+        """Every stage in order, resuming; ``on_stage(name)`` after each (writes the report)."""
+        studies_done = {p.name: _finished(self.out, p.name) for p in CAMPAIGNS}
+        progress.campaign_left = sum(
+            self.campaign_total(p) - studies_done[p.name] for p in CAMPAIGNS
+        )
+        per_set = sum(self.scale.sizes) * self.scale.scenarios * self.scale.trials
+        flown = sum(r.size for r in self.evaluation.missions())
+        n_sets = len(FIXED_SETS) + len(CAMPAIGNS)
+        progress.mission_drones_left = max(0.0, per_set * n_sets - flown)
+        for plan in CAMPAIGNS:
+            total = self.campaign_total(plan)
+            if studies_done[plan.name] < total:
+                progress.note(f"{plan.name}: {studies_done[plan.name]}/{total} evaluations stored")
+            if studies_done[plan.name] < total or plan.name not in self.evaluation.sets():
+                counted = _Counted(executor, progress, plan.name, total, studies_done[plan.name])
+                campaign = self.campaign(plan, counted)  # type: ignore[arg-type]
+                summary = campaign.run()  # a finished study: only the final fit and recommendation
+                campaign.db.close()
+                self.add_campaign_set(plan, parse_param_set(summary["recommended"], plan.name))
+                on_stage(plan.name)
+                progress.mark()
+            if self.evaluate(executor, progress):
+                on_stage(f"evaluation after {plan.name}")
+                progress.mark()
+        on_stage("done")
+
+    def add_campaign_set(self, plan: CampaignPlan, recommended: ParamSet) -> None:
+        """Store a finished campaign's recommendation as an evaluation set.
+
+        A set stored before is kept (its missions were flown with it); the report writes the
+        parameter files from the stored sets.
+        """
+        stored = self.evaluation.sets().get(plan.name)
+        if stored is None:
+            self.evaluation.add_set(plan.name, set_dict(recommended))
+        elif stored != self.evaluation.normalised(set_dict(recommended)):
+            sys.stderr.write(
+                f"{PROG}: note: {plan.name}: the recommendation recomputed now differs from the "
+                "stored one; the stored set (already flown) is kept\n"
+            )
+
+    def ready_sets(self) -> dict[str, ParamSet]:
+        """Sets that can be evaluated now: the fixed ones and every finished campaign's."""
+        return {n: parse_param_set(p, n) for n, p in self.evaluation.sets().items()}
+
+    def evaluate(self, executor: Executor, progress: Progress) -> int:
+        """Fly every mission of the ready sets not stored yet (each stored when done); how many."""
+        done = self.evaluation.done_keys()
+        jobs = [
+            j
+            for j in self.evaluation_jobs(self.ready_sets())
+            if (j.set_name, j.size, j.scenario_index, j.trial) not in done
+        ]
+        if not jobs:
+            return 0
+        progress.note(f"evaluation: {len(jobs)} missions to fly")
+
+        def store(count: int, total: int, row: ev.MissionRow) -> None:
+            self.evaluation.add_mission(
+                StoredMission(
+                    set_name=row.job.set_name,
+                    size=row.job.size,
+                    scenario=row.job.scenario_index,
+                    trial=row.job.trial,
+                    scenario_seed=row.job.scenario_seed,
+                    seed=row.job.seed,
+                    status=row.status,
+                    reason=row.reason,
+                    mission_time=row.mission_time,
+                    result=row.result,
+                    cpu_s=row.cpu_time,
+                    wall_s=row.wall_time,
+                    finished=time.time(),
+                )
+            )
+            progress.mission(count, total, row)
+
+        ev.run_jobs(jobs, executor, store)
+        return len(jobs)
+
+
+def _finished(out: Path, name: str) -> int:
+    """Finished evaluations stored in study ``name`` (0 if none), read only."""
+    import sqlite3
+
+    path = study_path(out, name)
+    if not path.exists() or path.stat().st_size == 0:
+        return 0
+    db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+    try:
+        (n,) = db.execute(
+            "SELECT COUNT(*) FROM evaluations WHERE study = ? AND status != 'running'", (name,)
+        ).fetchone()
+    except sqlite3.OperationalError:
+        n = 0
+    finally:
+        db.close()
+    return int(n)
+
+
+def checkpoint(path: Path) -> None:
+    """Fold an SQLite file's write-ahead log into it, so that the file alone holds everything."""
+    import sqlite3
+
+    if not path.exists():
+        return
+    db = sqlite3.connect(path, timeout=30.0)
+    try:
+        db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    finally:
+        db.close()
+
+
+def parser() -> argparse.ArgumentParser:
+    """The command line."""
+    from tuning.cli import add_compute_flags
+
+    p = OneLineParser(
+        prog=PROG,
+        description="reproduce the paper: both MTBO campaigns, the baselines, the evaluation, "
+        "and the report written from the stored data (resumable)",
+        formatter_class=DefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("docs/results"),
+        help="folder of the studies, evaluation and figures; the report is <out>.md",
+    )
+    p.add_argument("--scale", choices=SCALES, default="paper", help="paper, reduced (~1/10), tiny")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel missions")
+    p.add_argument("--executor", choices=EXECUTORS, default="local")
+    p.add_argument("--address", help="Ray cluster address (with --executor ray)")
+    p.add_argument("--report-only", action="store_true",
+                   help="write the report from what is stored; fly nothing")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_compute_flags(p)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m tuning.reproduce``: bad input → one line, exit status 2, before any flight."""
+    from tuning.cli import compute_profile_spec
+    from tuning.report import write_report
+
+    args = parser().parse_args(argv)
+    try:
+        if args.workers < 1:
+            raise ConfigError(f"--workers: expected ≥ 1, got {args.workers}")
+        if args.address and args.executor != "ray":
+            raise ConfigError("--address: only with --executor ray")
+        scale = SCALES[args.scale]
+        profile = compute_profile_spec(args.compute_profile)
+        repro = Reproduction(args.out, scale, args.compute, profile)
+    except (ConfigError, ValueError) as err:
+        return bad_input(PROG, str(err).splitlines()[0])
+
+    def report(stage: str) -> None:
+        if run_id is not None:
+            repro.evaluation.end_stage(run_id, stage)
+        for plan in CAMPAIGNS:
+            checkpoint(study_path(repro.out, plan.name))
+        repro.evaluation.db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+        path = write_report(repro)
+        progress.note(f"report {path} written ({stage})")
+
+    progress = Progress(enabled=not args.quiet)
+    run_id = None
+    if args.report_only:
+        report("report only")
+        return 0
+    executor = make_executor(args.executor, args.workers, args.address)
+    run_id = repro.evaluation.start_run(scale.name, args.workers, args.executor)
+    try:
+        repro.run(executor, progress, report)
+    finally:
+        executor.close()
+    repro.evaluation.close()
+    return 0
+
+
+if __name__ == "__main__":
+    from tuning import reproduce as _module  # pickled classes as tuning.reproduce, not __main__
+
+    raise SystemExit(_module.main())
