@@ -211,6 +211,11 @@ class EvaluationStore:
                 (json.dumps(done), time.time(), run_id),
             )
 
+    def touch_run(self, run_id: int) -> None:
+        """Move run ``run_id``'s end time to now (a killed run still says how long it lasted)."""
+        with self.db:
+            self.db.execute("UPDATE runs SET ended = ? WHERE rowid = ?", (time.time(), run_id))
+
     def runs(self) -> list[dict[str, Any]]:
         """Every invocation: started, ended (Unix s), scale, workers, executor, code version."""
         rows = self.db.execute(

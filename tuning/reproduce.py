@@ -164,9 +164,12 @@ class Progress:
     """
 
     BASE_TASK_DRONES = 6.0
+    HEARTBEAT_S = 30.0  # s between calls of ``heartbeat`` (records how long the run has lasted)
 
-    def __init__(self, enabled: bool) -> None:
+    def __init__(self, enabled: bool, heartbeat: Callable[[], None] | None = None) -> None:
         self.enabled = enabled
+        self.heartbeat = heartbeat
+        self._beat = time.perf_counter()
         self.t0 = time.perf_counter()
         self.campaign_left = 0  # evaluations
         self.mission_drones_left = 0.0  # Σ size over remaining evaluation missions
@@ -228,6 +231,9 @@ class Progress:
         self._line(text)
 
     def _line(self, text: str) -> None:
+        if self.heartbeat is not None and time.perf_counter() - self._beat > self.HEARTBEAT_S:
+            self._beat = time.perf_counter()
+            self.heartbeat()
         if not self.enabled:
             return
         eta = self.eta()
@@ -502,13 +508,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         path = write_report(repro)
         progress.note(f"report {path} written ({stage})")
 
-    progress = Progress(enabled=not args.quiet)
     run_id = None
     if args.report_only:
+        progress = Progress(enabled=not args.quiet)
         report("report only")
         return 0
     executor = make_executor(args.executor, args.workers, args.address)
     run_id = repro.evaluation.start_run(scale.name, args.workers, args.executor)
+    progress = Progress(not args.quiet, lambda: repro.evaluation.touch_run(run_id))
     try:
         repro.run(executor, progress, report)
     finally:

@@ -1,0 +1,375 @@
+"""tuning.reproduce: the whole pipeline at tiny scale on real missions, killed twice with SIGKILL
+and resumed; the report's tables recomputed here from results.csv and the databases; bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from scipy import stats
+
+from mjswarm.params import load_param_file
+from tuning import report as rp
+from tuning import reproduce as rr
+from tuning.evalstore import EvaluationStore, StoredMission, check_evaluation_storage
+from tuning.store import Study
+
+REPO = Path(__file__).resolve().parent.parent
+TINY = rr.SCALES["tiny"]
+
+
+def command(out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "tuning.reproduce", "--out", str(out), "--scale", "tiny",
+            "--workers", "2", "--quiet", *extra]  # fmt: skip
+
+
+def count(path: Path, sql: str) -> int:
+    if not path.exists():
+        return 0
+    try:
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=5)
+        try:
+            return int(db.execute(sql).fetchone()[0])
+        finally:
+            db.close()
+    except sqlite3.OperationalError:  # tables not created yet
+        return 0
+
+
+def finished_rows(out: Path) -> dict[tuple[str, int], tuple]:
+    """(study, index) → (finished time, result) of every finished campaign evaluation."""
+    rows = {}
+    for plan in rr.CAMPAIGNS:
+        path = rr.study_path(out, plan.name)
+        if not path.exists():
+            continue
+        db = sqlite3.connect(path)
+        try:
+            for idx, fin, res in db.execute(
+                "SELECT idx, finished, result FROM evaluations WHERE status != 'running'"
+            ):
+                rows[(plan.name, idx)] = (fin, res)
+        finally:
+            db.close()
+    return rows
+
+
+def mission_rows(out: Path) -> dict[tuple, tuple]:
+    path = rr.evaluation_path(out)
+    if not path.exists():
+        return {}
+    db = sqlite3.connect(path)
+    try:
+        return {
+            tuple(r[:4]): tuple(r[4:])
+            for r in db.execute(
+                "SELECT set_name, size, scenario, trial, finished, result FROM missions"
+            )
+        }
+    finally:
+        db.close()
+
+
+def kill_when(out: Path, ready, timeout: float = 900.0) -> None:
+    """Start the pipeline, SIGKILL its process group as soon as ``ready()`` holds."""
+    proc = subprocess.Popen(command(out), cwd=REPO, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    t0 = time.monotonic()
+    try:
+        while not ready():
+            assert proc.poll() is None, f"finished before the kill: {proc.stderr.read()!r}"
+            assert time.monotonic() - t0 < timeout
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """A tiny reproduction killed in the evaluation and in the single-task campaign, resumed."""
+    out = tmp_path_factory.mktemp("repro") / "results"
+    evaluation, single = rr.evaluation_path(out), rr.study_path(out, "single")
+    kill_when(out, lambda: count(evaluation, "SELECT COUNT(*) FROM missions") >= 3)
+    first = {"campaign": finished_rows(out), "missions": mission_rows(out)}
+    kill_when(out, lambda: count(single, "SELECT COUNT(*) FROM evaluations "
+                                         "WHERE status != 'running'") >= 3)  # fmt: skip
+    second = {"campaign": finished_rows(out), "missions": mission_rows(out)}
+    done = subprocess.run(command(out), cwd=REPO, capture_output=True, text=True, timeout=1800)
+    assert done.returncode == 0, done.stderr
+    return {"out": out, "kills": [first, second]}
+
+
+def test_killed_twice_loses_and_repeats_nothing(tiny):
+    out = tiny["out"]
+    final_campaign, final_missions = finished_rows(out), mission_rows(out)
+    first, second = tiny["kills"]
+    per_set = len(TINY.sizes) * TINY.scenarios * TINY.trials
+    # The first kill hit the evaluation after the average campaign, the second the single-task one.
+    assert 0 < len(first["missions"]) < per_set * (len(rr.FIXED_SETS) + 1)
+    assert 0 < sum(k[0] == "single" for k in second["campaign"]) < rr.Reproduction(
+        out, TINY).campaign_total(rr.CAMPAIGNS[1])  # fmt: skip
+    for kill in (first, second):  # what was stored before a kill is kept as it was, not re-flown
+        for key, row in kill["campaign"].items():
+            assert final_campaign[key] == row
+        for key, row in kill["missions"].items():
+            assert final_missions[key] == row
+    repro = rr.Reproduction(out, TINY)
+    for plan in rr.CAMPAIGNS:
+        indices = sorted(i for name, i in final_campaign if name == plan.name)
+        assert indices == list(range(repro.campaign_total(plan)))
+        assert count(rr.study_path(out, plan.name),
+                     "SELECT COUNT(*) FROM evaluations WHERE status = 'running'") == 0  # fmt: skip
+    expected = {
+        (j.set_name, j.size, j.scenario_index, j.trial)
+        for j in repro.evaluation_jobs(repro.ready_sets())
+    }
+    assert set(final_missions) == expected
+    assert len(expected) == per_set * (len(rr.FIXED_SETS) + len(rr.CAMPAIGNS))
+
+
+def test_missions_were_flown_in_mujoco_and_are_reported(tiny):
+    rows = list(csv.DictReader((tiny["out"] / "results.csv").open()))
+    assert len(rows) == len(mission_rows(tiny["out"]))
+    ok = [r for r in rows if r["success"] == "true"]
+    assert ok, "some evaluation mission succeeds"
+    for r in ok:  # d_min is 0.4 m; the soak's target for the worst separation is 0.35 m
+        assert float(r["mission_time"]) > 0.0
+        assert float(r["min_separation"]) >= 0.35
+    for png in ("mission_time.png", "convergence.png", "paired.png", "convergence_single.png"):
+        assert (tiny["out"] / png).stat().st_size > 1000
+
+
+def _table(text: str, heading: str) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the first Markdown table after ``heading``."""
+    part = text.split(heading, 1)[1]
+    lines = [ln for ln in part.splitlines() if ln.startswith("|")]
+    first = part.splitlines().index(lines[0])
+    block = []
+    for ln in part.splitlines()[first:]:
+        if not ln.startswith("|"):
+            break
+        block.append([c.strip() for c in ln.strip("|").split("|")])
+    return block[0], block[2:]
+
+
+def _expected_cell(times: list[float], flown: int) -> str:
+    if not times:
+        return f"— (0/{flown})"
+    mean = sum(times) / len(times)
+    if len(times) < 2:
+        return f"{mean:.2f} ({len(times)}/{flown})"
+    sd = math.sqrt(sum((t - mean) ** 2 for t in times) / (len(times) - 1))
+    half = stats.t.ppf(0.975, len(times) - 1) * sd / math.sqrt(len(times))
+    return f"{mean:.2f} ± {half:.2f} ({len(times)}/{flown})"
+
+
+def test_table2_equals_values_recomputed_from_the_csv(tiny):
+    text = rr.report_path(tiny["out"]).read_text()
+    header, rows = _table(text, "## Mission time by swarm size")
+    labels = {v: k for k, v in rp.set_labels(rp.load_campaigns(rr.Reproduction(
+        tiny["out"], TINY))).items()}  # fmt: skip
+    csv_rows = list(csv.DictReader((tiny["out"] / "results.csv").open()))
+    paper = rp.paper_table2()
+    checked = 0
+    for row in rows:
+        size = int(row[0])
+        for label, cell in zip(header[1:], row[1:], strict=True):
+            if label.startswith("paper: "):
+                assert float(cell) == paper[label.removeprefix("paper: ")][size]
+                continue
+            mine = [r for r in csv_rows if r["set"] == labels[label] and int(r["size"]) == size]
+            times = [float(r["mission_time"]) for r in mine if r["success"] == "true"]
+            assert cell == _expected_cell(times, len(mine))
+            checked += 1
+    assert checked == len(TINY.sizes) * (len(rr.FIXED_SETS) + len(rr.CAMPAIGNS))
+
+
+def test_paired_differences_equal_values_recomputed_from_the_csv(tiny):
+    text = rr.report_path(tiny["out"]).read_text()
+    _, rows = _table(text, "## Single-task − average, paired")
+    by = {(r["set"], r["size"], r["scenario"], r["trial"]): r
+          for r in csv.DictReader((tiny["out"] / "results.csv").open())}  # fmt: skip
+    for row in rows:
+        size = row[0]
+        diffs, flown = [], 0
+        for (name, n, k, j), r in by.items():
+            if name != "single" or n != size:
+                continue
+            other = by[("average", n, k, j)]
+            flown += 1
+            if r["success"] == other["success"] == "true":
+                diffs.append(float(r["mission_time"]) - float(other["mission_time"]))
+        assert row[1] == f"{len(diffs)}/{flown}"
+        if len(diffs) >= 2:
+            mean = sum(diffs) / len(diffs)
+            sd = math.sqrt(sum((d - mean) ** 2 for d in diffs) / (len(diffs) - 1))
+            half = stats.t.ppf(0.975, len(diffs) - 1) * sd / math.sqrt(len(diffs))
+            assert row[2] == f"{mean:+.2f} ± {half:.2f}"
+
+
+def test_table1_and_cost_table_equal_the_databases(tiny):
+    out = tiny["out"]
+    text = rr.report_path(out).read_text()
+    _, rows = _table(text, "## Parameters found")
+    db = sqlite3.connect(rr.evaluation_path(out))
+    sets = {n: json.loads(p) for n, p in db.execute("SELECT name, params FROM sets")}
+    db.close()
+    shown = {}
+    current = None
+    for r in rows:
+        current = r[0] or current
+        shown[(current, r[1])] = r[2:5]
+    for plan in rr.CAMPAIGNS:
+        stored = sets[plan.name]
+        per_task = stored.get("per_task") or {"all": stored["params"]}
+        for task, theta in per_task.items():
+            cell = shown[(plan.label, str(task))]
+            assert cell == [str(theta["m"]), f"{theta['T']:.3f}", f"{theta['delta_opt']:.3f}"]
+        # The parameter file the report points to is the stored set.
+        written = load_param_file(out / f"{plan.name}_params.yaml").to_yaml_dict()
+        assert json.loads(json.dumps(written)) == stored
+    _, cost = _table(text, "## Convergence and cost")
+    for plan, row in zip(rr.CAMPAIGNS, cost, strict=True):
+        path = rr.study_path(out, plan.name)
+        n = count(path, "SELECT COUNT(*) FROM evaluations WHERE status != 'running'")
+        cpu = count(path, "SELECT ROUND(SUM(cpu_s)) FROM evaluations")
+        assert row[0] == plan.label
+        assert row[1] == f"{n}/{rr.Reproduction(out, TINY).campaign_total(plan)}"
+        assert abs(float(row[3]) - cpu) <= 1
+
+
+def test_rerun_of_a_finished_pipeline_flies_nothing_and_rewrites_the_report(tiny):
+    out = tiny["out"]
+    report = rr.report_path(out)
+    report.unlink()
+    before = finished_rows(out), mission_rows(out)
+    done = subprocess.run(command(out), cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert (finished_rows(out), mission_rows(out)) == before
+    assert "**Status: complete.**" in report.read_text()
+
+
+# -- bad input: one line, exit 2, nothing flown ---------------------------------------------
+def _bad(argv: list[str]) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "tuning.reproduce", "--quiet", *argv], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+
+
+def _one_line_exit_2(res: subprocess.CompletedProcess, needle: str) -> None:
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], res.stderr
+
+
+def test_unknown_scale_is_refused(tmp_path):
+    _one_line_exit_2(_bad(["--out", str(tmp_path / "r"), "--scale", "huge"]), "--scale")
+    assert not (tmp_path / "r").exists()
+
+
+def test_output_folder_that_cannot_be_written_is_refused(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    _one_line_exit_2(_bad(["--out", str(blocker / "r"), "--scale", "tiny"]), "--out")
+
+
+def test_study_from_other_settings_is_refused_before_anything_flies(tmp_path):
+    out = tmp_path / "r"
+    other = rr.settings_of(rr.CAMPAIGNS[1], rr.SCALES["reduced"], "modelled", None)
+    Study(rr.study_path(out, "single"), "single", "single", other.identity()).close()
+    res = _bad(["--out", str(out), "--scale", "tiny"])
+    _one_line_exit_2(res, "different settings")
+    assert "init_per_task" in res.stderr
+    assert count(rr.study_path(out, "average"), "SELECT COUNT(*) FROM evaluations") == 0
+    assert not rr.evaluation_path(out).exists()
+
+
+def test_evaluation_from_other_settings_is_refused(tmp_path):
+    out = tmp_path / "r"
+    EvaluationStore(rr.evaluation_path(out), rr.evaluation_meta(rr.SCALES["reduced"], "modelled",
+                                                               None)).close()  # fmt: skip
+    _one_line_exit_2(_bad(["--out", str(out), "--scale", "tiny"]), "other settings")
+    for plan in rr.CAMPAIGNS:
+        assert count(rr.study_path(out, plan.name), "SELECT COUNT(*) FROM evaluations") == 0
+
+
+def test_a_study_file_of_another_kind_is_refused(tmp_path):
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "random.db").write_text("hello")
+    _one_line_exit_2(_bad(["--out", str(out), "--scale", "tiny"]), "not an SQLite database")
+
+
+def test_bad_workers_and_address_are_refused(tmp_path):
+    _one_line_exit_2(_bad(["--out", str(tmp_path / "r"), "--workers", "0"]), "--workers")
+    _one_line_exit_2(_bad(["--out", str(tmp_path / "r"), "--address", "x:1"]), "--address")
+
+
+# -- the evaluation store and the statistics, without flying -------------------------------
+def _mission(name, size, k, j, t):
+    return StoredMission(name, size, k, j, 1, 2, "ok" if t else "failed", None if t else "deadlock",
+                         t, None, 1.0, 1.0, time.time())  # fmt: skip
+
+
+def test_paired_differences_skip_failures_and_unmatched_missions():
+    rows = [
+        _mission("single", 2, 0, 0, 10.0), _mission("average", 2, 0, 0, 11.0),
+        _mission("single", 2, 0, 1, 12.0), _mission("average", 2, 0, 1, 12.5),
+        _mission("single", 2, 1, 0, None), _mission("average", 2, 1, 0, 9.0),
+        _mission("single", 4, 0, 0, 10.0),  # no partner
+    ]  # fmt: skip
+    pairs = rp.paired(rows, "single", "average")
+    assert set(pairs) == {2}
+    s = pairs[2]
+    assert (s.n, s.flown) == (2, 3)
+    assert s.mean == pytest.approx(-0.75)
+    assert s.ci95 == pytest.approx(stats.t.ppf(0.975, 1) * math.sqrt(0.125) / math.sqrt(2))
+
+
+def test_table2_counts_failures_against_success_only():
+    cells = rp.table2([_mission("a", 2, 0, 0, 10.0), _mission("a", 2, 0, 1, None)])
+    cell = cells[("a", 2)]
+    assert (cell.n, cell.flown, cell.mean, cell.ci95) == (1, 2, 10.0, None)
+    assert cell.text() == "10.00 (1/2)"
+
+
+def test_evaluation_store_keeps_sets_and_refuses_a_changed_one(tmp_path):
+    path = tmp_path / "e.db"
+    store = EvaluationStore(path, {"a": 1})
+    per_task = {"per_task": {0: {"m": 3, "T": 1.0, "delta_opt": 0.1}}}
+    store.add_set("s", per_task)
+    store.add_set("s", per_task)  # the same again: fine
+    assert store.sets()["s"] == per_task  # integer task keys survive the JSON round trip
+    with pytest.raises(Exception, match="was flown with"):
+        store.add_set("s", {"params": {"m": 3, "T": 1.0, "delta_opt": 0.2}})
+    store.add_mission(_mission("s", 2, 0, 0, 10.0))
+    with pytest.raises(sqlite3.IntegrityError):
+        store.add_mission(_mission("s", 2, 0, 0, 10.0))
+    store.close()
+    with pytest.raises(Exception, match="other settings"):
+        EvaluationStore(path, {"a": 2})
+    other = tmp_path / "o.db"
+    sqlite3.connect(other).execute("CREATE TABLE t (x)").connection.close()
+    with pytest.raises(Exception, match="not an evaluation database"):
+        check_evaluation_storage(other)
+
+
+def test_scales_paper_and_reduced_sizes():
+    repro_sizes = {}
+    for name in ("paper", "reduced"):
+        s = rr.SCALES[name]
+        average = s.init_per_task * 6 + s.iterations
+        single = s.init_per_task * 6 + s.iterations * 6
+        repro_sizes[name] = (average, single, len(s.sizes) * s.scenarios * s.trials)
+    assert repro_sizes["paper"] == (458, 2208, 90)
+    ratio = repro_sizes["reduced"][1] / repro_sizes["paper"][1]
+    assert 0.05 < ratio < 0.2
