@@ -123,3 +123,20 @@ def test_refit_only_on_evidence():
         None,
     )
     assert build_model(far, settings, 2, state, n)[1]
+
+
+def test_average_approach_never_repeats_a_flown_task_at_a_theta_while_another_is_left(models):
+    from tuning.average import choose_task, flown_tasks
+
+    mtgp, _, data = models
+    x = data.x[0]
+    first = choose_task(mtgp, data, x)
+    taken = {first}
+    while len(taken) < mtgp.n_tasks:  # passing over the flown tasks visits every task once
+        nxt = choose_task(mtgp, data, x, taken)
+        assert nxt not in taken
+        taken.add(nxt)
+    assert choose_task(mtgp, data, x, taken) == first  # all flown: the best by LogEI again
+    pending = [(x.copy(), 5)]
+    assert flown_tasks(x, data, pending) == {int(data.task[0]), 5}
+    assert flown_tasks(x + 1e-3, data, []) == set()

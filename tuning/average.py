@@ -5,11 +5,12 @@ rewards and, for tasks not observed at that θ, the posterior means (imputation)
 LogEI of the averaged objective, whose posterior is the scalarisation of the all-task posterior
 with weights 1/T mapped through the per-task standardisation (mean (1/T)Σμ_t, variance
 (1/T²)ΣΣΣ_tt'); m by enumeration, T and δ_opt continuous (:func:`tuning.acquire.maximise`); (3) the
-task evaluated is the one with the largest single-task LogEI at θ. A batch of several points
-(parallel workers), and the points still flying, are handled by kriging believer: each is added as
-a pending observation at its posterior mean before the next point is chosen. The recommendation
-follows :func:`tuning.acquire.recommend` on the average (never worse in posterior mean than the best
-evaluated θ, and where the posterior is confident).
+task evaluated is the one with the largest single-task LogEI at θ among the tasks not yet flown
+there (a deterministic mission flown again adds nothing; :func:`choose_task`). A batch of several
+points (parallel workers), and the points still flying, are handled by kriging believer: each is
+added as a pending observation at its posterior mean before the next point is chosen. The
+recommendation follows :func:`tuning.acquire.recommend` on the average (never worse in posterior
+mean than the best evaluated θ, and where the posterior is confident).
 """
 
 from __future__ import annotations
@@ -55,8 +56,26 @@ def incumbent(model: GPModel, data: Data) -> float:
     return float(table.mean(axis=1).max())
 
 
-def choose_task(model: GPModel, data: Data, x: np.ndarray) -> int:
-    """Model task with the largest single-task LogEI at encoded θ ``x`` (3,), original units."""
+FLOWN_TOL = 1e-9  # encoded θ this close to a flown (or flying) one on a task is a repeat of it
+
+
+def flown_tasks(x: np.ndarray, data: Data, pending: Pending) -> set[int]:
+    """Model tasks already evaluated, or being evaluated, at encoded θ ``x`` (3,)."""
+    taken = {int(t) for xi, t in zip(data.x, data.task, strict=True)
+             if np.abs(xi - x).max() <= FLOWN_TOL}  # fmt: skip
+    return taken | {int(t) for xi, t in pending if np.abs(np.asarray(xi) - x).max() <= FLOWN_TOL}
+
+
+def choose_task(
+    model: GPModel, data: Data, x: np.ndarray, taken: set[int] | frozenset[int] = frozenset()
+) -> int:
+    """Model task with the largest single-task LogEI at encoded θ ``x`` (3,), original units.
+
+    Tasks in ``taken`` (already flown at ``x``) are passed over while another is left: a mission
+    is deterministic in the modelled compute mode, so flying it again adds nothing, while the
+    average at ``x`` still lacks the other tasks. Measured in a first paper-scale run without this
+    rule: 26 of the first 298 evaluations repeated a (θ, task), one of them ten times.
+    """
     n = model.n_tasks
     best = np.empty(n)
     for t in range(n):
@@ -65,6 +84,8 @@ def choose_task(model: GPModel, data: Data, x: np.ndarray) -> int:
     xs = torch.tensor(np.repeat(np.asarray(x, dtype=float)[None, :], n, axis=0), dtype=DTYPE)
     with torch.no_grad():
         values = log_ei(model, np.eye(n), best)(xs, torch.arange(n))
+    if len(taken) < n:
+        values[sorted(taken)] = -torch.inf
     return int(torch.argmax(values))
 
 
@@ -110,7 +131,8 @@ class AverageApproach:
                 )
             )
             ((x, _),) = maximise(log_ei(current, weights, [best_f]), settings.polish)
-            points.append((x, choose_task(current, data, x)))
+            taken = flown_tasks(x, data, believed)
+            points.append((x, choose_task(current, data, x, taken)))
         return points
 
     def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
