@@ -243,9 +243,12 @@ def test_table1_and_cost_table_equal_the_databases(tiny):
         path = rr.study_path(out, plan.name)
         n = count(path, "SELECT COUNT(*) FROM evaluations WHERE status != 'running'")
         cpu = count(path, "SELECT ROUND(SUM(cpu_s)) FROM evaluations")
+        distinct = count(path, "SELECT COUNT(*) FROM (SELECT DISTINCT task, m, T, delta_opt "
+                               "FROM evaluations)")  # fmt: skip
         assert row[0] == plan.label
         assert row[1] == f"{n}/{rr.Reproduction(out, TINY).campaign_total(plan)}"
-        assert abs(float(row[3]) - cpu) <= 1
+        assert int(row[3]) == n - distinct
+        assert abs(float(row[4]) - cpu) <= 1
 
 
 def test_rerun_of_a_finished_pipeline_flies_nothing_and_rewrites_the_report(tiny):
@@ -373,3 +376,14 @@ def test_scales_paper_and_reduced_sizes():
     assert repro_sizes["paper"] == (458, 2208, 90)
     ratio = repro_sizes["reduced"][1] / repro_sizes["paper"][1]
     assert 0.05 < ratio < 0.2
+
+
+def test_a_second_pipeline_on_the_same_folder_is_refused(tmp_path):
+    out = tmp_path / "r"
+    out.mkdir()
+    lock = rr.hold_lock(out)
+    try:
+        _one_line_exit_2(_bad(["--out", str(out), "--scale", "tiny"]), "another tuning.reproduce")
+    finally:
+        lock.close()
+    rr.hold_lock(out).close()  # released: free again

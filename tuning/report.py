@@ -74,6 +74,17 @@ class CampaignData:
         """Every evaluation of the budget finished."""
         return len(self.finished) >= self.total
 
+    def repeats(self) -> int:
+        """Finished evaluations whose (θ, task) had been flown before in the campaign."""
+        seen: set[tuple] = set()
+        n = 0
+        for e in self.finished:
+            key = (e.spec.task, int(e.spec.params["m"]), e.spec.params["T"],
+                   e.spec.params["delta_opt"])  # fmt: skip
+            n += key in seen
+            seen.add(key)
+        return n
+
     def eval_cpu(self) -> float:
         """s, host CPU of the finished evaluations."""
         return float(sum(e.record.cpu_s for e in self.finished))
@@ -293,14 +304,15 @@ def _rows_paired(pairs: dict[int, Stat], sizes: Sequence[int]) -> list[str]:
         if s is None:
             lines.append(f"| {size} | not flown | | | {_num(p_diff)} |")
             continue
+        verdict = _significance(s, "single", "average")
         lines.append(
-            f"| {size} | {s.n}/{s.flown} | {_signed(s)} | {_significance(s)} | "
+            f"| {size} | {s.n}/{s.flown} | {_signed(s)} | {verdict} | "
             f"{'' if p_diff is None else f'{p_diff:+.2f}'} |"
         )
     return lines
 
 
-def _significance(s: Stat, first: str = "single", second: str = "average") -> str:
+def _significance(s: Stat, first: str = "first", second: str = "second") -> str:
     """Which of a − b is faster when the 95 % interval excludes 0 ("no" if it does not)."""
     if s.mean is None or s.ci95 is None:
         return "—"
@@ -311,11 +323,27 @@ def _significance(s: Stat, first: str = "single", second: str = "average") -> st
     return "no"
 
 
+def _rows_comparisons(
+    comparisons: dict[tuple[str, str], dict[int, Stat]], sizes: Sequence[int]
+) -> list[str]:
+    """Table: one row per size, one column per paired comparison (except single − average)."""
+    keys = [k for k in comparisons if k != ("single", "average")]
+    lines = ["| size | " + " | ".join(f"{a} − {b} [s]" for a, b in keys) + " |",
+             "|---:|" + "---:|" * len(keys)]  # fmt: skip
+    for size in sizes:
+        cols = []
+        for key in keys:
+            st = comparisons[key].get(size)
+            cols.append("" if st is None else f"{_signed(st)} ({st.n}/{st.flown})")
+        lines.append(f"| {size} | " + " | ".join(cols) + " |")
+    return lines
+
+
 def _rows_cost(campaigns: Sequence[CampaignData]) -> list[str]:
     lines = [
-        "| campaign | evaluations | failures | CPU of missions [s] | CPU of the optimiser [s] | "
-        "campaign CPU [s] | × average |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| campaign | evaluations | failures | repeated (θ, task) | CPU of missions [s] | "
+        "CPU of the optimiser [s] | campaign CPU [s] | × average |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     base = next((c for c in campaigns if c.plan.name == "average"), None)
     base_cpu = None if base is None else base.eval_cpu() + base.optimiser_cpu()
@@ -324,7 +352,8 @@ def _rows_cost(campaigns: Sequence[CampaignData]) -> list[str]:
         fails = sum(1 for e in c.finished if not e.record.success)
         ratio = f"{total / base_cpu:.2f}" if base_cpu else ""
         lines.append(
-            f"| {c.plan.label} | {len(c.finished)}/{c.total} | {fails} | {c.eval_cpu():.0f} | "
+            f"| {c.plan.label} | {len(c.finished)}/{c.total} | {fails} | {c.repeats()} | "
+            f"{c.eval_cpu():.0f} | "
             f"{c.optimiser_cpu():.0f} | {total:.0f} | {ratio} |"
         )
     return lines
@@ -406,16 +435,89 @@ def _paper_diffs(paper: dict[str, dict[int, float]], sizes: Sequence[int]) -> st
     )
 
 
+COMPARISONS: tuple[tuple[str, str], ...] = (  # paired (a, b): T_m(a) − T_m(b), same missions
+    ("single", "average"),
+    ("average", "independent"),
+    ("average", "random"),
+    ("single", "hand_tuned"),
+    ("average", "paper_average"),
+    ("single", "paper_single"),
+)
+
+
+def pair_summary(per: dict[int, Stat], a: str, b: str) -> str:
+    """Where ``a`` or ``b`` is significantly faster (95 % interval of a − b excludes 0)."""
+    faster = [n for n, v in sorted(per.items()) if _significance(v) == "yes: first faster"]
+    slower = [n for n, v in sorted(per.items()) if _significance(v) == "yes: second faster"]
+    tied = [n for n in sorted(per) if n not in faster and n not in slower]
+    parts = []
+    if faster:
+        parts.append(f"{a} faster at {', '.join(map(str, faster))} drones")
+    if slower:
+        parts.append(f"{b} faster at {', '.join(map(str, slower))} drones")
+    if tied:
+        parts.append(f"no significant difference at {', '.join(map(str, tied))}")
+    return "; ".join(parts)
+
+
+def _bound_note(theta: dict[str, Any]) -> str:
+    from mjswarm.params import DELTA_RANGE, T_RANGE
+
+    notes = []
+    for key, (lo, hi), name in (("T", T_RANGE, "T"), ("delta_opt", DELTA_RANGE, "δ_opt")):
+        span = hi - lo
+        if theta[key] <= lo + 0.01 * span:
+            notes.append(f"{name} at the lower bound of the domain")
+        elif theta[key] >= hi - 0.01 * span:
+            notes.append(f"{name} at the upper bound of the domain")
+    return "" if not notes else " (" + ", ".join(notes) + ")"
+
+
+def table1_findings(sets: dict[str, dict[str, Any]]) -> list[str]:
+    """Sentences comparing the θ found with the paper's Table 1."""
+    out = []
+    for name, paper_name in PAPER_SETS.items():
+        if name not in sets:
+            continue
+        found = parse_param_set(sets[name], name)
+        ref = load_param_file(ev.DEFAULT_SETS[paper_name])
+        keys: list[int | None] = sorted(ref.per_task) if ref.per_task else [None]
+        parts = []
+        for key in keys:
+            mine, theirs = _theta_of(found, key), _theta_of(ref, key)
+            if mine is None or theirs is None:
+                continue
+            where = "" if key is None else f"task {key}: "
+            parts.append(
+                f"{where}m {int(mine['m'])} vs {int(theirs['m'])}, T {mine['T']:.2f} vs "
+                f"{theirs['T']:.2f} s, δ_opt {mine['delta_opt']:.3f} vs "
+                f"{theirs['delta_opt']:.3f} s{_bound_note(mine)}"
+            )
+        same_m = sum(
+            1
+            for key in keys
+            if (_theta_of(found, key) or {}).get("m") == (_theta_of(ref, key) or {}).get("m")
+        )
+        out.append(
+            f"**Table 1, {name} approach** (here vs the paper): "
+            + "; ".join(parts)
+            + f". m agrees in {same_m} of {len(keys)}."
+        )
+    return out
+
+
 def findings(
     campaigns: Sequence[CampaignData],
+    sets: dict[str, dict[str, Any]],
     cells: dict[tuple[str, int], Stat],
-    pairs: dict[int, Stat],
-    transfer: dict[int, Stat],
+    comparisons: dict[tuple[str, str], dict[int, Stat]],
     sizes: Sequence[int],
 ) -> list[str]:
     """The point-by-point comparison with the paper, as sentences computed from the data."""
     paper = paper_table2()
-    out: list[str] = []
+    pairs = comparisons.get(("single", "average"), {})
+    transfer = comparisons.get(("average", "independent"), {})
+    out: list[str] = table1_findings(sets)
     small = [s for s in sizes if s <= 4 and s in pairs and pairs[s].mean is not None]
     large = [s for s in sizes if s >= 8 and s in pairs and pairs[s].mean is not None]
     if small:
@@ -433,8 +535,8 @@ def findings(
         )
     if large:
         text = ", ".join(f"{_signed(pairs[s])} s at {s}" for s in large)
-        faster = [s for s in large if _significance(pairs[s]) == "yes: single faster"]
-        slower = [s for s in large if _significance(pairs[s]) == "yes: average faster"]
+        faster = [s for s in large if _significance(pairs[s]) == "yes: first faster"]
+        slower = [s for s in large if _significance(pairs[s]) == "yes: second faster"]
         means = [pairs[s].mean for s in large]
         growing = all(b <= a for a, b in zip(means, means[1:], strict=False))
         if len(faster) == len(large):
@@ -480,6 +582,20 @@ def findings(
                 else f"; significant at {', '.join(map(str, sorted(sig)))} drones."
             )
         )
+    ours = [(n, cells[("average", n)].mean) for n in sizes if ("average", n) in cells]
+    ours = [(n, t) for n, t in ours if t is not None]
+    if ours:
+        text = ", ".join(f"{t:.2f} vs {paper['average'][n]:.2f} s at {n}" for n, t in ours
+                         if n in paper["average"])  # fmt: skip
+        out.append(
+            "**Absolute mission times** of the average set, here vs the paper: " + text + ". "
+            "The vehicles, controllers, limits and solvers differ, and the random chords of the "
+            "circle scenarios are not the paper's, so only the comparisons between sets carry over."
+        )
+    for (a, b), per in comparisons.items():
+        if (a, b) in (("single", "average"), ("average", "independent")) or not per:
+            continue
+        out.append(f"**{a} vs {b}** (paired, same missions): {pair_summary(per, a, b)}.")
     for c in campaigns:
         count, _, best = c.cumulative()
         if len(best) and np.isfinite(best[-1]):
@@ -507,8 +623,9 @@ def write_report(repro: Reproduction) -> Path:
     names = ["hand_tuned", *[c.plan.name for c in campaigns], *PAPER_SETS.values()]
     names = [n for n in names if n in sets]
     cells = table2(missions)
-    pairs = paired(missions, "single", "average")
-    transfer = paired(missions, "average", "independent")
+    comparisons = {(a, b): paired(missions, a, b) for a, b in COMPARISONS}
+    pairs = comparisons[("single", "average")]
+    transfer = comparisons[("average", "independent")]
     write_csv(out / "results.csv", missions)
     for c in campaigns:
         if c.plan.name in sets:
@@ -605,6 +722,11 @@ def write_report(repro: Reproduction) -> Path:
         "",
         *_rows_paired(pairs, scale.sizes),
         "",
+        "Other paired comparisons on the same missions (a − b, mean ± 95 % half-width, "
+        "both successful; negative: a is faster):",
+        "",
+        *_rows_comparisons(comparisons, scale.sizes),
+        "",
         f"![paired differences]({out.name}/paired.png)",
         "",
         "## Convergence and cost",
@@ -624,7 +746,7 @@ def write_report(repro: Reproduction) -> Path:
         "## Compared with the paper, point by point",
         "",
     ]
-    lines += [f"- {text}" for text in findings(campaigns, cells, pairs, transfer, scale.sizes)]
+    lines += [f"- {text}" for text in findings(campaigns, sets, cells, comparisons, scale.sizes)]
     failures = [m for m in missions if not m.success]
     if failures:
         reasons: dict[str, int] = {}

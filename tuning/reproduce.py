@@ -455,6 +455,26 @@ def checkpoint(path: Path) -> None:
         db.close()
 
 
+LOCK_FILE = ".reproduce.lock"  # in --out: held while a pipeline flies there
+
+
+def hold_lock(out: Path) -> Any:
+    """Take the folder's lock (released when the process ends, even by SIGKILL); the open file.
+
+    Raises:
+        ConfigError: another ``tuning.reproduce`` is flying into ``out``.
+    """
+    import fcntl
+
+    handle = (out / LOCK_FILE).open("a")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        raise ConfigError(f"--out {out}: another tuning.reproduce is running there") from None
+    return handle
+
+
 def parser() -> argparse.ArgumentParser:
     """The command line."""
     from tuning.cli import add_compute_flags
@@ -513,6 +533,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         progress = Progress(enabled=not args.quiet)
         report("report only")
         return 0
+    try:
+        lock = hold_lock(repro.out)
+    except ConfigError as err:
+        return bad_input(PROG, str(err))
     executor = make_executor(args.executor, args.workers, args.address)
     run_id = repro.evaluation.start_run(scale.name, args.workers, args.executor)
     progress = Progress(not args.quiet, lambda: repro.evaluation.touch_run(run_id))
@@ -520,6 +544,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         repro.run(executor, progress, report)
     finally:
         executor.close()
+        lock.close()
     repro.evaluation.close()
     return 0
 
