@@ -28,6 +28,7 @@ from mjswarm.params import (
     DEFAULT_BACKEND,
     N_BASE_TASKS,
     ParamSet,
+    PlannerLimits,
     load_param_file,
     parse_param_set,
     write_param_file,
@@ -336,6 +337,36 @@ def _rows_comparisons(
             st = comparisons[key].get(size)
             cols.append("" if st is None else f"{_signed(st)} ({st.n}/{st.flown})")
         lines.append(f"| {size} | " + " | ".join(cols) + " |")
+    return lines
+
+
+def _percent(part: float, whole: float) -> str:
+    return f"{100 * part / whole:.1f} %" if whole else "—"
+
+
+def _rows_planner(missions: Sequence[StoredMission], names: Sequence[str],
+                  labels: dict[str, str]) -> list[str]:  # fmt: skip
+    """Table: per set, the planner's behaviour over its evaluation missions (from the results)."""
+    lines = [
+        "| set | missions | worst separation [m] | replans | rejected | starved | CCP iterations "
+        "per replan | detours per mission | invariant violations |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name in names:
+        res = [m.result for m in missions if m.set_name == name and m.result is not None]
+        if not res:
+            continue
+        seps = [r["min_separation"] for r in res if r.get("min_separation") is not None]
+        replans = sum(r["replans"] for r in res)
+        share = {key: _percent(sum(r[key] for r in res), replans)
+                 for key in ("rejected_plans", "starvation")}  # fmt: skip
+        per_replan = sum(r["accepted_iterations"] for r in res) / replans if replans else 0.0
+        lines.append(
+            f"| {labels.get(name, name)} | {len(res)} | {min(seps) if seps else math.nan:.3f} | "
+            f"{replans} | {share['rejected_plans']} | {share['starvation']} | {per_replan:.2f} | "
+            f"{sum(r['detours'] for r in res) / len(res):.2f} | "
+            f"{sum(r['invariant_violations'] for r in res)} |"
+        )
     return lines
 
 
@@ -728,6 +759,16 @@ def write_report(repro: Reproduction) -> Path:
         *_rows_comparisons(comparisons, scale.sizes),
         "",
         f"![paired differences]({out.name}/paired.png)",
+        "",
+        "## How the planner flew the evaluation",
+        "",
+        "Over all evaluation missions of each set (from the stored mission results): the worst "
+        f"centre distance between two drones (d_min = {PlannerLimits().d_min:g} m), replans of "
+        "all drones, the share rejected by the commit check and the share that accepted no CCP "
+        "iteration within δ_opt (starved), accepted iterations per replan, altitude detours, "
+        "and violations of the commit invariant (must be 0).",
+        "",
+        *_rows_planner(missions, names, labels),
         "",
         "## Convergence and cost",
         "",
