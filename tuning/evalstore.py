@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from mjswarm.errors import ConfigError
-from tuning.store import code_version
+from tuning.store import code_version, sqlite_tables
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -40,7 +40,6 @@ CREATE TABLE IF NOT EXISTS runs (
     started REAL NOT NULL, ended REAL, scale TEXT, workers INTEGER, executor TEXT,
     host TEXT, code_version TEXT, stages TEXT);
 """
-_MAGIC = b"SQLite format 3\x00"
 _TABLES = {"meta", "sets", "missions", "runs"}
 
 
@@ -229,30 +228,11 @@ class EvaluationStore:
 def check_evaluation_storage(path: Path) -> None:
     """Raise ConfigError unless ``path`` is missing, empty or an evaluation database (read only)."""
     where = f"evaluation storage {path}"
-    try:
-        if not path.exists():
-            return
-        if not path.is_file():
-            raise ConfigError(f"{where}: not a file")
-        with path.open("rb") as f:
-            head = f.read(len(_MAGIC))
-    except OSError as err:
-        raise ConfigError(f"{where}: cannot read ({err.strerror})") from None
-    if not head:
-        return
-    if head != _MAGIC:
-        raise ConfigError(f"{where}: not an SQLite database")
-    try:
-        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
-        try:
-            names = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-        finally:
-            db.close()
-    except sqlite3.DatabaseError as err:
-        raise ConfigError(f"{where}: not a usable SQLite database ({err})") from None
-    if names and names != _TABLES:
-        tables = ", ".join(sorted(names))
-        raise ConfigError(f"{where}: not an evaluation database (tables: {tables})")
+    info = sqlite_tables(path, where)
+    tables = {} if info is None else info[0]
+    if tables and set(tables) != _TABLES:
+        names = ", ".join(sorted(tables))
+        raise ConfigError(f"{where}: not an evaluation database (tables: {names})")
 
 
 def _restore(params: dict[str, Any]) -> dict[str, Any]:

@@ -65,16 +65,17 @@ def _columns(db: sqlite3.Connection) -> dict[str, list[str]]:
     return {t: [c[1] for c in db.execute(f'PRAGMA table_info("{t}")')] for t in names}
 
 
-def check_storage(path: str | Path) -> None:
-    """Raise ConfigError unless ``path`` is missing, empty or a study database of this schema.
+def sqlite_tables(path: Path, where: str) -> tuple[dict[str, list[str]], int] | None:
+    """Table → columns and ``user_version`` of the SQLite file ``path`` (opened read-only).
 
-    Reads only (the file is opened read-only); see the module docstring.
+    None if the file is missing or empty (it becomes a new database).
+
+    Raises:
+        ConfigError: ``where``: not a file, unreadable, or not an SQLite database.
     """
-    path = Path(path)
-    where = f"storage {path}"
     try:
         if not path.exists():
-            return
+            return None
         if not path.is_file():
             raise ConfigError(f"{where}: not a file")
         with path.open("rb") as f:
@@ -82,18 +83,30 @@ def check_storage(path: str | Path) -> None:
     except OSError as err:
         raise ConfigError(f"{where}: cannot read ({err.strerror})") from None
     if not head:
-        return  # an empty file becomes a new database
+        return None  # an empty file becomes a new database
     if head != _SQLITE_MAGIC:
         raise ConfigError(f"{where}: not an SQLite database")
     try:
         db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
         try:
-            version = db.execute("PRAGMA user_version").fetchone()[0]
-            tables = _columns(db)
+            return _columns(db), int(db.execute("PRAGMA user_version").fetchone()[0])
         finally:
             db.close()
     except sqlite3.DatabaseError as err:
         raise ConfigError(f"{where}: not a usable SQLite database ({err})") from None
+
+
+def check_storage(path: str | Path) -> None:
+    """Raise ConfigError unless ``path`` is missing, empty or a study database of this schema.
+
+    Reads only (the file is opened read-only); see the module docstring.
+    """
+    path = Path(path)
+    where = f"storage {path}"
+    info = sqlite_tables(path, where)
+    if info is None:
+        return
+    tables, version = info
     expected = _schema_columns()
     ours = {t: c for t, c in tables.items() if t in expected}
     if tables and not ours:
