@@ -639,6 +639,36 @@ def findings(
     return out
 
 
+def setup_differences(repro: Reproduction) -> list[str]:
+    """What the reproduction does differently from the paper, from the code's own settings."""
+    avg, single = repro.settings["average"], repro.settings["single"]
+    from mjswarm.scene import TIMESTEP
+
+    profile = resolve_profile(repro.compute_profile)
+    charged = (
+        f"in the modelled mode: profile `{profile.name}`, an onboard computer {profile.speedup:g}× "
+        "the calibration machine, so that a θ's cost does not depend on the host"
+        if repro.compute == "modelled"
+        else "as the thread CPU time of the host (measured mode: results depend on the machine)"
+    )
+    return [
+        f"Simulator and vehicle: MuJoCo at {1 / TIMESTEP:g} Hz with a Crazyflie-class quadrotor "
+        "(`models/cf2.yaml`) under a geometric SE(3) controller; the paper flies its own "
+        "simulation of its vehicles.",
+        f"Planner: ATOMICA with the `{DEFAULT_BACKEND}` subproblem backend (the soak benchmark's "
+        f"choice; `--planner ipopt` is the exact reference). The compute budget δ_opt is charged "
+        f"{charged}.",
+        f"Average approach: {avg.batch} points per round (kriging believer), each round "
+        + ("decided while the previous one flies" if avg.overlap else "decided after it")
+        + "; the paper evaluates one point per iteration. At the chosen θ it passes over tasks "
+        "already flown there (a deterministic mission flown again adds nothing).",
+        f"Single-task approach: GP-UCB with β scaled by {single.beta_scale:g} (see "
+        "`tuning/single.py`); the paper does not give its β_n schedule.",
+        "Failures (collision, crash, deadlock, timeout) score a penalty slightly worse than the "
+        "worst success of the initial design, as in the paper.",
+    ]
+
+
 def write_report(repro: Reproduction) -> Path:
     """Write ``<out>.md``, ``results.csv`` and the figures from the stored data; the report path."""
     from tuning.reproduce import FIXED_SETS, report_path
@@ -722,6 +752,10 @@ def write_report(repro: Reproduction) -> Path:
         f"{_when(runs[0]['started'] if runs else None)} and "
         f"{_when(max((r['ended'] or r['started']) for r in runs) if runs else None)}, "
         f"{wall / 3600:.2f} h of wall clock in all; code {', '.join(versions) or '—'}.",
+        "",
+        "## Where this setup differs from the paper's",
+        "",
+        *[f"- {text}" for text in setup_differences(repro)],
         "",
         "## Parameters found (the paper's Table 1 layout)",
         "",
