@@ -542,6 +542,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     progress = Progress(not args.quiet, lambda: repro.evaluation.touch_run(run_id))
     try:
         repro.run(executor, progress, report)
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{PROG}: interrupted; run the same command again to continue\n")
+        return 130
     finally:
         executor.close()
         lock.close()
