@@ -17,6 +17,7 @@ the latency δ_opt between the start of a replan and its publication.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -35,6 +36,8 @@ from mjswarm.scenario import Protocol, Scenario, path_crossings
 from mjswarm.sim import Swarm
 from mjswarm.trace import EnvironmentBuffer, EventKind, EventRecord, PlanRecord, TraceBuffer
 from mjswarm.trajectory import Trajectory
+
+LOG = logging.getLogger(__name__)
 
 ARRIVAL_RADIUS = 0.1  # m, distance to goal that counts as arrived
 ARRIVAL_SPEED = 0.1  # m/s, speed below which an arrival counts
@@ -615,5 +618,9 @@ class _Mission:
             trace = self.trace.finish()
             if self.env_trace is not None:
                 trace = replace(trace, environment=self.env_trace.finish())
-            write_recording(self.record_path, trace, res.to_dict())
+            try:
+                write_recording(self.record_path, trace, res.to_dict())
+            except Exception as err:  # noqa: BLE001 - the flight's result outlives its recording
+                LOG.warning("could not write the recording %s: %s", self.record_path, err)
+            self.record_path = None  # written or failed: once
         return res

@@ -120,3 +120,19 @@ def test_check_outputs_accepts_new_folders_and_refuses_clashes(tmp_path: Path) -
     with pytest.raises(ConfigError, match="dangling"):
         (tmp_path / "link").symlink_to(tmp_path / "nowhere" / "x")
         check_outputs([("--out", tmp_path / "link")])
+
+
+@needs_dev_full
+def test_a_recording_that_cannot_be_written_leaves_the_flight_result_intact(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    from mjswarm.mission import run_mission
+    from mjswarm.scenario import load_scenario
+
+    scenario = load_scenario(SCENARIO_DIR / "task0.yaml").with_options(deterministic_iterations=2)
+    target = full_disk_file(tmp_path / "full.rrd")
+    result = run_mission(scenario, record_path=target)
+    plain = run_mission(scenario)
+    assert result.success, result.reason  # the flight, not an "error" from the failed write
+    assert result.outcome() == plain.outcome()
+    assert any("could not write the recording" in r.getMessage() for r in caplog.records)
