@@ -403,10 +403,15 @@ def _plot_convergence_all(path: Path, campaigns: Sequence[CampaignData]) -> None
             continue
         ax_n.step(count, best, where="post", label=c.plan.label)
         ax_cpu.step(cpu, best, where="post", label=c.plan.label)
+    from matplotlib.ticker import NullFormatter
+
+    if campaigns:
+        ax_n.axvline(campaigns[0].n_design, color="grey", linestyle=":", label="end of design")
     ax_n.set_xlabel("evaluations")
     ax_cpu.set_xlabel("campaign CPU [s]: missions + optimiser")
     ax_cpu.set_xscale("log")
-    ax_n.set_ylabel("mean over the six base tasks of the best T_m so far [s]")
+    ax_cpu.xaxis.set_minor_formatter(NullFormatter())
+    ax_n.set_ylabel("task-mean best T_m so far [s]")
     ax_n.legend(fontsize=8)
     for ax in (ax_n, ax_cpu):
         ax.grid(alpha=0.3)
