@@ -303,7 +303,9 @@ def _rows_paired(pairs: dict[int, Stat], sizes: Sequence[int]) -> list[str]:
         if size in paper["single"] and size in paper["average"]:
             p_diff = paper["single"][size] - paper["average"][size]
         if s is None:
-            lines.append(f"| {size} | not flown | | | {_num(p_diff)} |")
+            lines.append(
+                f"| {size} | not flown | | | {'' if p_diff is None else f'{p_diff:+.2f}'} |"
+            )
             continue
         verdict = _significance(s, "single", "average")
         lines.append(
