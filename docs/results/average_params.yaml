@@ -1,5 +1,5 @@
-# average MTBO study 'avg', 48 evaluations
+# average MTBO: recommendation of study 'average' (paper scale)
 params:
-  m: 3
-  T: 1.6313549485956125
-  delta_opt: 0.18697131847163403
+  m: 7
+  T: 1.5108706854060994
+  delta_opt: 0.01
