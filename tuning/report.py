@@ -544,6 +544,51 @@ def table1_findings(sets: dict[str, dict[str, Any]]) -> list[str]:
     return out
 
 
+def _share(c: CampaignData) -> str:
+    return _percent(c.optimiser_cpu(), c.eval_cpu() + c.optimiser_cpu())
+
+
+def budget_findings(
+    sets: dict[str, dict[str, Any]], missions: Sequence[StoredMission]
+) -> list[str]:
+    """Why a tuned δ_opt sits at the domain's lower bound, from the evaluation's planner stats."""
+    from mjswarm.params import DELTA_RANGE
+
+    out = []
+    for name in PAPER_SETS:
+        if name not in sets:
+            continue
+        found = parse_param_set(sets[name], name)
+        thetas = [found.shared] if found.shared else list((found.per_task or {}).values())
+        low = [p for p in thetas if p is not None and p.delta_opt <= DELTA_RANGE[0] * 1.01]
+        res = [m.result for m in missions if m.set_name == name and m.result is not None]
+        replans = sum(r["replans"] for r in res)
+        if not low or not replans:
+            continue
+        starved = sum(r["starvation"] for r in res)
+        per = sum(r["accepted_iterations"] for r in res) / replans
+        hand = [m.result for m in missions if m.set_name == "hand_tuned" and m.result is not None]
+        hand_replans = sum(r["replans"] for r in hand)
+        hand_theta = load_param_file(ev.DEFAULT_SETS["hand_tuned"]).shared
+        compare = (
+            ""
+            if not hand_replans or hand_theta is None
+            else f" (the hand-tuned δ_opt = {hand_theta.delta_opt:g} s: "
+            f"{sum(r['accepted_iterations'] for r in hand) / hand_replans:.2f})"
+        )
+        out.append(
+            f"**Why δ_opt sits at its lower bound** ({name} set, {len(low)} of {len(thetas)} θ): "
+            f"over its evaluation missions {_percent(starved, replans)} of the replans were "
+            f"starved and a replan accepted {per:.2f} CCP iterations on average{compare}. The "
+            "convex–concave iterations converge within what the shortest budget buys on the "
+            f"modelled onboard computer (profile `{res[0].get('compute_profile', 'default')}`), "
+            "so a longer δ_opt only adds latency: a plan starts δ_opt after its replan. A slower "
+            "onboard computer (`--compute-scale`, or a profile of the paper's) is expected to "
+            "move the optimum up; not measured here."
+        )
+    return out
+
+
 def findings(
     campaigns: Sequence[CampaignData],
     sets: dict[str, dict[str, Any]],
@@ -604,7 +649,8 @@ def findings(
             "**Cost.** The paper: the single-task approach needs nearly an order of magnitude more "
             f"computation. Here its campaign CPU is {ratio:.1f}× the average approach's{state}: "
             f"{len(s.finished)} vs {len(a.finished)} missions, {per_eval:.2f}× the CPU per "
-            "mission, and the optimiser's share is small in both (table above)."
+            f"mission; the optimiser's share of the campaign CPU is {_share(s)} (single) and "
+            f"{_share(a)} (average)."
         )
     if transfer:
         text = ", ".join(f"{_signed(v)} s at {k}" for k, v in sorted(transfer.items()))
@@ -829,6 +875,7 @@ def write_report(repro: Reproduction) -> Path:
         "",
     ]
     lines += [f"- {text}" for text in findings(campaigns, sets, cells, comparisons, scale.sizes)]
+    lines += [f"- {text}" for text in budget_findings(sets, missions)]
     failures = [m for m in missions if not m.success]
     if failures:
         reasons: dict[str, int] = {}
