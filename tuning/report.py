@@ -658,12 +658,11 @@ def findings(
         out.append(
             "**Transfer of the multi-task GP** (not in the paper). The same average approach with "
             "one independent GP per task, at the same number of evaluations: MTGP − independent "
-            f"is {text}"
+            f"is {text}: {pair_summary(transfer, 'the multi-task GP', 'independent GPs')}"
             + (
-                "; no size with a 95 % interval excluding 0 — at this budget the task "
-                "covariance buys no measurable mission time."
+                " — at this budget the task covariance buys no measurable mission time."
                 if not sig
-                else f"; significant at {', '.join(map(str, sorted(sig)))} drones."
+                else "."
             )
         )
     ours = [(n, cells[("average", n)].mean) for n in sizes if ("average", n) in cells]
