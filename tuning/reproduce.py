@@ -40,7 +40,6 @@ from tuning.campaign import Approach, Campaign, Settings
 from tuning.evalstore import EvaluationStore, StoredMission
 from tuning.executor import EXECUTORS, Executor, OnDone, make_executor
 from tuning.objective import EvalRecord, EvalSpec
-from tuning.store import check_storage
 
 PROG = "python -m tuning.reproduce"
 
@@ -294,15 +293,13 @@ class Reproduction:
         files += [(f"study {p.name}", study_path(self.out, p.name)) for p in CAMPAIGNS]
         files += [("evaluation", evaluation_path(self.out))]
         check_outputs(files=files, dirs=[("--out", self.out)])
-        for plan in CAMPAIGNS:
-            check_storage(study_path(self.out, plan.name))
         self.settings = {
             p.name: settings_of(p, self.scale, self.compute, self.compute_profile)
             for p in CAMPAIGNS
         }
         from tuning.store import Study
 
-        for plan in CAMPAIGNS:  # refuses a study stored with other settings, before any flight
+        for plan in CAMPAIGNS:  # refuses a bad file or other settings (Study), before any flight
             s = self.settings[plan.name]
             Study(study_path(self.out, plan.name), plan.name, plan.approach, s.identity()).close()
         meta = evaluation_meta(self.scale, self.compute, self.compute_profile)
