@@ -111,9 +111,13 @@ class EvaluationStore:
                 f"evaluation storage {self.path} holds an evaluation with other settings ({parts})"
             )
 
-    def close(self) -> None:
-        """Checkpoint the write-ahead log into the file (so it can be copied) and close."""
+    def checkpoint(self) -> None:
+        """Fold the write-ahead log into the file, so that the file alone can be copied."""
         self.db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+
+    def close(self) -> None:
+        """Checkpoint and close."""
+        self.checkpoint()
         self.db.close()
 
     # -- parameter sets -----------------------------------------------------------------------

@@ -299,9 +299,12 @@ class Reproduction:
         }
         from tuning.store import Study
 
+        self.stored: dict[str, int] = {}  # finished evaluations per campaign when opened
         for plan in CAMPAIGNS:  # refuses a bad file or other settings (Study), before any flight
             s = self.settings[plan.name]
-            Study(study_path(self.out, plan.name), plan.name, plan.approach, s.identity()).close()
+            study = Study(study_path(self.out, plan.name), plan.name, plan.approach, s.identity())
+            self.stored[plan.name] = sum(e.record is not None for e in study.evaluations())
+            study.close()
         meta = evaluation_meta(self.scale, self.compute, self.compute_profile)
         self.evaluation = EvaluationStore(evaluation_path(self.out), meta)
         for name, path in FIXED_SETS.items():
@@ -322,7 +325,7 @@ class Reproduction:
     def campaign_total(self, plan: CampaignPlan) -> int:
         """Evaluations of ``plan``'s campaign at this scale."""
         s = self.settings[plan.name]
-        per = len(s.tasks) if plan.approach == "single" else 1
+        per = approach_of(plan).per_iteration(s)
         return s.init_per_task * len(s.tasks) + self.scale.iterations * per
 
     def evaluation_jobs(self, sets: dict[str, ParamSet]) -> list[ev.MissionJob]:
@@ -340,7 +343,7 @@ class Reproduction:
 
     def run(self, executor: Executor, progress: Progress, on_stage: Callable[[str], None]) -> None:
         """Every stage in order, resuming; ``on_stage(name)`` after each (writes the report)."""
-        studies_done = {p.name: _finished(self.out, p.name) for p in CAMPAIGNS}
+        studies_done = self.stored
         progress.campaign_left = sum(
             self.campaign_total(p) - studies_done[p.name] for p in CAMPAIGNS
         )
@@ -418,25 +421,6 @@ class Reproduction:
 
         ev.run_jobs(jobs, executor, store)
         return len(jobs)
-
-
-def _finished(out: Path, name: str) -> int:
-    """Finished evaluations stored in study ``name`` (0 if none), read only."""
-    import sqlite3
-
-    path = study_path(out, name)
-    if not path.exists() or path.stat().st_size == 0:
-        return 0
-    db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
-    try:
-        (n,) = db.execute(
-            "SELECT COUNT(*) FROM evaluations WHERE study = ? AND status != 'running'", (name,)
-        ).fetchone()
-    except sqlite3.OperationalError:
-        n = 0
-    finally:
-        db.close()
-    return int(n)
 
 
 def checkpoint(path: Path) -> None:
@@ -521,7 +505,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             repro.evaluation.end_stage(run_id, stage)
         for plan in CAMPAIGNS:
             checkpoint(study_path(repro.out, plan.name))
-        repro.evaluation.db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+        repro.evaluation.checkpoint()
         path = write_report(repro)
         progress.note(f"report {path} written ({stage})")
 
