@@ -55,7 +55,9 @@ def finished_rows(out: Path) -> dict[tuple[str, int], tuple]:
         db = sqlite3.connect(path)
         try:
             for idx, fin, res in db.execute(
-                "SELECT idx, finished, result FROM evaluations WHERE status != 'running'"
+                "SELECT idx, finished, result FROM evaluations WHERE status != 'running' "
+                "AND study = ?",
+                (plan.name,),
             ):
                 rows[(plan.name, idx)] = (fin, res)
         finally:
@@ -241,10 +243,11 @@ def test_table1_and_cost_table_equal_the_databases(tiny):
     _, cost = _table(text, "## Convergence and cost")
     for plan, row in zip(rr.CAMPAIGNS, cost, strict=True):
         path = rr.study_path(out, plan.name)
-        n = count(path, "SELECT COUNT(*) FROM evaluations WHERE status != 'running'")
-        cpu = count(path, "SELECT ROUND(SUM(cpu_s)) FROM evaluations")
+        mine = f"study = '{plan.name}'"  # the campaign's own, not its confirmation flights
+        n = count(path, f"SELECT COUNT(*) FROM evaluations WHERE status != 'running' AND {mine}")
+        cpu = count(path, f"SELECT ROUND(SUM(cpu_s)) FROM evaluations WHERE {mine}")
         distinct = count(path, "SELECT COUNT(*) FROM (SELECT DISTINCT task, m, T, delta_opt "
-                               "FROM evaluations)")  # fmt: skip
+                               f"FROM evaluations WHERE {mine})")  # fmt: skip
         assert row[0] == plan.label
         assert row[1] == f"{n}/{rr.Reproduction(out, TINY).campaign_total(plan)}"
         assert int(row[3]) == n - distinct

@@ -28,6 +28,7 @@ would make the answers depend on the machine and the executor's worker count.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import threading
@@ -43,6 +44,7 @@ from threadpoolctl import threadpool_limits
 
 from mjswarm.errors import ConfigError
 from mjswarm.params import ParamSet, PlannerParams, write_param_file
+from tuning import confirm
 from tuning.executor import Executor
 from tuning.model import GPModel, make_model
 from tuning.objective import EvalRecord, EvalSpec, penalty_from, reward
@@ -102,6 +104,11 @@ class Approach(Protocol):
     def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
         """Recommended parameter set from the final model and data."""
         ...
+
+
+def confirm_seed(campaign_seed: int, position: int) -> int:
+    """Mission seed of every confirmation flight on task position ``position`` (one per task)."""
+    return campaign_seed * SEED_STRIDE + SEED_STRIDE - 1 - position
 
 
 def torch_seed(settings: Settings, round_index: int) -> int:
@@ -319,6 +326,7 @@ class Campaign:
         self._t0 = time.perf_counter()
         self._done_here = 0
         self.threads = DECISION_THREADS
+        self._final_cache: tuple[GPModel | None, Data, ParamSet, float] | None = None
 
     # -- bookkeeping ------------------------------------------------------------------------
     def _n_design(self) -> int:
@@ -342,6 +350,18 @@ class Campaign:
             environment=self.settings.environment,
             compute=self.settings.compute,
             compute_profile=self.settings.compute_profile,
+        )
+
+    def _respec(self, stored: EvalSpec) -> EvalSpec:
+        """A stored spec as flown: the study's environment and compute model restored.
+
+        The store keeps θ, task and seed per evaluation; what every evaluation shares comes from
+        the settings (a resumed evaluation under another compute profile would be another one).
+        """
+        return dataclasses.replace(
+            self._spec(stored.index, stored.planner_params, stored.task),
+            seed=stored.seed,
+            record_path=stored.record_path,
         )
 
     def _on_done(self, record: EvalRecord, spec_of: dict[int, EvalSpec]) -> None:
@@ -409,10 +429,11 @@ class Campaign:
         while True:
             evals = self.db.evaluations()
             last = self.db.rounds()[-1]["round"]
-            running = [e.spec for e in evals if e.status == "running"]
+            running = [self._respec(e.spec) for e in evals if e.status == "running"]
             remaining = self._total() - len(evals)
             if remaining <= 0:
                 self._execute(running)
+                self._confirm()
                 break
             size = min(self.approach.batch_size(settings), remaining)
             overlap = settings.overlap and last >= 1
@@ -441,6 +462,77 @@ class Campaign:
             )
         return self.summary()
 
+    # -- confirmation (tuning.confirm) -----------------------------------------------------------
+    def _final(self) -> tuple[GPModel | None, Data, ParamSet, float]:
+        """Final model, data, the rule's recommendation and their CPU time (s), computed once."""
+        if self._final_cache is None:
+            cpu0 = time.process_time()
+            model, data = self.final_model()
+            torch.manual_seed(torch_seed(self.settings, -1))
+            rule = self.approach.recommend(model, data, self.settings)
+            self._final_cache = (model, data, rule, time.process_time() - cpu0)
+        return self._final_cache
+
+    def _confirmation(self, n_evals: int) -> Study:
+        """The confirmation study after ``n_evals`` evaluations (opened or created empty)."""
+        identity = self.settings.identity()
+        return confirm.open_study(self.storage, self.study, self.approach.name, identity, n_evals)
+
+    def _confirm(self) -> None:
+        """Fly the shortlist of the finished budget (the stored one when resuming)."""
+        if self.settings.confirm < 1:
+            return
+        n_evals = len(self.db.evaluations())
+        db = self._confirmation(n_evals)
+        try:
+            if not db.rounds():
+                model, data, rule, cpu_s = self._final()
+                tasks = self.settings.tasks
+                candidates = confirm.shortlist(rule, model, data, tasks, self.settings.confirm)
+                specs = [
+                    self._confirm_spec(i, candidates[c].x, p)
+                    for i, (c, p) in enumerate(confirm.flights(candidates))
+                ]
+                db.add_round(0, specs, len(data), False, cpu_s, None)
+            at = {t: p for p, t in enumerate(self.settings.tasks)}
+            running = [
+                self._confirm_spec(e.spec.index, encode(e.spec.planner_params), at[e.spec.task])
+                for e in db.evaluations()
+                if e.status == "running"
+            ]
+            if running:
+                self.executor.run(running, lambda record: db.finish(record, None))
+        finally:
+            db.close()
+
+    def _confirm_spec(self, index: int, x: np.ndarray, position: int) -> EvalSpec:
+        """Confirmation flight ``index``: encoded θ ``x`` on task position ``position``."""
+        task = self.settings.tasks[position]
+        record = None
+        if self.record_dir is not None:
+            record = str(self.record_dir / f"{self.study}_confirm_{index:03d}_task{task}.rrd")
+        return dataclasses.replace(
+            self._spec(index, decode(x), task),
+            seed=confirm_seed(self.settings.seed, position),
+            record_path=record,
+        )
+
+    def confirmation(self) -> list[confirm.Flown] | None:
+        """The finished confirmation of the spent budget (None: not confirmed or not finished)."""
+        n_evals = len(self.db.evaluations())
+        name = confirm.study_name(self.study, n_evals)
+        if self.settings.confirm < 1 or not confirm.finished(self.storage, name):
+            return None
+        db = self._confirmation(n_evals)
+        try:
+            evals = db.evaluations()
+        finally:
+            db.close()
+        shared = self._final()[2].shared is not None
+        candidates = confirm.candidates_of(evals, self.settings.tasks, shared)
+        penalty = study_penalty(self.db.evaluations(), self.settings)
+        return confirm.outcome(candidates, [e.record for e in evals], penalty)
+
     def final_model(self) -> tuple[GPModel | None, Data]:
         """GP of all finished evaluations (refitted, warm-started from the last round)."""
         evals = self.db.evaluations()
@@ -466,11 +558,9 @@ class Campaign:
 
     def summary(self) -> dict[str, Any]:
         """Recommended parameters, best observed per task, counts and CPU totals."""
-        cpu0 = time.process_time()
-        model, data = self.final_model()
-        torch.manual_seed(torch_seed(self.settings, -1))
-        param_set = self.approach.recommend(model, data, self.settings)
-        final_cpu = time.process_time() - cpu0
+        _, data, rule, final_cpu = self._final()
+        flown = self.confirmation()
+        param_set = rule if flown is None else confirm.confirmed_set(flown, self.settings.tasks)
         evals = self.db.evaluations()
         best: dict[str, Any] = {}
         for t in self.settings.tasks:
@@ -491,6 +581,8 @@ class Campaign:
             "study": self.study,
             "approach": self.approach.name,
             "recommended": param_set.to_yaml_dict(),
+            "rule": rule.to_yaml_dict(),
+            "confirmation": None if flown is None else confirm.to_dict(flown, self.settings.tasks),
             "best_observed": best,
             "evaluations": sum(1 for e in evals if e.record is not None),
             "failures": failures,

@@ -34,7 +34,7 @@ from tuning import evaluate as ev
 from tuning.executor import EXECUTORS, make_executor
 from tuning.objective import OBJECTIVES
 from tuning.progress import ProgressLine
-from tuning.settings import MODELS, STUDIES_DIR, Settings
+from tuning.settings import CONFIRM_CANDIDATES, MODELS, STUDIES_DIR, Settings
 from tuning.store import check_storage
 
 if TYPE_CHECKING:
@@ -119,6 +119,13 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
         default="average",
         help="random: write one shared set or one set per task",
     )
+    p.add_argument(
+        "--confirm",
+        type=int,
+        default=CONFIRM_CANDIDATES,
+        help="θ flown on the objective at the end to choose the recommendation (rule's θ and "
+        "the next-ranked evaluated ones; 0: the rule's θ unflown)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--environment", type=Path, help="environment block file to tune under")
     add_compute_flags(p)
@@ -202,6 +209,7 @@ def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -
             else load_environment(args.environment).to_dict(),
             compute=args.compute,
             compute_profile=compute_profile_spec(args.compute_profile),
+            confirm=args.confirm,
         )
         study = args.study if args.study is not None else default_study(name, args.model)
         if not study.strip():

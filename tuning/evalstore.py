@@ -150,6 +150,21 @@ class EvaluationStore:
                 f"now given {_short(params)}"
             )
 
+    def rename_set(self, old: str, new: str) -> None:
+        """Rename set ``old`` and its missions to ``new`` (one transaction).
+
+        Raises:
+            ConfigError: ``old`` is not stored or ``new`` is.
+        """
+        names = self.sets()
+        if old not in names or new in names:
+            raise ConfigError(
+                f"evaluation storage {self.path}: cannot rename set {old!r} to {new!r}"
+            )
+        with self.db:
+            self.db.execute("UPDATE sets SET name = ? WHERE name = ?", (new, old))
+            self.db.execute("UPDATE missions SET set_name = ? WHERE set_name = ?", (new, old))
+
     # -- missions -----------------------------------------------------------------------------
     def add_mission(self, row: StoredMission) -> None:
         """Store a finished mission (once: a second row with the same key is an error)."""

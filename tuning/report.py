@@ -33,6 +33,7 @@ from mjswarm.params import (
     parse_param_set,
     write_param_file,
 )
+from tuning import confirm_report
 from tuning import evaluate as ev
 from tuning.campaign import plot_convergence
 from tuning.evalstore import StoredMission
@@ -188,9 +189,7 @@ def paired(missions: Sequence[StoredMission], a: str, b: str) -> dict[int, Stat]
     return out
 
 
-def paired_over(
-    missions: Sequence[StoredMission], a: str, b: str, sizes: Collection[int]
-) -> Stat:
+def paired_over(missions: Sequence[StoredMission], a: str, b: str, sizes: Collection[int]) -> Stat:
     """Statistics of T_m(a) − T_m(b) pooled over ``sizes``, paired per (size, scenario, trial).
 
     ``n`` counts the pairs in which both succeeded (the differences), ``flown`` the pairs flown.
@@ -741,8 +740,11 @@ def setup_differences(repro: Reproduction) -> list[str]:
     ]
 
 
-def write_report(repro: Reproduction) -> Path:
-    """Write ``<out>.md``, ``results.csv`` and the figures from the stored data; the report path."""
+def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
+    """Write ``<out>.md``, ``results.csv`` and the figures from the stored data; the report path.
+
+    ``appendix``: lines of further sections, written at the end.
+    """
     from tuning.reproduce import FIXED_SETS, report_path
 
     out = repro.out
@@ -896,6 +898,8 @@ def write_report(repro: Reproduction) -> Path:
         "CPU figures are host measurements (they scale with the machine); the mission outcomes "
         f"are modelled. Evaluation missions: {eval_cpu:.0f} s of CPU.",
         "",
+        *confirm_report.section(repro, campaigns, missions, paired),
+        "",
         "## Compared with the paper, point by point",
         "",
     ]
@@ -910,6 +914,8 @@ def write_report(repro: Reproduction) -> Path:
             )
         lines.append("- **Failed evaluation missions**: " + "; ".join(
             f"{k} × {v}" for k, v in sorted(reasons.items())) + ".")  # fmt: skip
+    if appendix:
+        lines += ["", *appendix]
     path = report_path(out)
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -35,12 +35,13 @@ from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_o
 from mjswarm.compute import resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import DEFAULT_BACKEND, ParamSet, load_param_file, parse_param_set
+from tuning import confirm
 from tuning import evaluate as ev
 from tuning.evalstore import EvaluationStore, StoredMission
 from tuning.executor import EXECUTORS, Executor, OnDone, make_executor
 from tuning.objective import EvalRecord, EvalSpec
 from tuning.progress import ProgressLine
-from tuning.settings import Settings
+from tuning.settings import CONFIRM_CANDIDATES, Settings
 
 if TYPE_CHECKING:  # the campaign machinery (torch) is imported once the command line is checked
     from tuning.campaign import Approach, Campaign
@@ -58,12 +59,13 @@ class Scale:
     sizes: tuple[int, ...]  # swarm sizes of the evaluation (paper: 2..12 by 2)
     scenarios: int  # random circle scenarios per size (paper: 3)
     trials: int  # mission seeds per scenario (paper: 5)
+    confirm: int = CONFIRM_CANDIDATES  # candidates flown to confirm each recommendation
 
 
 SCALES: dict[str, Scale] = {
     "paper": Scale("paper", 18, 350, ev.DEFAULT_SIZES, 3, 5),
     "reduced": Scale("reduced", 3, 35, ev.DEFAULT_SIZES, 3, 1),  # ~1/10 of the campaigns' cost
-    "tiny": Scale("tiny", 1, 1, (2, 4), 1, 2),  # the whole pipeline in a few minutes (tests)
+    "tiny": Scale("tiny", 1, 1, (2, 4), 1, 2, 2),  # the whole pipeline in a few minutes (tests)
 }
 
 
@@ -89,6 +91,11 @@ EVALUATION_SEED = 0  # fixes the evaluation's circle scenarios and mission seeds
 BATCH = 2  # average approach: points decided per round (fixed: decisions independent of --workers)
 EVAL_TIMEOUT = 900.0  # s of wall clock per campaign evaluation: a safety net, never reached here
 MISSION_WALL_LIMIT = 1800.0  # s of wall clock per evaluation mission (same)
+
+
+def rule_set_name(campaign: str) -> str:
+    """Evaluation set of a campaign's unconfirmed rule, when it was flown before confirmation."""
+    return f"{campaign}-rule"
 
 
 def study_path(out: Path, name: str) -> Path:
@@ -121,8 +128,13 @@ def approach_of(plan: CampaignPlan) -> Approach:
     return RandomApproach()
 
 
-def settings_of(plan: CampaignPlan, scale: Scale, compute: str, profile: str | None) -> Settings:
-    """The study settings of ``plan`` at ``scale`` (every other setting is the paper's default)."""
+def settings_of(
+    plan: CampaignPlan, scale: Scale, compute: str, profile: str | None, confirm: int | None = None
+) -> Settings:
+    """The study settings of ``plan`` at ``scale`` (every other setting is the paper's default).
+
+    ``confirm``: candidates of the confirmation flights (None: the scale's).
+    """
     return Settings(
         approach=plan.approach,
         init_per_task=scale.init_per_task,
@@ -133,6 +145,7 @@ def settings_of(plan: CampaignPlan, scale: Scale, compute: str, profile: str | N
         eval_timeout=EVAL_TIMEOUT,
         compute=compute,
         compute_profile=profile,
+        confirm=scale.confirm if confirm is None else confirm,
     )
 
 
@@ -293,6 +306,7 @@ class Reproduction:
         scale: the reproduction's size.
         compute: compute mode of every mission.
         compute_profile: compute profile name or file (None: the shipped default).
+        confirm: candidates of each campaign's confirmation flights (None: the scale's; 0: none).
 
     Raises:
         ConfigError: an output that cannot be written, or a stored file of other settings.
@@ -302,6 +316,7 @@ class Reproduction:
     scale: Scale
     compute: str = "modelled"
     compute_profile: str | None = None
+    confirm: int | None = None
 
     def __post_init__(self) -> None:
         files = [("report", report_path(self.out))]
@@ -309,7 +324,7 @@ class Reproduction:
         files += [("evaluation", evaluation_path(self.out))]
         check_outputs(files=files, dirs=[("--out", self.out)])
         self.settings = {
-            p.name: settings_of(p, self.scale, self.compute, self.compute_profile)
+            p.name: settings_of(p, self.scale, self.compute, self.compute_profile, self.confirm)
             for p in CAMPAIGNS
         }
         from tuning.store import Study
@@ -372,12 +387,16 @@ class Reproduction:
             total = self.campaign_total(plan)
             if studies_done[plan.name] < total:
                 progress.note(f"{plan.name}: {studies_done[plan.name]}/{total} evaluations stored")
-            if studies_done[plan.name] < total or plan.name not in self.evaluation.sets():
+            if (
+                studies_done[plan.name] < total
+                or plan.name not in self.evaluation.sets()
+                or not self.confirmed(plan, total)
+            ):
                 counted = _Counted(executor, progress, plan.name, total, studies_done[plan.name])
                 campaign = self.campaign(plan, counted)  # type: ignore[arg-type]
                 summary = campaign.run()  # a finished study: only the final fit and recommendation
                 campaign.db.close()
-                self.add_campaign_set(plan, parse_param_set(summary["recommended"], plan.name))
+                self.add_campaign_set(plan, summary)
                 on_stage(plan.name)
                 progress.mark()
             if self.evaluate(executor, progress):
@@ -385,16 +404,50 @@ class Reproduction:
                 progress.mark()
         on_stage("done")
 
-    def add_campaign_set(self, plan: CampaignPlan, recommended: ParamSet) -> None:
+    def is_complete(self) -> bool:
+        """Every campaign finished and confirmed, and every mission of its sets flown."""
+        sets = self.evaluation.sets()
+        for plan in CAMPAIGNS:
+            total = self.campaign_total(plan)
+            if self.stored[plan.name] < total or plan.name not in sets:
+                return False
+            if not self.confirmed(plan, total):
+                return False
+        done = self.evaluation.done_keys()
+        return all(
+            (j.set_name, j.size, j.scenario_index, j.trial) in done
+            for j in self.evaluation_jobs(self.ready_sets())
+        )
+
+    def confirmed(self, plan: CampaignPlan, evaluations: int) -> bool:
+        """Whether ``plan``'s campaign is confirmed after ``evaluations`` (or needs no flights)."""
+        if self.settings[plan.name].confirm < 1:
+            return True
+        name = confirm.study_name(plan.name, evaluations)
+        return confirm.finished(study_path(self.out, plan.name), name)
+
+    def add_campaign_set(self, plan: CampaignPlan, summary: dict[str, Any]) -> None:
         """Store a finished campaign's recommendation as an evaluation set.
 
-        A set stored before is kept (its missions were flown with it); the report writes the
-        parameter files from the stored sets.
+        A set stored before is kept (its missions were flown with it), except one stored as the
+        unconfirmed rule's recommendation before the confirmation changed it: that set and its
+        missions are kept as ``<name>-rule`` (the rule's evaluation, for the report) and the
+        confirmed one is stored. The report writes the parameter files from the stored sets.
         """
+        recommended = parse_param_set(summary["recommended"], plan.name)
+        new = self.evaluation.normalised(set_dict(recommended))
+        rule = self.evaluation.normalised(set_dict(parse_param_set(summary["rule"], plan.name)))
         stored = self.evaluation.sets().get(plan.name)
+        if stored is not None and stored != new and stored == rule:
+            self.evaluation.rename_set(plan.name, rule_set_name(plan.name))
+            sys.stderr.write(
+                f"{PROG}: note: {plan.name}: the confirmation changed the recommendation; the "
+                f"rule's set and its missions are kept as {rule_set_name(plan.name)!r}\n"
+            )
+            stored = None
         if stored is None:
             self.evaluation.add_set(plan.name, set_dict(recommended))
-        elif stored != self.evaluation.normalised(set_dict(recommended)):
+        elif stored != new:
             sys.stderr.write(
                 f"{PROG}: note: {plan.name}: the recommendation recomputed now differs from the "
                 "stored one; the stored set (already flown) is kept\n"
@@ -502,6 +555,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--address", help="Ray cluster address (with --executor ray)")
     p.add_argument("--report-only", action="store_true",
                    help="write the report from what is stored; fly nothing")  # fmt: skip
+    p.add_argument("--confirm", type=int, metavar="K",
+                   help="candidates flown to confirm each campaign's recommendation "
+                   f"(default: {CONFIRM_CANDIDATES}; tiny scale {SCALES['tiny'].confirm}; "
+                   "0: none)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--verify", type=int, metavar="N",
                    help="re-fly N stored missions of --out as they were flown and report "
@@ -554,19 +611,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError("--address: only with --executor ray")
         scale = SCALES[args.scale]
         profile = compute_profile_spec(args.compute_profile)
-        repro = Reproduction(args.out, scale, args.compute, profile)
+        repro = Reproduction(args.out, scale, args.compute, profile, args.confirm)
     except (ConfigError, ValueError) as err:
         return bad_input(PROG, str(err).splitlines()[0])
 
     def report(stage: str) -> None:
-        from tuning.report import write_report  # imports torch: only once the input is checked
+        from tuning import regimes  # imports torch: only once the input is checked
+        from tuning.report import write_report
 
         if run_id is not None:
             repro.evaluation.end_stage(run_id, stage)
         for plan in CAMPAIGNS:
             checkpoint(study_path(repro.out, plan.name))
         repro.evaluation.checkpoint()
-        path = write_report(repro)
+        path = write_report(repro, regimes.section(repro))
         progress.note(f"report {path} written ({stage})")
 
     run_id = None

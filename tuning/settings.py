@@ -19,6 +19,7 @@ from tuning.objective import is_mission, resolve
 
 STUDIES_DIR = Path("studies")  # default storage folder, relative to where the command runs
 APPROACHES = ("average", "single", "random")
+CONFIRM_CANDIDATES = 4  # θ flown per recommendation group at the end (tuning.confirm)
 MODELS = ("mtgp", "independent")  # = tuning.model.MODELS, which imports torch (a test checks)
 
 
@@ -45,6 +46,7 @@ class Settings:
     environment: dict[str, Any] | None = None  # environment block tuned under; None: undisturbed
     compute: str = "modelled"  # compute model of the missions (mjswarm.compute.ComputeMode)
     compute_profile: str | None = None  # profile name or file (None: the shipped default)
+    confirm: int = CONFIRM_CANDIDATES  # candidates flown to confirm the recommendation (0: none)
 
     def __post_init__(self) -> None:
         if self.approach not in APPROACHES:
@@ -60,6 +62,8 @@ class Settings:
             raise ConfigError(
                 f"--tasks: expected distinct base tasks in 0..{N_BASE_TASKS - 1}, got {tasks}"
             )
+        if not (isinstance(self.confirm, int) and self.confirm >= 0):
+            raise ConfigError(f"--confirm: expected an integer ≥ 0, got {self.confirm}")
         for name in ("init_per_task", "batch", "fit_maxiter", "polish"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(
@@ -114,6 +118,7 @@ class Settings:
             out.pop(key)
         if self.environment is None:
             out.pop("environment")  # studies from before the option resume unchanged
+        out.pop("confirm")  # flown after the budget, stored apart (tuning.confirm): no decision
         # The profile by content: a study refuses to resume under other coefficients.
         out["compute_profile"] = resolve_profile(self.compute_profile).to_dict()
         return out

@@ -133,14 +133,17 @@ def ensure_profile(out: Path, speed: float) -> Path:
     return path
 
 
-def open_speed(out: Path, speed: float, scale_name: str) -> rr.Reproduction:
+def open_speed(
+    out: Path, speed: float, scale_name: str, confirm: int | None = None
+) -> rr.Reproduction:
     """The reproduction of ``speed`` (its profile written if new, stored files checked; no flight).
 
     The profile is passed as a file (made absolute for the workers); studies and the evaluation
     store it by content, the missions by name, so no path is stored.
     """
     spec = compute_profile_spec(str(ensure_profile(out, speed)))
-    return rr.Reproduction(speed_dir(out, speed), rr.SCALES[scale_name], "modelled", spec)
+    return rr.Reproduction(speed_dir(out, speed), rr.SCALES[scale_name], "modelled", spec,
+                           confirm)  # fmt: skip
 
 
 def expected_missions(repro: rr.Reproduction) -> int:
@@ -150,9 +153,8 @@ def expected_missions(repro: rr.Reproduction) -> int:
 
 
 def is_complete(repro: rr.Reproduction) -> bool:
-    """Every campaign of ``repro`` finished and every evaluation mission flown."""
-    campaigns = all(repro.stored[p.name] >= repro.campaign_total(p) for p in rr.CAMPAIGNS)
-    return campaigns and len(repro.evaluation.done_keys()) >= expected_missions(repro)
+    """Every campaign of ``repro`` finished and confirmed, and every evaluation mission flown."""
+    return repro.is_complete()
 
 
 def sweep_main(args: argparse.Namespace) -> int:
@@ -176,7 +178,7 @@ def sweep_main(args: argparse.Namespace) -> int:
         speeds = DEFAULT_SPEEDS if args.speeds is None else parse_speeds(args.speeds)
         check_outputs(files=[("report", rr.report_path(out)), ("figure", out / "sweep.png")],
                       dirs=[("--out", out)])  # fmt: skip
-        repros = [open_speed(out, s, scale) for s in speeds]  # every stored file checked
+        repros = [open_speed(out, s, scale, args.confirm) for s in speeds]  # files checked
         done = [is_complete(r) for r in repros]
         for r in repros:
             r.evaluation.close()
@@ -185,6 +187,7 @@ def sweep_main(args: argparse.Namespace) -> int:
     common = ["--scale", scale, "--workers", str(args.workers), "--executor", args.executor]
     common += ["--address", args.address] if args.address else []
     common += ["--quiet"] if args.quiet else []
+    common += ["--confirm", str(args.confirm)] if args.confirm is not None else []
     lock = None
     try:
         if not args.report_only:

@@ -1,0 +1,175 @@
+"""The reproduction beside the same pipeline flown on other onboard computers (report section).
+
+The paper's findings depend on the onboard computer: where δ_opt does nothing and no θ fails
+(a fast computer) the tuning problem is another one than where the budget binds. A reproduction
+in ``<base>`` is compared point by point with its *siblings*: the folders beside it named
+``<base>`` or ``<base>-<profile>`` that hold an evaluation database of the same scale, each
+opened under the compute profile its evaluation stored (matched by content to a shipped profile;
+one that matches none is skipped with a note). Everything is read from the stored data.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from mjswarm.compute import resolve_profile, shipped_profiles
+from tuning import report as rp
+from tuning import sweep_report as sr
+
+if TYPE_CHECKING:
+    from tuning.reproduce import Reproduction
+
+POINTS = (  # (a, b, sizes): the paper's comparisons, paired T_m(a) − T_m(b) on the same missions
+    ("single", "average", "large"),
+    ("average", "independent", "all"),
+    ("average", "random", "all"),
+)
+
+
+def _meta(path: Path) -> dict[str, Any] | None:
+    try:
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            return {k: json.loads(v) for k, v in db.execute("SELECT key, value FROM meta")}
+        finally:
+            db.close()
+    except sqlite3.DatabaseError:
+        return None
+
+
+def profile_named(stored: dict[str, Any]) -> str | None:
+    """The shipped profile whose content is ``stored`` (None if none is)."""
+    for name in shipped_profiles():
+        if resolve_profile(name).to_dict() == stored:
+            return name
+    return None
+
+
+def siblings(repro: Reproduction) -> tuple[list[Reproduction], list[str]]:
+    """The sibling reproductions of ``repro`` (opened, no flight) and notes on skipped folders."""
+    from tuning.reproduce import Reproduction, evaluation_path
+
+    here = repro.out.resolve()
+    base = here.name
+    own = resolve_profile(repro.compute_profile).name
+    if base.endswith(f"-{own}"):
+        base = base[: -len(own) - 1]
+    found, notes = [], []
+    for folder in sorted(here.parent.glob(f"{base}*")):
+        if folder.resolve() == here or not evaluation_path(folder).is_file():
+            continue
+        meta = _meta(evaluation_path(folder))
+        if meta is None or list(meta.get("sizes", [])) != list(repro.scale.sizes):
+            continue
+        name = profile_named(meta.get("compute_profile", {}))
+        if name is None:
+            notes.append(f"{folder.name}: its compute profile is none of the shipped ones")
+            continue
+        if folder.name not in (base, f"{base}-{name}"):
+            continue
+        found.append(Reproduction(folder, repro.scale, meta.get("compute", "modelled"), name))
+    return found, notes
+
+
+def _cell(s: rp.Stat, a: str, b: str) -> str:
+    if s.mean is None:
+        return "—"
+    return f"{rp._signed(s)} ({s.n}/{s.flown}; {rp._significance(s, a, b)})"
+
+
+def _theta(raw: dict[str, Any] | None, name: str) -> str:
+    if raw is None:
+        return "not finished"
+    th = sr.theta_of(raw, name)
+    m = f"{th.mean['m']:.1f}" if th.per_task else f"{th.mean['m']:.0f}"
+    text = f"m {m}, T {th.mean['T']:.3f}, δ {th.mean['delta_opt']:.3f}"
+    return text + (" (mean over tasks)" if th.per_task else "")
+
+
+def section(repro: Reproduction) -> list[str]:
+    """The section's lines (none without a sibling)."""
+    others, notes = siblings(repro)
+    if not others and not notes:
+        return []
+    regimes = [repro, *others]
+    profiles = [resolve_profile(r.compute_profile) for r in regimes]
+    data = [sr.load_speed(r, p.speedup) for r, p in zip(regimes, profiles, strict=True)]
+    sizes = repro.scale.sizes
+    large = sr.large_sizes(sizes)
+    heads = [f"`{p.name}` ({p.speedup:g}×, [{r.out.name}/]({r.out.name}/))"
+             for r, p in zip(regimes, profiles, strict=True)]  # fmt: skip
+    lines = [
+        "## The same pipeline on other onboard computers",
+        "",
+        "Point by point beside the reproductions of the same scale flown on other onboard "
+        "computers (`tuning.regimes`). Paired differences: mean ± 95 % half-width (pairs both "
+        "successful / flown; whether the interval excludes 0).",
+        "",
+        "| | " + " | ".join(heads) + " |",
+        "|---|" + "---|" * len(regimes),
+    ]
+
+    def row(label: str, cells: Sequence[str]) -> None:
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+
+    row("failed campaign evaluations", [
+        ", ".join(f"{c.plan.name} {sum(not e.record.success for e in c.finished)}/"
+                  f"{len(c.finished)}" for c in d.campaigns) for d in data])  # fmt: skip
+    for plan in data[0].campaigns:
+        name = plan.plan.name
+        row(f"Table 1: {plan.plan.label}",
+            [_theta(r.evaluation.sets().get(name), name) for r in regimes])  # fmt: skip
+    for name in (
+        "hand_tuned",
+        "paper_average",
+        "paper_single",
+        *[c.plan.name for c in data[0].campaigns],
+    ):
+        cells = []
+        for d, r in zip(data, regimes, strict=True):
+            s = d.large_time.get(name)
+            mine = [m for m in r.evaluation.missions() if m.set_name == name]
+            text = "—" if s is None or s.mean is None else f"{s.mean:.2f} ± {s.ci95 or 0:.2f}"
+            if mine:
+                text += f" ({sum(m.success for m in mine)}/{len(mine)} of all sizes succeeded)"
+            cells.append(text)
+        row(f"Table 2: {name}, T_m at {sr.span_text(large)} drones [s]", cells)
+    for a, b, span in POINTS:
+        chosen = large if span == "large" else sizes
+        cells = []
+        for r in regimes:
+            missions = r.evaluation.missions()
+            cells.append(_cell(rp.paired_over(missions, a, b, chosen), a, b))
+        where = sr.span_text(chosen) + " drones"
+        row(f"{a} − {b}, {where} [s]", cells)
+    lines += ["", *[f"- {text}" for text in changes(regimes, sizes, large)]]
+    lines += [f"- Skipped: {n}." for n in notes]
+    return lines
+
+
+def changes(regimes: Sequence[Reproduction], sizes: Sequence[int], large: Sequence[int]
+            ) -> list[str]:  # fmt: skip
+    """Sentences on what changed between the first regime and each other one."""
+    out = []
+    first = regimes[0]
+    name0 = resolve_profile(first.compute_profile).name
+    for other in regimes[1:]:
+        name1 = resolve_profile(other.compute_profile).name
+        for a, b, span in POINTS:
+            chosen = large if span == "large" else sizes
+            s0 = rp.paired_over(first.evaluation.missions(), a, b, chosen)
+            s1 = rp.paired_over(other.evaluation.missions(), a, b, chosen)
+            if s0.mean is None or s1.mean is None:
+                continue
+            v0, v1 = rp._significance(s0, a, b), rp._significance(s1, a, b)
+            verdict = "the same verdict" if v0 == v1 else f"{v1} on `{name1}`, {v0} here"
+            out.append(
+                f"{a} − {b} ({sr.span_text(chosen)} drones): {s0.mean:+.2f} s on `{name0}` "
+                f"against {s1.mean:+.2f} s on `{name1}` ({s0.mean - s1.mean:+.2f} s); "
+                f"{verdict}."
+            )
+    return out
