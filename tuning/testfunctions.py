@@ -158,10 +158,36 @@ def tune(fn: TestFunction, approach: object, settings: Settings, iterations: int
     Rounds of ``approach.batch_size(settings)`` points, each decided without overlap from all
     data, warm-started and refitted on evidence exactly as a campaign does.
     """
+    return tune_final(fn, approach, settings, iterations).recommended
+
+
+@dataclass(frozen=True)
+class Tuned:
+    """The end of an in-memory campaign: the rule's recommendation, its final model and data."""
+
+    recommended: object  # ParamSet
+    model: object  # GPModel
+    data: Data
+
+
+def tune_final(
+    fn: TestFunction, approach: object, settings: Settings, iterations: int, noise: float = 0.0
+) -> Tuned:
+    """:func:`tune`, returning the final model and data too.
+
+    ``noise``: standard deviation (s) of Gaussian noise added to every observed success, drawn
+    from the evaluation's index and the settings' seed (0: the noise-free function).
+    """
     design = initial_design(list(range(N_TASKS)), settings.init_per_task, settings.seed)
     xs = [encode(p) for p, _ in design]
     tasks = [t for _, t in design]
-    raw = [float(fn.times(np.atleast_2d(x), t)[0]) for x, t in zip(xs, tasks, strict=True)]
+    rng = np.random.default_rng([settings.seed, 7121])
+
+    def observe(x: np.ndarray, t: int) -> float:
+        time_s = float(fn.times(np.atleast_2d(x), t)[0])
+        return time_s + noise * float(rng.standard_normal()) if noise else time_s
+
+    raw = [observe(x, t) for x, t in zip(xs, tasks, strict=True)]
     state, n_fit, budget = None, 0, len(xs) + iterations * approach.per_iteration(settings)
     round_index = 1
     while True:
@@ -172,13 +198,13 @@ def tune(fn: TestFunction, approach: object, settings: Settings, iterations: int
         data = Data(np.array(xs), np.array(tasks), y, penalty)
         model, refit = build_model(data, settings, round_index, state, n_fit)
         if len(xs) >= budget:
-            return approach.recommend(model, data, settings)
+            return Tuned(approach.recommend(model, data, settings), model, data)
         state, n_fit = model.state_bytes(), len(xs) if refit else n_fit
         size = min(approach.batch_size(settings), budget - len(xs))
         for x, t in approach.propose(model, data, settings, round_index, size, []):
             xs.append(np.asarray(x))
             tasks.append(int(t))
-            raw.append(float(fn.times(np.atleast_2d(x), int(t))[0]))
+            raw.append(observe(np.asarray(x), int(t)))
         round_index += 1
 
 
