@@ -423,3 +423,45 @@ def test_a_second_pipeline_on_the_same_folder_is_refused(tmp_path):
     finally:
         lock.close()
     rr.hold_lock(out).close()  # released: free again
+
+
+def test_every_recommendation_is_its_confirmation_s_best_flown_candidate(tiny):
+    """The evaluated sets are the confirmed ones; the report's table is the stored flights."""
+    out = tiny["out"]
+    repro = rr.Reproduction(out, TINY)
+    sets = repro.evaluation.sets()
+    _, table = _table(rr.report_path(out).read_text(), "## Recommendations flown")
+    shown = {(r[0], r[1], r[3]): (r[4], r[5]) for r in table}
+    labels = {p.name: p.label for p in rr.CAMPAIGNS}
+    for plan in rr.CAMPAIGNS:
+        total = repro.campaign_total(plan)
+        assert repro.confirmed(plan, total)
+        db = sqlite3.connect(rr.study_path(out, plan.name))
+        try:
+            flights = db.execute(
+                "SELECT m, T, delta_opt, status, result FROM evaluations "
+                "WHERE study = ? ORDER BY idx",
+                (f"{plan.name}/confirm@{total}",),
+            ).fetchall()
+        finally:
+            db.close()
+        assert flights and all(f[3] in ("ok", "failed") for f in flights)
+        by_theta: dict[tuple, list] = {}
+        for m, t, d, status, result in flights:
+            by_theta.setdefault((m, t, d), []).append(
+                json.loads(result)["mission_time"] if status == "ok" else None
+            )
+        param_set = load_param_file(out / f"{plan.name}_params.yaml")
+        chosen = {(p.m, p.T, p.delta_opt) for p in ([param_set.shared] if param_set.shared
+                                                    else param_set.per_task.values())}  # fmt: skip
+        assert chosen <= set(by_theta)  # the recommendation is a flown candidate
+        if param_set.shared is not None:  # one group: the best flown mean (all succeeded here)
+            means = {k: sum(v) / len(v) for k, v in by_theta.items() if None not in v}
+            assert min(means, key=means.get) in chosen
+        assert set(sets) >= {plan.name}
+        for (m, t, d), times in by_theta.items():
+            if param_set.shared is None or None in times:
+                continue
+            cell = shown[(labels[plan.name], "all", f"m {m}, T {t:.3f}, δ {d:.3f}")]
+            assert cell[0] == f"{sum(times) / len(times):.3f}"
+            assert (cell[1] == "**yes**") == ((m, t, d) in chosen)

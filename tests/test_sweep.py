@@ -33,7 +33,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
 def command(out: Path, *extra: str) -> list[str]:
     return [sys.executable, "-m", "tuning.reproduce", "--sweep", "--out", str(out), "--scale",
             "tiny", "--speeds", ",".join(map(sw.label, SPEEDS)), "--workers", "2", "--quiet",
-            *extra]  # fmt: skip
+            "--confirm", "0", *extra]  # fmt: skip (confirmation: tested in test_reproduce)
 
 
 def snapshot(out: Path) -> dict[float, tuple]:
@@ -86,7 +86,7 @@ def test_every_speed_is_a_complete_reproduction_with_its_own_profile(sweep):
     for speed in SPEEDS:
         profile = load_profile(sw.profile_path(out, speed))
         assert (profile.name, profile.speedup) == (f"speed-{sw.label(speed)}", speed)
-        repro = sw.open_speed(out, speed, "tiny")
+        repro = sw.open_speed(out, speed, "tiny", 0)
         assert sw.is_complete(repro)
         assert repro.evaluation.missions()
         for m in repro.evaluation.missions():  # flown on this speed's profile

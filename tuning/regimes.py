@@ -119,6 +119,10 @@ def section(repro: Reproduction) -> list[str]:
     row("failed campaign evaluations", [
         ", ".join(f"{c.plan.name} {sum(not e.record.success for e in c.finished)}/"
                   f"{len(c.finished)}" for c in d.campaigns) for d in data])  # fmt: skip
+    row("recommendations", [
+        ", ".join(f"{c.plan.name} " + ("confirmed" if r.confirmed(c.plan, c.total) else "rule's")
+                  for c in d.campaigns if c.complete) or "—"
+        for d, r in zip(data, regimes, strict=True)])  # fmt: skip
     for plan in data[0].campaigns:
         name = plan.plan.name
         row(f"Table 1: {plan.plan.label}",

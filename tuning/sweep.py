@@ -207,7 +207,7 @@ def sweep_main(args: argparse.Namespace) -> int:
             if status:
                 return status  # the sub-run said why (one line), e.g. 130 after Ctrl-C
             if not only or k == len(speeds):
-                path = write_sweep_report(out, speeds, scale)
+                path = write_sweep_report(out, speeds, scale, args.confirm)
                 if not args.quiet:
                     sys.stderr.write(f"sweep: report {path} written\n")
     except KeyboardInterrupt:

@@ -231,11 +231,16 @@ def plot_sweep(path: Path, data: Sequence[SpeedData], labels: dict[str, str], sp
     plt.close(fig)
 
 
-def write_sweep_report(out: Path, speeds: Sequence[float], scale: str) -> Path:
-    """Write ``<out>.md`` and ``<out>/sweep.png`` from the stored databases; the report path."""
+def write_sweep_report(
+    out: Path, speeds: Sequence[float], scale: str, confirm: int | None = None
+) -> Path:
+    """Write ``<out>.md`` and ``<out>/sweep.png`` from the stored databases; the report path.
+
+    ``confirm``: the sweep's ``--confirm`` (None: the scale's), which completeness depends on.
+    """
     data = []
     for speed in speeds:
-        repro = sw.open_speed(out, speed, scale)
+        repro = sw.open_speed(out, speed, scale, confirm)
         try:
             data.append(load_speed(repro, speed))
         finally:
