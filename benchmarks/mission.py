@@ -1,73 +1,142 @@
-"""Cost of whole missions: base task 5 and a 12-drone circle (r = 10 m) at the default θ.
+"""Cost of whole missions: base task 5 and circles of 12, 24 and 48 drones at the default θ.
 
-Run: python benchmarks/mission.py [--record]
+Run: python -P benchmarks/mission.py [--baseline TREE] [--sizes 12,24,48] [--record]
 
-Prints wall and CPU seconds, replans and CCP iterations per mission (budget mode: each replan may
-use δ_opt of thread CPU time), then one JSON line. With --record, the recording's cost is measured
-on a pair of identical missions (deterministic planner mode, so that both fly exactly the same):
-one with a Rerun recording and one without; the extra wall time and the file size are reported.
+Each mission is flown in a child process (one at a time) with two host measurements added around
+it: physics (``Swarm.step``: controller and one ``mj_step``) and solver calls (every CasADi
+``Function`` call: DAQP, Ipopt). Per mission it prints wall/sim (wall seconds per simulated
+second; < 1 is faster than real time) and the host-cost ratio = mission wall time / (physics +
+solver time): what the mission loop, the planner's glue and the monitors cost on top of the two
+parts that cannot be avoided. With --baseline TREE (a checkout of the old code, e.g. a git
+worktree), the same missions are flown on it too in the same run, and both rows are printed side by
+side. The last line is one JSON object.
+
+With --record, the recording's cost is measured on a pair of identical missions (deterministic
+planner mode): one with a Rerun recording and one without; the extra wall time is reported.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from mjswarm.mission import run_mission
-from mjswarm.params import DEFAULT_PARAMS
-from mjswarm.scenario import Scenario, base_task, circle_scenario
-
+CIRCLE_SEED = 7  # seed of the circle scenarios (r = 10 m)
 DETERMINISTIC = 6  # CCP iterations per replan in the recording-overhead pair
 
 
-def fly(sc: Scenario, record: Path | None = None) -> dict:
-    """One mission; returns its row of the table."""
-    cpu0 = time.process_time()
-    res = run_mission(sc, DEFAULT_PARAMS, record_path=record)
-    cpu = time.process_time() - cpu0
-    return {
-        "scenario": sc.name,
-        "drones": sc.n_drones,
-        "success": res.success,
-        "reason": res.reason,
-        "mission_time": res.mission_time,
-        "wall_s": round(res.wall_time, 3),
-        "cpu_s": round(cpu, 3),
-        "planner_cpu_s": round(res.cpu_time, 3),
-        "replans": res.replans,
-        "ccp_iterations": res.ccp_iterations,
-        "rejected_plans": res.rejected_plans,
-    }
+def _timed(owner: object, name: str, acc: list[float]) -> None:
+    """Wrap ``owner.name`` so that its calls add their wall seconds to ``acc[0]``."""
+    inner = getattr(owner, name)
+
+    def wrapper(*args: object, **kwargs: object) -> object:
+        t0 = time.perf_counter()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            acc[0] += time.perf_counter() - t0
+
+    setattr(owner, name, wrapper)
+
+
+def child(names: list[str], record: bool) -> None:
+    """Fly the missions in this process; one JSON line per mission on stdout."""
+    import casadi  # noqa: PLC0415 - only the child measures
+
+    from mjswarm import sim  # noqa: PLC0415
+    from mjswarm.mission import run_mission  # noqa: PLC0415
+    from mjswarm.params import DEFAULT_PARAMS  # noqa: PLC0415
+    from mjswarm.scenario import base_task, circle_scenario  # noqa: PLC0415
+
+    physics, solver = [0.0], [0.0]
+    _timed(sim.Swarm, "step", physics)
+    _timed(casadi.Function, "__call__", solver)
+    run_mission(base_task(2), DEFAULT_PARAMS)  # warm-up: numba caches, solver shapes
+    for name in names:
+        sc = (
+            base_task(5)
+            if name == "task5"
+            else circle_scenario(int(name.removeprefix("circle")), radius=10.0, seed=CIRCLE_SEED)
+        )
+        physics[0] = solver[0] = 0.0
+        cpu0 = time.process_time()
+        res = run_mission(sc, DEFAULT_PARAMS)
+        row = {
+            "scenario": name,
+            "drones": sc.n_drones,
+            "success": res.success,
+            "reason": res.reason,
+            "mission_time": res.mission_time,
+            "sim_s": res.sim_time,
+            "wall_s": res.wall_time,
+            "cpu_s": time.process_time() - cpu0,
+            "physics_s": physics[0],
+            "solver_s": solver[0],
+            "replans": res.replans,
+            "ccp_iterations": res.ccp_iterations,
+        }
+        row["wall_per_sim"] = row["wall_s"] / row["sim_s"]
+        row["host_cost"] = row["wall_s"] / (row["physics_s"] + row["solver_s"])
+        if record:
+            det = sc.with_options(deterministic_iterations=DETERMINISTIC)
+            with tempfile.TemporaryDirectory() as tmp:
+                plain = run_mission(det, DEFAULT_PARAMS).wall_time
+                rec = run_mission(det, DEFAULT_PARAMS, record_path=Path(tmp) / "b.rrd").wall_time
+            row["record_overhead"] = rec / plain - 1.0
+        print(json.dumps(row), flush=True)
+
+
+def fly(tree: Path, names: list[str], record: bool) -> dict[str, dict]:
+    """Run the child with ``tree`` first on the import path; rows by scenario name."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    cmd = [sys.executable, "-P", __file__, "--child", "--sizes", ",".join(names)]
+    cmd += ["--record"] if record else []
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise SystemExit(f"child on {tree} failed: {proc.stderr.strip().splitlines()[-1:]}")
+    rows = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+    return {r["scenario"]: r for r in rows}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline", type=Path, help="a tree of the old code to fly as well")
+    parser.add_argument("--sizes", default="12,24,48", help="circle sizes (drones)")
+    parser.add_argument("--no-task5", action="store_true", help="skip base task 5")
     parser.add_argument("--record", action="store_true", help="also measure recording overhead")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    scenarios = [base_task(5), circle_scenario(12, radius=10.0, seed=0)]
-    rows = []
-    print(f"{'scenario':<18} {'N':>3} {'ok':>5} {'T_m[s]':>7} {'wall[s]':>8} {'cpu[s]':>7} "
-          f"{'replans':>8} {'CCP it':>7} {'rec. overhead':>14}")  # fmt: skip
-    for sc in scenarios:
-        row = fly(sc)
-        if args.record:
-            det = sc.with_options(deterministic_iterations=DETERMINISTIC)
-            with tempfile.TemporaryDirectory() as tmp:
-                path = Path(tmp) / "bench.rrd"
-                plain, rec = fly(det), fly(det, path)
-                row["overhead_pair_wall_s"] = [plain["wall_s"], rec["wall_s"]]
-                row["record_overhead"] = round(rec["wall_s"] / plain["wall_s"] - 1.0, 4)
-                row["file_bytes"] = path.stat().st_size
-        rows.append(row)
-        tm = "—" if row["mission_time"] is None else f"{row['mission_time']:.2f}"
-        over = f"{100 * row['record_overhead']:.1f} %" if "record_overhead" in row else "—"
-        print(f"{row['scenario']:<18} {row['drones']:>3} {str(row['success']):>5} {tm:>7} "
-              f"{row['wall_s']:>8.2f} {row['cpu_s']:>7.2f} {row['replans']:>8} "
-              f"{row['ccp_iterations']:>7} {over:>14}")  # fmt: skip
-    print(json.dumps({"benchmark": "mission", "rows": rows}))
+    if args.child:
+        child([s for s in args.sizes.split(",") if s], args.record)
+        return
+    names = ([] if args.no_task5 else ["task5"]) + [
+        f"circle{int(s)}" for s in args.sizes.split(",") if s
+    ]
+    here = Path(__file__).resolve().parents[1]
+    trees = (
+        {"after": here}
+        if args.baseline is None
+        else {"before": args.baseline.resolve(), "after": here}
+    )
+    runs = {label: fly(tree, names, args.record) for label, tree in trees.items()}
+    print(f"{'scenario':<10} {'code':<7} {'N':>3} {'ok':>5} {'T_m[s]':>7} {'sim[s]':>7} "
+          f"{'wall[s]':>8} {'phys[s]':>8} {'solv[s]':>8} {'wall/sim':>9} {'host cost':>10}"
+          + ("  rec. overhead" if args.record else ""))  # fmt: skip
+    for name in names:
+        for label, rows in runs.items():
+            r = rows[name]
+            tm = "—" if r["mission_time"] is None else f"{r['mission_time']:.2f}"
+            rec = f"  {100 * r['record_overhead']:12.1f} %" if args.record else ""
+            print(f"{name:<10} {label:<7} {r['drones']:>3} {str(r['success']):>5} {tm:>7} "
+                  f"{r['sim_s']:>7.2f} {r['wall_s']:>8.2f} {r['physics_s']:>8.2f} "
+                  f"{r['solver_s']:>8.2f} {r['wall_per_sim']:>9.2f} {r['host_cost']:>9.2f}x"
+                  + rec)  # fmt: skip
+    print(json.dumps({"benchmark": "mission", "circle_seed": CIRCLE_SEED, "runs": runs}))
 
 
 if __name__ == "__main__":

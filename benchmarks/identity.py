@@ -1,0 +1,102 @@
+"""Bit-identity of missions across a speed change: 16 outcomes flown, written or compared.
+
+Missions: base tasks 0–5, circle12 and a 24-drone circle (r 10 m, seed 7), each in modelled
+compute mode (the default) and in deterministic mode (6 CCP iterations per replan), with the
+scenario's planner. Every mission's ``MissionResult.outcome()`` (the flight without the host
+measurements) is written with --write, or compared with --check against a file written by a
+previous run (e.g. of the code before a speed change, from its own worktree): a change that only
+makes the host faster must leave every outcome identical, bit for bit.
+
+Run: PYTHONPATH=<old tree> python -P benchmarks/identity.py --write before.json
+     PYTHONPATH=<new tree> python -P benchmarks/identity.py --check before.json
+     [--only task0,circle12] restricts the missions (scenario names as in the file).
+Last line: {"benchmark": "identity", "identical": k, "total": n, "different": [...]}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from mjswarm.mission import run_mission
+from mjswarm.scenario import Scenario, base_task, circle_scenario, load_scenario
+from mjswarm.scenario.schema import SCENARIO_DIR
+
+DETERMINISTIC = 6  # CCP iterations per replan in the deterministic missions
+CIRCLE24_SEED = 7  # seed of the 24-drone circle
+
+
+def missions() -> dict[str, Scenario]:
+    """The 16 scenarios by name: ``<scenario>/<mode>``, mode "modelled" or "det6"."""
+    scenes = [base_task(k) for k in range(6)]
+    scenes.append(load_scenario(SCENARIO_DIR / "circle12.yaml"))
+    scenes.append(circle_scenario(24, radius=10.0, seed=CIRCLE24_SEED))
+    out: dict[str, Scenario] = {}
+    for sc in scenes:
+        out[f"{sc.name}/modelled"] = sc
+        out[f"{sc.name}/det6"] = sc.with_options(deterministic_iterations=DETERMINISTIC)
+    return out
+
+
+def first_difference(a: object, b: object, path: str = "") -> str:
+    """Where two JSON values first differ (a dotted path), "" if they are equal."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            if k not in a or k not in b:
+                return f"{path}.{k} (missing)"
+            where = first_difference(a[k], b[k], f"{path}.{k}")
+            if where:
+                return where
+        return ""
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return f"{path} (length {len(a)} vs {len(b)})"
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            where = first_difference(x, y, f"{path}[{i}]")
+            if where:
+                return where
+        return ""
+    return "" if a == b else f"{path}: {a!r} vs {b!r}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    mode = parser.add_mutually_exclusive_group(required=True)
+    mode.add_argument("--write", type=Path, help="write the outcomes to this JSON file")
+    mode.add_argument("--check", type=Path, help="compare the outcomes with this JSON file")
+    parser.add_argument("--only", default="", help="comma-separated scenario names to fly")
+    args = parser.parse_args()
+    only = {s for s in args.only.split(",") if s}
+    ref = json.loads(args.check.read_text()) if args.check else {}
+    outcomes: dict[str, dict] = {}
+    different: list[str] = []
+    for name, sc in missions().items():
+        if only and name.split("/")[0] not in only:
+            continue
+        t0 = time.monotonic()
+        # JSON round trip: the comparison sees exactly what the file holds (floats by repr).
+        out = json.loads(json.dumps(run_mission(sc).outcome()))
+        outcomes[name] = out
+        verdict = ""
+        if args.check:
+            where = first_difference(ref.get(name), out)
+            verdict = "identical" if not where else f"DIFFERENT at {where}"
+            if where:
+                different.append(name)
+        print(
+            f"{name:>20} {out['reason'] or 'success':>9} iters {out['ccp_iterations']:>5} "
+            f"{time.monotonic() - t0:7.1f} s wall  {verdict}",
+            flush=True,
+        )
+    if args.write:
+        args.write.write_text(json.dumps(outcomes, indent=1, sort_keys=True))
+    total = len(outcomes)
+    identical = total - len(different) if args.check else None
+    summary = {"identical": identical, "total": total, "different": different}
+    print(json.dumps({"benchmark": "identity", **summary}))
+
+
+if __name__ == "__main__":
+    main()
