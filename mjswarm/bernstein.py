@@ -13,6 +13,13 @@ from math import comb, factorial
 
 import numpy as np
 
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a declared dependency; numpy path remains
+    numba = None
+
+HAVE_NUMBA = numba is not None
+
 
 def _check_degree(n: int, name: str = "n") -> None:
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:
@@ -180,7 +187,8 @@ def hull_closest_points(points: np.ndarray) -> np.ndarray:
     The closest point of a 3-D polytope lies in the relative interior of a vertex, edge or triangle
     of its points, where it is the affine closest point; so the answer is the shortest valid
     candidate over all vertices, clipped edges and triangles with non-negative barycentrics. If the
-    origin lies inside a hull, that hull's answer is the zero vector.
+    origin lies inside a hull, that hull's answer is the zero vector. In 3-D with numba installed
+    one compiled kernel does this (:func:`_hull_kernel`, bit-identical to the numpy path).
 
     Args:
         points: (B, K, d) point sets (m), d <= 3 (K <= 10 keeps this cheap).
@@ -191,8 +199,17 @@ def hull_closest_points(points: np.ndarray) -> np.ndarray:
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 3 or pts.shape[1] < 1 or not 1 <= pts.shape[2] <= 3:
         raise ValueError(f"points: expected shape (B, K, d<=3), got {pts.shape}")
-    b, k, d = pts.shape
-    edges, tris = _hull_subsets(k)
+    edges, tris = _hull_subsets(pts.shape[1])
+    if HAVE_NUMBA and pts.shape[2] == 3:
+        out = np.empty((pts.shape[0], 3))
+        _hull_kernel(np.ascontiguousarray(pts), edges, tris, out)
+        return out
+    return _hull_closest_numpy(pts, edges, tris)
+
+
+def _hull_closest_numpy(pts: np.ndarray, edges: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """:func:`hull_closest_points` in numpy: (B, K, d) point sets (m) -> (B, d) m."""
+    b, _, d = pts.shape
     cands = [pts]
     if len(edges):
         p0, p1 = pts[:, edges[:, 0]], pts[:, edges[:, 1]]
@@ -227,6 +244,78 @@ def hull_closest_points(points: np.ndarray) -> np.ndarray:
     inside = support < bb - 1e-9 * np.maximum(bb, 1e-12) - 1e-15
     best[inside] = 0.0
     return best
+
+
+def _dot3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:
+    """a·b summed in the order of numpy's two-lane einsum over 3 (what the numpy path computes)."""
+    return 0.0 + (((0.0 + a0 * b0) + a2 * b2) + ((0.0 + a1 * b1) + 0.0))
+
+
+def _hull_kernel(pts: np.ndarray, edges: np.ndarray, tris: np.ndarray, out: np.ndarray) -> None:
+    """Fill ``out`` (B, 3) m with the hull-closest points of ``pts`` (B, K, 3) m.
+
+    The numpy path's arithmetic per candidate, in its order (vertices, edges, triangles; the first
+    shortest wins), so both give the same bits; ``edges`` (E, 2) and ``tris`` (T, 3) index K.
+    """
+    for b in range(pts.shape[0]):
+        p = pts[b]
+        best = np.inf
+        c0 = c1 = c2 = 0.0
+        for k in range(p.shape[0]):
+            x0, x1, x2 = p[k, 0], p[k, 1], p[k, 2]
+            nn = _dot3(x0, x1, x2, x0, x1, x2)
+            if nn < best:
+                best, c0, c1, c2 = nn, x0, x1, x2
+        for q in range(edges.shape[0]):
+            i, j = edges[q, 0], edges[q, 1]
+            a0, a1, a2 = p[i, 0], p[i, 1], p[i, 2]
+            e0, e1, e2 = p[j, 0] - a0, p[j, 1] - a1, p[j, 2] - a2
+            ee = _dot3(e0, e1, e2, e0, e1, e2)
+            t = -_dot3(a0, a1, a2, e0, e1, e2) / (ee if ee > 0 else 1.0)
+            if t < 0.0:
+                t = 0.0
+            elif t > 1.0:
+                t = 1.0
+            x0, x1, x2 = a0 + t * e0, a1 + t * e1, a2 + t * e2
+            nn = _dot3(x0, x1, x2, x0, x1, x2)
+            if nn < best:
+                best, c0, c1, c2 = nn, x0, x1, x2
+        for q in range(tris.shape[0]):
+            i, j, k = tris[q, 0], tris[q, 1], tris[q, 2]
+            a0, a1, a2 = p[i, 0], p[i, 1], p[i, 2]
+            u0, u1, u2 = p[j, 0] - a0, p[j, 1] - a1, p[j, 2] - a2
+            v0, v1, v2 = p[k, 0] - a0, p[k, 1] - a1, p[k, 2] - a2
+            g11 = _dot3(u0, u1, u2, u0, u1, u2)
+            g12 = _dot3(u0, u1, u2, v0, v1, v2)
+            g22 = _dot3(v0, v1, v2, v0, v1, v2)
+            r1 = -_dot3(a0, a1, a2, u0, u1, u2)
+            r2 = -_dot3(a0, a1, a2, v0, v1, v2)
+            det = g11 * g22 - g12 * g12
+            gg = g11 * g22
+            if not det > 1e-12 * (gg if gg > 1e-300 else 1e-300):
+                continue
+            s = (g22 * r1 - g12 * r2) / det
+            w = (g11 * r2 - g12 * r1) / det
+            if not (s >= 0 and w >= 0 and s + w <= 1):
+                continue
+            x0 = (a0 + s * u0) + w * v0
+            x1 = (a1 + s * u1) + w * v1
+            x2 = (a2 + s * u2) + w * v2
+            nn = _dot3(x0, x1, x2, x0, x1, x2)
+            if nn < best:
+                best, c0, c1, c2 = nn, x0, x1, x2
+        bb = _dot3(c0, c1, c2, c0, c1, c2)
+        support = np.inf
+        for k in range(p.shape[0]):
+            support = min(support, _dot3(p[k, 0], p[k, 1], p[k, 2], c0, c1, c2))
+        if support < bb - 1e-9 * (bb if bb > 1e-12 else 1e-12) - 1e-15:
+            c0 = c1 = c2 = 0.0
+        out[b, 0], out[b, 1], out[b, 2] = c0, c1, c2
+
+
+if HAVE_NUMBA:
+    _dot3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(_dot3)
+    _hull_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_hull_kernel)
 
 
 def hull_closest_point(points: np.ndarray) -> np.ndarray:

@@ -137,6 +137,20 @@ def test_hull_closest_point_matches_nnls(k):
         assert np.min(p @ c) >= c @ c - 1e-9
 
 
+@pytest.mark.skipif(not bernstein.HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("k", [1, 2, 3, 8])
+def test_compiled_hull_kernel_gives_the_numpy_bits(k):
+    rng = np.random.default_rng(10 + k)
+    pts = rng.normal(size=(300, k, 3)) * rng.uniform(0.01, 3, size=(300, 1, 1))
+    pts += rng.normal(size=(300, 1, 3))
+    pts[:40] = pts[:40, :1]  # one repeated point (a hover), degenerate edges and triangles
+    pts[40:80, : k // 2] = pts[40:80, :1]
+    pts[80:90] = 0.0
+    edges, tris = bernstein._hull_subsets(k)
+    want = bernstein._hull_closest_numpy(pts, edges, tris)
+    assert bernstein.hull_closest_points(pts).tobytes() == want.tobytes()
+
+
 def test_hull_containing_origin_gives_zero():
     cube = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
     np.testing.assert_allclose(bernstein.hull_closest_point(cube + 0.3), 0.0)
