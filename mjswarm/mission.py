@@ -189,7 +189,6 @@ class _Drone:
     detour: np.ndarray | None = None  # (3,) m, goal of a detour in progress (None: none)
     detour_end: float = 0.0  # m, horizontal distance to the goal at which the detour ends
     detours: int = 0
-    alarm: bool = False  # tracking error currently above TRACKING_ALARM
 
 
 def run_mission(
@@ -259,6 +258,11 @@ class _Mission:
             for i, p in enumerate(drone_params)
         ]
         self.versions = np.zeros(self.n, dtype=int)
+        # s, per drone: its pending plan's publication time, else its next replan (an arrived
+        # drone's is stale, which only costs a look): _events does nothing while all are later.
+        self.due = np.zeros(self.n)
+        self.arrived = np.zeros(self.n, dtype=bool)  # (N,) drones that reached their goal
+        self.alarm = np.zeros(self.n, dtype=bool)  # (N,) tracking error above TRACKING_ALARM
         self.profile = resolve_profile(scenario.sim.compute_profile)
         self.commit_log = [[d.commit] for d in self.drones]  # [j][v]: version v of j's commit
         self.timeout = scenario.timeout(drone_params)
@@ -294,6 +298,8 @@ class _Mission:
         assert np.shares_memory(self.reference.snap, self.ref), "Reference must view self.ref"
         self.ref_block = np.zeros((5, self.n, REFERENCE_BLOCK, 3))
         self.ref_origin = np.full(self.n, -(10**9), dtype=int)  # step at block index 0
+        self.ref_fresh_until = -1  # every drone's block covers the steps before this one
+        self.drone_index = np.arange(self.n)
         self.iu = np.triu_indices(self.n, 1)
         self.last: tuple[int, Any, np.ndarray, float] | None = None  # latest observation
         self.last_recorded = -1  # step of the latest recorded sample
@@ -323,7 +329,7 @@ class _Mission:
             if failure is not None:
                 return self.result(*failure)
             self._arrivals(state)
-            if all(d.arrival is not None for d in self.drones):
+            if self.arrived.all():
                 return self.result(None, "all drones reached their goals")
             self._tracking(state)
             if self._sample_progress():
@@ -360,6 +366,8 @@ class _Mission:
     def _events(self) -> None:
         """Publish due plans (in drone order), then start due replans (in drone order)."""
         eps = 0.5 * self.dt
+        if self.due.min() > self.t + eps:
+            return
         for i, d in enumerate(self.drones):
             if d.pending is not None and d.pending.publish <= self.t + eps:
                 self._publish(i)
@@ -407,6 +415,7 @@ class _Mission:
             d.starvation += 1
         commit = d.commit.splice(res.trajectory, t_s) if changed else d.commit
         d.pending = _Pending(self.t + p.delta_opt, t_s, commit, changed, snapshot, res)
+        self.due[i] = d.pending.publish
 
     def _publish(self, i: int) -> None:
         """Commit drone i's pending plan unless it conflicts with a newer commit of another."""
@@ -431,10 +440,10 @@ class _Mission:
         self._record_plan(i, pend, rejected)
         if rejected:
             d.rejected += 1
-            d.next_plan = self.t
+            d.next_plan = self.due[i] = self.t
             self._event(i, EventKind.REJECTED_PLAN, "plan conflicts with a newer commit")
             return
-        d.next_plan = pend.t_s
+        d.next_plan = self.due[i] = pend.t_s
         if pend.changed:
             d.commit = pend.commit.drop_before(self.t - 1.0)
             self.versions[i] += 1
@@ -442,6 +451,7 @@ class _Mission:
                 self.commit_log[i].append(d.commit)
                 self.link.publish(i, int(self.versions[i]), self.t)
             self.ref_origin[i] = -(10**9)
+            self.ref_fresh_until = -1
             if self.check_invariant:
                 self._check_invariant(i)
 
@@ -460,19 +470,21 @@ class _Mission:
     def _reference(self, step: int) -> None:
         """Fill self.ref (5, N, 3) with each commit's position..snap at this step."""
         idx = step - self.ref_origin
-        stale = np.flatnonzero((idx < 0) | (idx >= REFERENCE_BLOCK))
-        if stale.size:
-            times = (step + np.arange(REFERENCE_BLOCK)) * self.dt
-            for i in stale:
-                self.ref_block[:, i] = self.drones[i].commit.sample(times, 4)
-            self.ref_origin[stale] = step
-            idx = step - self.ref_origin
-        self.ref[:] = self.ref_block[:, np.arange(self.n), idx]
+        if step >= self.ref_fresh_until:  # some block may be stale (replaced or used up)
+            stale = np.flatnonzero((idx < 0) | (idx >= REFERENCE_BLOCK))
+            if stale.size:
+                times = (step + np.arange(REFERENCE_BLOCK)) * self.dt
+                for i in stale:
+                    self.ref_block[:, i] = self.drones[i].commit.sample(times, 4)
+                self.ref_origin[stale] = step
+                idx = step - self.ref_origin
+            self.ref_fresh_until = int(self.ref_origin.min()) + REFERENCE_BLOCK
+        self.ref[:] = self.ref_block[:, self.drone_index, idx]
 
     # ------------------------------------------------------------------ monitors
     def _failure(self, state: Any, sep_now: float) -> tuple[str, str] | None:
         """(reason, detail) if the swarm collided or crashed, else None."""
-        if not (np.all(np.isfinite(state.pos)) and np.all(np.isfinite(state.quat))):
+        if not (np.isfinite(state.pos).all() and np.isfinite(state.quat).all()):
             return "crash", "non-finite state"
         if self.swarm.warnings():
             return "crash", "MuJoCo reported a simulation instability"
@@ -497,11 +509,11 @@ class _Mission:
         self.best_dist = np.minimum(self.best_dist, dist)
         self.last_pos = state.pos
         speed = np.linalg.norm(state.vel, axis=1)
-        for i in np.flatnonzero((dist < ARRIVAL_RADIUS) & (speed < ARRIVAL_SPEED)):
-            d = self.drones[i]
-            if d.arrival is None:
-                d.arrival = self.t
-                self._event(int(i), EventKind.ARRIVAL, f"reached its goal at {self.t:.2f} s")
+        new = (dist < ARRIVAL_RADIUS) & (speed < ARRIVAL_SPEED) & ~self.arrived
+        for i in np.flatnonzero(new):
+            self.drones[i].arrival = self.t
+            self.arrived[i] = True
+            self._event(int(i), EventKind.ARRIVAL, f"reached its goal at {self.t:.2f} s")
 
     def _tracking(self, state: Any) -> None:
         """Count excursions of the tracking error beyond TRACKING_ALARM (an event each).
@@ -511,12 +523,11 @@ class _Mission:
         the measured state would void the separation guarantee the others rely on.
         """
         err = np.linalg.norm(state.pos - self.ref[0], axis=1)
-        for i, d in enumerate(self.drones):
-            high = bool(err[i] > TRACKING_ALARM)
-            if high and not d.alarm:
-                d.resyncs += 1
-                self._event(i, EventKind.RESYNC, f"tracking error {err[i]:.2f} m")
-            d.alarm = high
+        high = err > TRACKING_ALARM
+        for i in np.flatnonzero(high & ~self.alarm):
+            self.drones[i].resyncs += 1
+            self._event(int(i), EventKind.RESYNC, f"tracking error {err[i]:.2f} m")
+        self.alarm = high
 
     def _sample_progress(self) -> bool:
         """Every PROGRESS_PERIOD, append the best distances to the progress window; True if so."""
@@ -532,7 +543,7 @@ class _Mission:
         t_old, old = self.progress[0]
         if self.t - t_old < DEADLOCK_WINDOW - PROGRESS_PERIOD:
             return False
-        en_route = np.array([d.arrival is None for d in self.drones])
+        en_route = ~self.arrived
         gained = old - self.best_dist
         return bool(np.all(gained[en_route] < DEADLOCK_PROGRESS))
 

@@ -37,6 +37,7 @@ _BAD_STATE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
+_BAD_STATE_INDEX = np.array([int(w) for w in _BAD_STATE_WARNINGS])  # into data.warning.number
 
 
 @dataclass(frozen=True)
@@ -203,7 +204,7 @@ class Swarm:
 
     def warnings(self) -> bool:
         """True if MuJoCo flagged an unstable or non-finite state since the start."""
-        if any(self.data.warning[w].number > 0 for w in _BAD_STATE_WARNINGS):
+        if self.data.warning.number[_BAD_STATE_INDEX].any():
             return True
         return not (np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all())
 
