@@ -22,7 +22,7 @@ class Trajectory:
         ctrl: (m, DEGREE+1, 3) m, control points of each segment.
     """
 
-    __slots__ = ("knots", "ctrl", "_deriv")
+    __slots__ = ("knots", "ctrl", "_deriv", "_h", "_const")
 
     def __init__(self, knots: np.ndarray, ctrl: np.ndarray) -> None:
         """Validate and store ``knots`` (m+1,) s and ``ctrl`` (m, DEGREE+1, 3) m (read-only)."""
@@ -43,6 +43,8 @@ class Trajectory:
         self.knots = k
         self.ctrl = c
         self._deriv: list[np.ndarray] | None = None
+        self._h = np.diff(k)  # (m,) s, segment durations (private: never handed out)
+        self._const: np.ndarray | None = None  # (m,) bool, segments with all points equal
 
     # ----------------------------------------------------------------- construction
     @staticmethod
@@ -90,6 +92,12 @@ class Trajectory:
         return f"Trajectory(m={self.n_segments}, t=[{self.t_start:.4f}, {self.t_end:.4f}] s)"
 
     # ----------------------------------------------------------------- evaluation
+    def _constant(self) -> np.ndarray:
+        """(m,) bool: segments whose control points are all equal (a hover), computed once."""
+        if self._const is None:
+            self._const = np.all(self.ctrl == self.ctrl[:, :1], axis=(1, 2))
+        return self._const
+
     def _derivs(self) -> list[np.ndarray]:
         if self._deriv is None:
             h = self.durations
@@ -114,7 +122,7 @@ class Trajectory:
         if not np.all(np.isfinite(ts)):
             raise ValueError("t: expected finite times (s)")
         seg = np.clip(np.searchsorted(self.knots, ts, side="right") - 1, 0, self.n_segments - 1)
-        h = self.durations[seg]
+        h = self._h[seg]
         u = (ts - self.knots[seg]) / h
         outside = (u < 0.0) | (u > 1.0)
         u = np.clip(u, 0.0, 1.0)
@@ -145,19 +153,21 @@ class Trajectory:
         a, b = br[:-1], br[1:]
         mid = 0.5 * (a + b)
         seg = np.clip(np.searchsorted(self.knots, mid, side="right") - 1, 0, self.n_segments - 1)
-        h = self.durations[seg]
+        h = self._h[seg]
         u0 = np.clip((a - self.knots[seg]) / h, 0.0, 1.0)
         u1 = np.clip((b - self.knots[seg]) / h, 0.0, 1.0)
         out = np.empty((a.size, DEGREE + 1, 3))
         full = (u0 <= KNOT_TOL / h) & (u1 >= 1.0 - KNOT_TOL / h)
-        full |= np.all(self.ctrl[seg] == self.ctrl[seg][:, :1], axis=(1, 2))  # constant: copy
+        full |= self._constant()[seg]  # constant: copy
         out[full] = self.ctrl[seg[full]]
         part = ~full
-        if np.any(part):
-            rm = bernstein.restriction_matrices(DEGREE, u0[part], u1[part])
-            out[part] = np.einsum("bij,bjd->bid", rm, self.ctrl[seg[part]])
         before = b <= self.t_start + KNOT_TOL
         after = a >= self.t_end - KNOT_TOL
+        # Restricted as one batch, or not at all if each such piece is a hover overwritten below
+        # (the batch is kept whole: numpy sums a batch of one in another order than a larger one).
+        if np.any(part & ~before & ~after):
+            rm = bernstein.restriction_matrices(DEGREE, u0[part], u1[part])
+            out[part] = np.einsum("bij,bjd->bid", rm, self.ctrl[seg[part]])
         out[before] = self.ctrl[0, 0]
         out[after] = self.ctrl[-1, -1]
         return out
