@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm import atomica, separation
+from mjswarm import atomica, monitor, separation
 from mjswarm.compute import resolve_profile
 from mjswarm.control import Reference
 from mjswarm.environment import environment_for
@@ -300,7 +300,6 @@ class _Mission:
         self.ref_origin = np.full(self.n, -(10**9), dtype=int)  # step at block index 0
         self.ref_fresh_until = -1  # every drone's block covers the steps before this one
         self.drone_index = np.arange(self.n)
-        self.iu = np.triu_indices(self.n, 1)
         self.last: tuple[int, Any, np.ndarray, float] | None = None  # latest observation
         self.last_recorded = -1  # step of the latest recorded sample
         self.wall_start = time.monotonic()
@@ -311,7 +310,9 @@ class _Mission:
         """Step until every drone arrived or a failure ends the mission."""
         step = 0
         self._reference(step)
-        self._observe(step, self.swarm.state(), self.swarm.last_thrusts)
+        state = self.swarm.state()
+        sep0 = monitor.distances(state.pos, state.vel, self.sc.goals, self.ref[0])[0]
+        self._observe(step, state, self.swarm.last_thrusts, sep0)
         if self.watch is not None:
             self._watch("started", self.trace, self.swarm)
         while True:
@@ -322,16 +323,19 @@ class _Mission:
             step += 1
             self.t = step * self.dt
             state = self.swarm.state()
-            sep_now = self._observe(step, state, thrusts)
+            sep_now, dist, speed, err = monitor.distances(
+                state.pos, state.vel, self.sc.goals, self.ref[0]
+            )
+            self._observe(step, state, thrusts, sep_now)
             if self.watch is not None:
                 self._watch("stepped", self.t)
             failure = self._failure(state, sep_now)
             if failure is not None:
                 return self.result(*failure)
-            self._arrivals(state)
+            self._arrivals(state, dist, speed)
             if self.arrived.all():
                 return self.result(None, "all drones reached their goals")
-            self._tracking(state)
+            self._tracking(err)
             if self._sample_progress():
                 self._standoffs()
                 if self._deadlocked():
@@ -341,15 +345,12 @@ class _Mission:
             if step % WALL_CHECK_STEPS == 0 and self._wall_exceeded():
                 return self.result("wall_limit", f"wall clock exceeded {self.wall_limit:g} s")
 
-    def _observe(self, step: int, state: Any, thrusts: np.ndarray) -> float:
-        """Track the minimum separation (m) and feed the recording; returns this step's."""
-        seps = np.linalg.norm(state.pos[self.iu[0]] - state.pos[self.iu[1]], axis=-1)
-        sep_now = float(seps.min()) if seps.size else math.inf
+    def _observe(self, step: int, state: Any, thrusts: np.ndarray, sep_now: float) -> None:
+        """Track the minimum separation (this step's: ``sep_now`` m) and feed the recording."""
         self.min_sep = min(self.min_sep, sep_now)
         self.last = (step, state, thrusts, sep_now)
         if self.trace is not None and self.trace.due(step * self.dt):
             self._append(*self.last)
-        return sep_now
 
     def _append(self, step: int, state: Any, thrusts: np.ndarray, sep_now: float) -> None:
         assert self.trace is not None
@@ -502,27 +503,26 @@ class _Mission:
             return "crash", f"drone {int(np.argmin(cos_tilt))} tilted beyond 90°"
         return None
 
-    def _arrivals(self, state: Any) -> None:
-        """Mark drones within ARRIVAL_RADIUS of their goal and slower than ARRIVAL_SPEED."""
-        goals = self.sc.goals
-        dist = np.linalg.norm(state.pos - goals, axis=1)
+    def _arrivals(self, state: Any, dist: np.ndarray, speed: np.ndarray) -> None:
+        """Mark drones within ARRIVAL_RADIUS of their goal and slower than ARRIVAL_SPEED.
+
+        ``dist`` (N,) m and ``speed`` (N,) m/s are this step's (:func:`monitor.distances`).
+        """
         self.best_dist = np.minimum(self.best_dist, dist)
         self.last_pos = state.pos
-        speed = np.linalg.norm(state.vel, axis=1)
         new = (dist < ARRIVAL_RADIUS) & (speed < ARRIVAL_SPEED) & ~self.arrived
         for i in np.flatnonzero(new):
             self.drones[i].arrival = self.t
             self.arrived[i] = True
             self._event(int(i), EventKind.ARRIVAL, f"reached its goal at {self.t:.2f} s")
 
-    def _tracking(self, state: Any) -> None:
-        """Count excursions of the tracking error beyond TRACKING_ALARM (an event each).
+    def _tracking(self, err: np.ndarray) -> None:
+        """Count excursions of the tracking error ``err`` (N,) m beyond TRACKING_ALARM (events).
 
         The drone keeps planning from its commit: the SE(3) controller tracks commits to
         millimetres, so an excursion means a physical disturbance, and re-anchoring the commit at
         the measured state would void the separation guarantee the others rely on.
         """
-        err = np.linalg.norm(state.pos - self.ref[0], axis=1)
         high = err > TRACKING_ALARM
         for i in np.flatnonzero(high & ~self.alarm):
             self.drones[i].resyncs += 1

@@ -1,0 +1,81 @@
+"""Per-step distances of the mission monitors, in one pass over the drones (compiled by numba).
+
+Every 3-vector norm is √((x₀² + x₁²) + x₂²), the order in which ``np.linalg.norm(·, axis=-1)``
+sums three squares, so the monitors see the same bits as the numpy expressions they replace.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a declared dependency; numpy path remains
+    numba = None
+
+HAVE_NUMBA = numba is not None
+
+
+def _norm3(x0: float, x1: float, x2: float) -> float:
+    return math.sqrt((x0 * x0 + x1 * x1) + x2 * x2)
+
+
+def _distances(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    goals: np.ndarray,
+    ref: np.ndarray,
+    dist: np.ndarray,
+    speed: np.ndarray,
+    err: np.ndarray,
+) -> float:
+    """Fill dist, speed, err (N,) and return the smallest pairwise distance (m; NaN propagates)."""
+    n = pos.shape[0]
+    for i in range(n):
+        dist[i] = _norm3(pos[i, 0] - goals[i, 0], pos[i, 1] - goals[i, 1], pos[i, 2] - goals[i, 2])
+        speed[i] = _norm3(vel[i, 0], vel[i, 1], vel[i, 2])
+        err[i] = _norm3(pos[i, 0] - ref[i, 0], pos[i, 1] - ref[i, 1], pos[i, 2] - ref[i, 2])
+    best = math.inf
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = _norm3(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1], pos[i, 2] - pos[j, 2])
+            if d < best or d != d:
+                best = d
+                if d != d:
+                    return d
+    return best
+
+
+if HAVE_NUMBA:
+    _norm3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(_norm3)
+    _distances = numba.njit(cache=True, fastmath=False, nogil=True)(_distances)
+
+
+def distances(
+    pos: np.ndarray, vel: np.ndarray, goals: np.ndarray, ref: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """Monitor distances of one step.
+
+    Args:
+        pos: (N, 3) m, positions.
+        vel: (N, 3) m/s, velocities.
+        goals: (N, 3) m, goals.
+        ref: (N, 3) m, reference positions.
+
+    Returns:
+        (smallest pairwise distance m (inf for one drone), distance to goal (N,) m,
+        speed (N,) m/s, tracking error (N,) m).
+    """
+    if not HAVE_NUMBA:  # pragma: no cover - numba is a declared dependency
+        iu = np.triu_indices(pos.shape[0], 1)
+        seps = np.linalg.norm(pos[iu[0]] - pos[iu[1]], axis=-1)
+        sep = float(seps.min()) if seps.size else math.inf
+        norm = np.linalg.norm
+        return sep, norm(pos - goals, axis=1), norm(vel, axis=1), norm(pos - ref, axis=1)
+    n = pos.shape[0]
+    dist, speed, err = np.empty(n), np.empty(n), np.empty(n)
+    c = np.ascontiguousarray
+    sep = _distances(c(pos), c(vel), c(goals, dtype=float), c(ref), dist, speed, err)
+    return float(sep), dist, speed, err
