@@ -1,5 +1,8 @@
 """Cost of whole missions: base task 5 and circles of 12, 24 and 48 drones at the default θ.
 
+Circles: seed 7, radius 10 m, widened to 0.4 m per drone past 25 drones so that they fit
+(48 drones: 19.2 m).
+
 Run: python -P benchmarks/mission.py [--baseline TREE] [--sizes 12,24,48] [--record]
 
 Each mission is flown in a child process (one at a time) with two host measurements added around
@@ -26,7 +29,14 @@ import tempfile
 import time
 from pathlib import Path
 
-CIRCLE_SEED = 7  # seed of the circle scenarios (r = 10 m)
+CIRCLE_SEED = 7  # seed of the circle scenarios
+
+
+def circle_radius(n: int) -> float:
+    """Radius (m) of the n-drone benchmark circle: 10 m, or 0.4 m per drone if that is more."""
+    return max(10.0, 0.4 * n)
+
+
 DETERMINISTIC = 6  # CCP iterations per replan in the recording-overhead pair
 
 
@@ -58,11 +68,8 @@ def child(names: list[str], record: bool) -> None:
     _timed(casadi.Function, "__call__", solver)
     run_mission(base_task(2), DEFAULT_PARAMS)  # warm-up: numba caches, solver shapes
     for name in names:
-        sc = (
-            base_task(5)
-            if name == "task5"
-            else circle_scenario(int(name.removeprefix("circle")), radius=10.0, seed=CIRCLE_SEED)
-        )
+        n = 0 if name == "task5" else int(name.removeprefix("circle"))
+        sc = base_task(5) if n == 0 else circle_scenario(n, circle_radius(n), CIRCLE_SEED)
         physics[0] = solver[0] = 0.0
         cpu0 = time.process_time()
         res = run_mission(sc, DEFAULT_PARAMS)
