@@ -20,8 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-import typing
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,32 +33,13 @@ from mjswarm.environment import environment_for
 from mjswarm.host import cpu_description
 from mjswarm.params import ParamSet, PlannerParams
 from mjswarm.record import write_recording
+from mjswarm.result import DroneStats, MissionResult, totals
 from mjswarm.scenario import Protocol, Scenario, path_crossings
 from mjswarm.sim import Swarm
-from mjswarm.trace import (
-    EnvironmentBuffer,
-    EventKind,
-    EventRecord,
-    MissionTrace,
-    PlanRecord,
-    TraceBuffer,
-)
+from mjswarm.trace import EnvironmentBuffer, EventKind, EventRecord, PlanRecord, TraceBuffer, Watch
 from mjswarm.trajectory import Trajectory
 
 LOG = logging.getLogger(__name__)
-
-
-class Watch(typing.Protocol):
-    """A live view of a mission (:mod:`mjswarm.live`): told of the start, every step, the end."""
-
-    def started(self, trace: TraceBuffer, swarm: Swarm) -> None:
-        """Before the first step: the buffer that collects the mission, the swarm flying it."""
-
-    def stepped(self, t: float) -> None:
-        """After every physics step, at sim time ``t`` (s)."""
-
-    def finished(self, trace: MissionTrace, result: dict[str, Any]) -> None:
-        """Once, with the whole trace and ``MissionResult.to_dict()``."""
 
 
 ARRIVAL_RADIUS = 0.1  # m, distance to goal that counts as arrived
@@ -77,83 +57,6 @@ MAX_TILT_COS = 0.0  # cos of the tilt beyond which the drone has crashed (90°)
 REFERENCE_BLOCK = 250  # physics steps of reference sampled at once per drone (0.5 s)
 PLAN_POINTS = 24  # samples of each plan kept for the recording
 WALL_CHECK_STEPS = 250  # physics steps between wall-clock checks
-# MissionResult fields of the host machine (measurements and the CPU that flew it), not the flight.
-HOST_FIELDS = ("wall_time", "cpu_time", "host")
-
-
-@dataclass(frozen=True)
-class DroneStats:
-    """Per-drone outcome and planner statistics."""
-
-    task: int  # base task the drone was assigned to
-    params: dict[str, float]  # θ flown (m, T s, delta_opt s)
-    arrival_time: float | None  # s, None if it never arrived
-    replans: int  # replans started
-    rejected_plans: int  # plans discarded by the commit check
-    ccp_iterations: int  # CCP iterations run
-    accepted_iterations: int  # CCP iterations accepted
-    starvation: int  # replans that accepted no iteration
-    resyncs: int  # tracking-error alarms (> TRACKING_ALARM); the commit is kept, see _tracking
-    detours: int  # standoffs left by a detour to another altitude layer (see _standoffs)
-    compute_time: float  # s, planner compute charged by the compute model
-    cpu_time: float  # s, planner thread CPU time measured on the host (not part of the outcome)
-
-
-@dataclass(frozen=True)
-class MissionResult:
-    """Outcome of one mission; serialises to JSON with :meth:`to_dict`."""
-
-    scenario: str
-    n_drones: int
-    seed: int
-    planner: str  # ATOMICA subproblem solver flown (ipopt | qp)
-    compute: str  # compute model of the budget (modelled | measured)
-    compute_profile: str  # compute profile that charged the iterations (its name)
-    success: bool
-    reason: str | None  # collision | crash | deadlock | timeout | wall_limit | error
-    detail: str  # one line on what happened
-    mission_time: float | None  # s, arrival of the last drone (None unless success)
-    arrival_times: tuple[float | None, ...]  # s per drone
-    min_separation: float  # m, smallest centre distance flown (inf for one drone)
-    sim_time: float  # s, sim time at the end
-    wall_time: float  # s of wall clock (host measurement)
-    compute_time: float  # s, planner compute charged for all drones (compute model)
-    cpu_time: float  # s, planner thread CPU time of all drones (host measurement)
-    replans: int
-    rejected_plans: int
-    ccp_iterations: int
-    accepted_iterations: int
-    starvation: int
-    resyncs: int
-    detours: int  # standoffs left by a detour to another altitude layer
-    invariant_violations: int  # commit pairs found closer than d_min (checked if asked)
-    drones: tuple[DroneStats, ...] = field(default=())
-    environment: dict[str, Any] | None = None  # the scenario's environment block; None: none
-    host: str = ""  # the CPU that flew it, "<model> (<SIMD level>)" (mjswarm.host)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable dict (inf separation becomes None)."""
-        out = asdict(self)
-        if not math.isfinite(self.min_separation):
-            out["min_separation"] = None
-        out["arrival_times"] = list(self.arrival_times)
-        out["drones"] = [asdict(d) for d in self.drones]
-        return out
-
-    def outcome(self) -> dict[str, Any]:
-        """:meth:`to_dict` without the host fields (HOST_FIELDS): what the flight was.
-
-        In modelled compute mode this is a function of (scenario, θ, seed) alone: identical in
-        any process and executor on the same CPU class with the same library versions.
-        """
-        return outcome_of(self.to_dict())
-
-
-def outcome_of(result: dict[str, Any]) -> dict[str, Any]:
-    """A MissionResult dict (new or stored, which may predate a host field) without host fields."""
-    out = {k: v for k, v in result.items() if k not in HOST_FIELDS}
-    out["drones"] = [{k: v for k, v in d.items() if k != "cpu_time"} for d in out["drones"]]
-    return out
 
 
 @dataclass
@@ -656,15 +559,7 @@ class _Mission:
             min_separation=self.min_sep,
             sim_time=self.t,
             wall_time=time.monotonic() - self.wall_start,
-            compute_time=sum(d.compute for d in ds),
-            cpu_time=sum(d.cpu for d in ds),
-            replans=sum(d.replans for d in ds),
-            rejected_plans=sum(d.rejected for d in ds),
-            ccp_iterations=sum(d.iterations for d in ds),
-            accepted_iterations=sum(d.accepted for d in ds),
-            starvation=sum(d.starvation for d in ds),
-            resyncs=sum(d.resyncs for d in ds),
-            detours=sum(d.detours for d in ds),
+            **totals(stats),
             invariant_violations=self.invariant_violations,
             drones=stats,
             environment=None if self.env is None else self.env.resolved(),

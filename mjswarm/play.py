@@ -36,7 +36,7 @@ from mjswarm.scenario import Scenario, circle_scenario, load_scenario
 from mjswarm.scenario.environment import load_environment
 
 if TYPE_CHECKING:  # the mission (MuJoCo, CasADi) is imported only once the input is checked
-    from mjswarm.mission import MissionResult
+    from mjswarm.result import MissionResult
 
 PROG = "python -m mjswarm.play"
 RECORDINGS_DIR = Path("recordings")  # default output folder, relative to the working directory

@@ -22,10 +22,15 @@ Use in the loop::
 from __future__ import annotations
 
 import math
+import typing
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from mjswarm.sim import Swarm
 
 __all__ = [
     "EnvironmentBuffer",
@@ -431,3 +436,16 @@ def synthetic_trace(
         if step == n_steps // 3:
             buf.add_event(EventRecord(t, 0, "resync", "tracking error 0.31 m > 0.3 m", step))
     return buf.finish()
+
+
+class Watch(typing.Protocol):
+    """A live view of a mission (:mod:`mjswarm.live`): told of the start, every step, the end."""
+
+    def started(self, trace: TraceBuffer, swarm: Swarm) -> None:
+        """Before the first step: the buffer that collects the mission, the swarm flying it."""
+
+    def stepped(self, t: float) -> None:
+        """After every physics step, at sim time ``t`` (s)."""
+
+    def finished(self, trace: MissionTrace, result: dict[str, Any]) -> None:
+        """Once, with the whole trace and ``MissionResult.to_dict()``."""

@@ -28,8 +28,8 @@ import numpy as np
 from mjswarm.compute import parse_profile, write_profile
 from mjswarm.errors import ConfigError
 from mjswarm.host import cpu_description
-from mjswarm.mission import outcome_of
 from mjswarm.params import parse_param_set
+from mjswarm.result import outcome_of
 from tuning.evalstore import EvaluationStore
 from tuning.objective import EvalRecord, EvalSpec
 
