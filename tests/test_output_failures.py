@@ -71,7 +71,8 @@ def test_campaign_prints_its_summary_when_the_parameter_file_cannot_be_written(
     assert summary["recommended"]["params"] and summary["parameter_file"] is None
     assert "could not write the parameter file" in out.stderr and "params.yaml" in out.stderr
     db = sqlite3.connect(tmp_path / "s.db")
-    assert db.execute("SELECT COUNT(*) FROM evaluations WHERE status = 'ok'").fetchone()[0] == 7
+    ok = "SELECT COUNT(*) FROM evaluations WHERE status = 'ok' AND study = 's'"
+    assert db.execute(ok).fetchone()[0] == 7  # the campaign's own (not its confirmation flights)
 
 
 @needs_dev_full

@@ -126,9 +126,13 @@ def test_without_confirmation_the_rule_is_the_recommendation_and_nothing_more_fl
     assert len(spy.specs) == summary["evaluations"]
 
 
-def test_studies_stored_before_confirmation_existed_keep_their_settings():
+def test_the_confirmation_is_not_part_of_a_study_s_settings():
+    """It changes no decision, so studies stored before it existed resume, with any --confirm."""
     assert "confirm" not in Settings(approach="average").identity()
-    assert Settings(approach="average", confirm=2).identity()["confirm"] == 2
+    assert (
+        Settings(approach="average", confirm=2).identity()
+        == Settings(approach="average").identity()
+    )
     with pytest.raises(ConfigError, match="--confirm"):
         Settings(approach="average", confirm=-1)
 
@@ -184,3 +188,18 @@ def test_a_rule_set_flown_before_its_confirmation_is_kept_under_its_own_name(tmp
     other = {"params": {"m": 6, "T": 1.0, "delta_opt": 0.05}}
     repro.add_campaign_set(plan, {"recommended": other, "rule": rule})
     assert repro.evaluation.sets()[plan.name] == confirmed
+
+
+def test_a_campaign_with_progress_lines_survives_failed_evaluations(tmp_path):
+    """The progress line of a failed evaluation names its status (it has no mission time)."""
+    import subprocess
+    import sys
+
+    res = subprocess.run(
+        [sys.executable, "-m", "tuning.average", "--objective", "tuning.synthetic:fail_first",
+         "--iterations", "2", "--init-per-task", "2", "--workers", "1", "--executor",
+         "inprocess", "--confirm", "2", "--fit-maxiter", "10"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "failed (collision)" in res.stderr

@@ -387,8 +387,9 @@ class Campaign:
         elapsed = time.perf_counter() - self._t0
         remaining = max(0, self._total() - len(finished))
         eta = elapsed / self._done_here * remaining
-        outcome = f"{record.mission_time:.3f} s"
-        if not record.success:
+        if record.success:
+            outcome = f"{record.mission_time:.3f} s"
+        else:  # a failed or crashed evaluation has no mission time
             outcome = f"{record.status} ({record.reason})"
         best_text = "—" if best is None else f"{-best:.3f} s"
         self._progress.update(
