@@ -34,13 +34,13 @@ REPO = _HERE.parent
 import numpy as np
 import torch
 
-from tuning.average import AverageApproach
-from tuning.campaign import Data, Settings, build_model, decide
-from tuning.executor import LocalExecutor
-from tuning.random import RandomApproach
-from tuning.single import SingleTaskApproach
+from tuning.approaches.average import AverageApproach
+from tuning.approaches.random import RandomApproach
+from tuning.approaches.single import SingleTaskApproach
+from tuning.campaign.executor import LocalExecutor
+from tuning.campaign.loop import Data, Settings, build_model, decide
+from tuning.campaign.store import StoredEval
 from tuning.space import encode, initial_design, random_params
-from tuning.store import StoredEval
 from tuning.synthetic import time_encoded
 
 BASELINE_REF = "91e0843"  # the last commit before issue 11 ("today's code")
@@ -62,7 +62,7 @@ def data(n: int, seed: int = 0) -> Data:
 def _evals(d: Data) -> list[StoredEval]:
     """The synthetic data as stored evaluations, as a campaign's decision reads them."""
     from mjswarm.params import PlannerParams  # noqa: F401 - decode validates
-    from tuning.objective import EvalRecord, EvalSpec
+    from tuning.campaign.objective import EvalRecord, EvalSpec
     from tuning.space import decode
 
     out = []
@@ -103,8 +103,8 @@ sys.path.insert(0, "benchmarks")
 import importlib.util
 spec = importlib.util.spec_from_file_location("old_bench", "benchmarks/tuning.py")
 mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
-from tuning.average import AverageApproach
-from tuning.single import SingleTaskApproach
+from tuning.approaches.average import AverageApproach
+from tuning.approaches.single import SingleTaskApproach
 out = {}
 for ap in (AverageApproach(), SingleTaskApproach()):
     for n in json.loads(sys.argv[1]):
@@ -163,7 +163,7 @@ def pure_throughput(storage: Path, study: str, workers: int) -> float:
     """Evaluations per hour of the study's own evaluations flown again with no optimiser."""
     import sqlite3
 
-    from tuning.objective import EvalSpec
+    from tuning.campaign.objective import EvalSpec
 
     with sqlite3.connect(storage) as con:
         rows = con.execute(

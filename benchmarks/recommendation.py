@@ -3,10 +3,10 @@
 On six-task functions the project did not design (:mod:`tuning.testfunctions`), at several noise
 levels, one average-approach campaign per function (the real decisions, in memory); at its end:
 
-- ``rule``: the recommendation rule (:func:`tuning.acquire.recommend`);
+- ``rule``: the recommendation rule (:func:`tuning.core.acquire.recommend`);
 - ``posterior``: the evaluated θ of best posterior mean (what the rule falls back to);
 - ``confirmed<k>``: the rule's θ and the next-ranked evaluated θ flown once per task with the same
-  noise level and the best flown mean taken (:mod:`tuning.confirm`);
+  noise level and the best flown mean taken (:mod:`tuning.campaign.confirm`);
 - ``oracle``: the evaluated θ of best *true* mean (the best any choice among evaluated θ can do).
 
 It prints the true regret (s) of each, how often each beats the rule, and the model's error at
@@ -27,9 +27,9 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]  # benc
 
 import numpy as np  # noqa: E402
 
-from tuning import confirm  # noqa: E402
-from tuning.average import AverageApproach  # noqa: E402
-from tuning.campaign import Settings  # noqa: E402
+from tuning.approaches.average import AverageApproach  # noqa: E402
+from tuning.campaign import confirm  # noqa: E402
+from tuning.campaign.loop import Settings  # noqa: E402
 from tuning.space import encode  # noqa: E402
 from tuning.testfunctions import N_TASKS, regret_average, suite, tune_final  # noqa: E402
 

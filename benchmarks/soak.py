@@ -35,8 +35,8 @@ from mjswarm.atomica import BACKENDS
 from mjswarm.compute import DEFAULT_PROFILE, resolve_profile
 from mjswarm.encounters import FAMILIES
 from mjswarm.params import PlannerLimits
-from tuning.executor import make_executor
-from tuning.objective import EvalSpec
+from tuning.campaign.executor import make_executor
+from tuning.campaign.objective import EvalSpec
 
 SEED0 = 1000  # soak seeds start here (tests use seeds below)
 

@@ -20,11 +20,11 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
 import numpy as np
 
-from tuning.average import AverageApproach
-from tuning.campaign import Data, Settings, build_model
-from tuning.executor import LocalExecutor
-from tuning.objective import EvalSpec
-from tuning.single import SingleTaskApproach
+from tuning.approaches.average import AverageApproach
+from tuning.approaches.single import SingleTaskApproach
+from tuning.campaign.executor import LocalExecutor
+from tuning.campaign.loop import Data, Settings, build_model
+from tuning.campaign.objective import EvalSpec
 from tuning.space import encode, initial_design, random_params
 from tuning.synthetic import time_encoded
 

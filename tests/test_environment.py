@@ -495,7 +495,7 @@ def test_every_shipped_environment_file_loads() -> None:
 
 def test_evaluate_flies_its_jobs_under_the_environment(tmp_path: Path) -> None:
     from mjswarm.params import DEFAULT_PARAMS, ParamSet
-    from tuning.evaluate import plan_jobs
+    from tuning.paper.evaluate import plan_jobs
 
     env = load_environment(ENV_DIR / "wind.yaml")
     jobs = plan_jobs({"hand": ParamSet(shared=DEFAULT_PARAMS)}, [2], 1, 1, environment=env)
@@ -512,8 +512,8 @@ def test_evaluate_flies_its_jobs_under_the_environment(tmp_path: Path) -> None:
 
 
 def test_campaign_settings_carry_the_environment_to_each_mission() -> None:
-    from tuning.campaign import Settings
-    from tuning.objective import EvalSpec, run_spec
+    from tuning.campaign.loop import Settings
+    from tuning.campaign.objective import EvalSpec, run_spec
 
     block = load_environment(ENV_DIR / "wind.yaml").to_dict()
     settings = Settings(approach="average", environment=block)

@@ -20,8 +20,8 @@ from mjswarm.params import (
     load_param_file,
     write_param_file,
 )
-from tuning import evaluate
-from tuning.executor import InProcessExecutor
+from tuning.campaign.executor import InProcessExecutor
+from tuning.paper import evaluate
 
 REPO = Path(__file__).resolve().parent.parent
 SIZES = (2, 3)

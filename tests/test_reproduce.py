@@ -18,10 +18,10 @@ import pytest
 from scipy import stats
 
 from mjswarm.params import load_param_file
-from tuning import report as rp
-from tuning import reproduce as rr
-from tuning.evalstore import EvaluationStore, StoredMission, check_evaluation_storage
-from tuning.store import Study
+from tuning.campaign.store import Study
+from tuning.paper import report as rp
+from tuning.paper import reproduce as rr
+from tuning.paper.evalstore import EvaluationStore, StoredMission, check_evaluation_storage
 
 REPO = Path(__file__).resolve().parent.parent
 TINY = rr.SCALES["tiny"]

@@ -19,8 +19,8 @@ from scipy import stats
 from test_reproduce import _table, count, finished_rows, mission_rows
 
 from mjswarm.compute import load_profile
-from tuning import reproduce as rr
-from tuning import sweep as sw
+from tuning.paper import reproduce as rr
+from tuning.paper import sweep as sw
 
 REPO = Path(__file__).resolve().parent.parent
 SPEEDS = (0.5, 3.0)

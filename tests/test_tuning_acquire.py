@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 import torch
 
-from tuning.acquire import grid, log_ei, maximise, recommend, resolution, ucb
-from tuning.average import incumbent
-from tuning.campaign import Data, Settings, build_model, innovation_score
-from tuning.model import DTYPE, IndependentModel, MultiTaskModel
+from tuning.approaches.average import incumbent
+from tuning.campaign.loop import Data, Settings, build_model, innovation_score
+from tuning.core.acquire import grid, log_ei, maximise, recommend, resolution, ucb
+from tuning.core.model import DTYPE, IndependentModel, MultiTaskModel
 from tuning.space import M_ENCODED, encode, initial_design
 from tuning.synthetic import time_encoded
 
@@ -126,7 +126,7 @@ def test_refit_only_on_evidence():
 
 
 def test_average_approach_never_repeats_a_flown_task_at_a_theta_while_another_is_left(models):
-    from tuning.average import choose_task, flown_tasks
+    from tuning.approaches.average import choose_task, flown_tasks
 
     mtgp, _, data = models
     x = data.x[0]

@@ -14,10 +14,10 @@ import pytest
 from mjswarm.compute import resolve_profile, write_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import load_param_file
-from tuning.average import AverageApproach
-from tuning.campaign import Campaign, Settings
-from tuning.executor import InProcessExecutor, LocalExecutor
-from tuning.single import SingleTaskApproach, beta
+from tuning.approaches.average import AverageApproach
+from tuning.approaches.single import SingleTaskApproach, beta
+from tuning.campaign.executor import InProcessExecutor, LocalExecutor
+from tuning.campaign.loop import Campaign, Settings
 from tuning.space import random_params
 from tuning.synthetic import average_optimum, optimum, true_time
 
@@ -295,7 +295,7 @@ def test_cli_bad_flag_is_one_line_exit_2(tmp_path):
 
 def test_ray_campaign_completes(tmp_path):
     pytest.importorskip("ray")
-    from tuning.executor import RayExecutor
+    from tuning.campaign.executor import RayExecutor
 
     ex = RayExecutor(workers=2)
     try:
@@ -346,7 +346,7 @@ def test_independent_gp_baseline_runs_both_approaches(tmp_path, approach):
 
 
 def test_random_search_flies_each_theta_on_every_task_within_the_budget(tmp_path):
-    from tuning.random import RandomApproach
+    from tuning.approaches.random import RandomApproach
 
     camp, summary = run(
         tmp_path, RandomApproach(), 5, name="rnd", tasks=(0, 1, 2), init_per_task=2,
@@ -428,7 +428,7 @@ def test_a_campaign_without_study_writes_studies_approach_db_where_it_runs_and_r
 
 
 def test_the_settings_check_their_models_without_torch():
-    from tuning.model import MODELS
-    from tuning.settings import MODELS as SETTINGS_MODELS
+    from tuning.campaign.settings import MODELS as SETTINGS_MODELS
+    from tuning.core.model import MODELS
 
     assert SETTINGS_MODELS == MODELS

@@ -8,12 +8,12 @@ import pytest
 
 from mjswarm.errors import ConfigError
 from mjswarm.params import ParamSet, PlannerParams, parse_param_set
-from tuning import confirm
-from tuning.average import AverageApproach
-from tuning.campaign import Campaign, Data, Settings, confirm_seed
-from tuning.executor import InProcessExecutor
-from tuning.random import RandomApproach
-from tuning.single import SingleTaskApproach
+from tuning.approaches.average import AverageApproach
+from tuning.approaches.random import RandomApproach
+from tuning.approaches.single import SingleTaskApproach
+from tuning.campaign import confirm
+from tuning.campaign.executor import InProcessExecutor
+from tuning.campaign.loop import Campaign, Data, Settings, confirm_seed
 from tuning.space import encode
 from tuning.synthetic import true_time
 
@@ -164,8 +164,8 @@ def test_the_shortlist_keeps_the_rule_first_and_ranks_distinct_evaluated_theta()
 def test_a_rule_set_flown_before_its_confirmation_is_kept_under_its_own_name(tmp_path, capsys):
     import time
 
-    from tuning import reproduce as rr
-    from tuning.evalstore import StoredMission
+    from tuning.paper import reproduce as rr
+    from tuning.paper.evalstore import StoredMission
 
     repro = rr.Reproduction(tmp_path / "results", rr.SCALES["tiny"])
     plan = rr.CAMPAIGNS[0]

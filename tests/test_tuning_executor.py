@@ -1,7 +1,7 @@
 import pytest
 
-from tuning.executor import InProcessExecutor, LocalExecutor
-from tuning.objective import EvalSpec
+from tuning.campaign.executor import InProcessExecutor, LocalExecutor
+from tuning.campaign.objective import EvalSpec
 
 
 def specs(objective, n=4, wall_limit=None):
@@ -58,8 +58,8 @@ def test_worker_death_is_a_failure_and_the_pool_recovers(pool):
 
 RAY_LISTENERS = """
 import json, psutil
-from tuning.executor import RayExecutor
-from tuning.objective import EvalSpec
+from tuning.campaign.executor import RayExecutor
+from tuning.campaign.objective import EvalSpec
 ex = RayExecutor(workers=1)
 spec = EvalSpec(index=0, params={"m": 3, "T": 1.0, "delta_opt": 0.05}, task=0, seed=0,
                 objective="synthetic")

@@ -10,9 +10,9 @@ from functools import cache
 import numpy as np
 import pytest
 
-from tuning.average import AverageApproach
-from tuning.campaign import Settings
-from tuning.single import SingleTaskApproach
+from tuning.approaches.average import AverageApproach
+from tuning.approaches.single import SingleTaskApproach
+from tuning.campaign.loop import Settings
 from tuning.space import encode
 from tuning.testfunctions import (
     random_search,

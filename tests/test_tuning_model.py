@@ -3,9 +3,9 @@ import pytest
 import torch
 from scipy.stats import norm
 
-from tuning.average import imputed_table, incumbent
-from tuning.campaign import Data
-from tuning.model import DTYPE, MultiTaskModel
+from tuning.approaches.average import imputed_table, incumbent
+from tuning.campaign.loop import Data
+from tuning.core.model import DTYPE, MultiTaskModel
 from tuning.space import encode, initial_design
 from tuning.synthetic import time_encoded
 

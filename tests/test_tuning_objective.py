@@ -1,7 +1,7 @@
 import pytest
 
 from mjswarm.params import DEFAULT_BACKEND
-from tuning.objective import EvalSpec, penalty_from, resolve, reward, run_spec
+from tuning.campaign.objective import EvalSpec, penalty_from, resolve, reward, run_spec
 from tuning.synthetic import true_time
 
 THETA = {"m": 3, "T": 1.0, "delta_opt": 0.1}

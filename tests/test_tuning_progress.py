@@ -1,6 +1,6 @@
 import io
 
-from tuning.progress import ProgressLine
+from tuning.campaign.progress import ProgressLine
 
 
 class _Pipe(io.StringIO):

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from mjswarm.errors import ConfigError
-from tuning.store import _SCHEMA, SCHEMA_VERSION, Study, check_storage
+from tuning.campaign.store import _SCHEMA, SCHEMA_VERSION, Study, check_storage
 
 
 def test_a_new_study_file_has_the_schema_version(tmp_path: Path) -> None:

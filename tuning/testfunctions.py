@@ -12,7 +12,8 @@ drawn from a seed, giving "mission times" (s) per task, with NaN where a mission
 - ``hartmann``: Hartmann-3 on (m, T, δ_opt) with per-task perturbed weights and shifts (correlated
   tasks), failing for short horizons (x_T < 0.12) on half the tasks.
 
-:func:`tune` runs an approach's real decisions (:func:`tuning.campaign.build_model`, ``propose``,
+:func:`tune` runs an approach's real decisions (:func:`tuning.campaign.loop.build_model`,
+``propose``,
 ``recommend``) on one function without storage, and :func:`regret` scores a recommendation on the
 true function.
 """
@@ -25,8 +26,8 @@ from functools import cached_property
 
 import numpy as np
 
-from tuning.campaign import Data, Settings, build_model
-from tuning.objective import penalty_from
+from tuning.campaign.loop import Data, Settings, build_model
+from tuning.campaign.objective import penalty_from
 from tuning.space import M_ENCODED, encode, initial_design, random_params
 
 N_TASKS = 6

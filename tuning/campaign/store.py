@@ -28,7 +28,7 @@ from typing import Any
 
 from mjswarm.errors import ConfigError
 from mjswarm.resources import source_root
-from tuning.objective import EvalRecord, EvalSpec
+from tuning.campaign.objective import EvalRecord, EvalSpec
 
 SCHEMA_VERSION = 1  # PRAGMA user_version of files this code writes
 _SQLITE_MAGIC = b"SQLite format 3\x00"  # first 16 bytes of every SQLite 3 database

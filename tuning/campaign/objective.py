@@ -27,12 +27,19 @@ from mjswarm.params import PlannerParams
 STATUSES = ("ok", "failed", "crashed", "hung")  # final statuses of an evaluation
 
 OBJECTIVES: dict[str, str] = {
-    "mission": "tuning.objective:evaluate_mission",  # base-task missions, default backend
-    "mission-qp": "tuning.objective:evaluate_mission_qp",  # the same with the QP backend
-    "mission-ipopt": "tuning.objective:evaluate_mission_ipopt",  # ... with the Ipopt backend
+    "mission": "tuning.campaign.objective:evaluate_mission",  # base-task missions, default backend
+    "mission-qp": "tuning.campaign.objective:evaluate_mission_qp",  # the same with the QP backend
+    "mission-ipopt": "tuning.campaign.objective:evaluate_mission_ipopt",  # ... the Ipopt backend
     "synthetic": "tuning.synthetic:evaluate",
     "synthetic-noisy": "tuning.synthetic:evaluate_noisy",
     "synthetic-fail": "tuning.synthetic:evaluate_with_failures",
+}
+
+# Modules that held objectives before the tuning package was laid out by job (issue 24): a study
+# stores the objective it was created with, and a module:function stored then must still resolve.
+MOVED_MODULES: dict[str, str] = {
+    "tuning.objective": "tuning.campaign.objective",
+    "tuning.evaluate": "tuning.paper.evaluate",
 }
 
 # Objectives that take a wall-clock limit.
@@ -91,9 +98,16 @@ class EvalRecord:
         return asdict(self)
 
 
+def target_of(objective: str) -> str:
+    """The module:function named by ``objective`` (a registered name, or a path, old or new)."""
+    target = OBJECTIVES.get(objective, objective)
+    module_name, sep, func_name = target.partition(":")
+    return f"{MOVED_MODULES.get(module_name, module_name)}{sep}{func_name}"
+
+
 def resolve(objective: str) -> Callable[..., Any]:
     """The evaluation function named by ``objective`` (a registered name or module:function)."""
-    target = OBJECTIVES.get(objective, objective)
+    target = target_of(objective)
     module_name, sep, func_name = target.partition(":")
     if not sep or not module_name or not func_name:
         names = ", ".join(OBJECTIVES)
@@ -164,7 +178,7 @@ evaluate_mission_ipopt = _with_planner("ipopt")
 
 def is_mission(objective: str) -> bool:
     """True for the objectives that fly a real mission (they take a wall limit, an environment)."""
-    return OBJECTIVES.get(objective, objective) in _MISSION_TARGETS
+    return target_of(objective) in _MISSION_TARGETS
 
 
 def run_spec(spec: EvalSpec) -> EvalRecord:
@@ -175,7 +189,7 @@ def run_spec(spec: EvalSpec) -> EvalRecord:
         args = (spec.planner_params, spec.task, spec.seed, spec.record_path)
         if spec.payload is not None:
             raw = func(spec.payload)
-        elif OBJECTIVES.get(spec.objective, spec.objective) in _MISSION_TARGETS:
+        elif is_mission(spec.objective):
             env = {} if spec.environment is None else {"environment": spec.environment}
             compute = {"compute": spec.compute, "compute_profile": spec.compute_profile}
             raw = func(*args, wall_limit=spec.wall_limit, **env, **compute)

@@ -1,7 +1,8 @@
 """Single-task approach (Dai et al. 2020; paper §4.2): one θ per task. CLI: python -m tuning.single.
 
 Each round evaluates every task t at its own argmax of μ_t + √β_n σ_t (MT-GP-UCB, original units,
-m by enumeration; :func:`tuning.acquire.maximise`), in parallel; points still flying are pending
+m by enumeration; :func:`tuning.core.acquire.maximise`), in parallel; points still flying are
+pending
 observations at their posterior means (kriging believer), which shrinks σ there. β_n follows GP-UCB
 theory for a finite domain (Srinivas et al. 2010, Thm 1): β_n = s · 2 log(|D| n² π² / (6 δ)) with
 confidence δ = 0.1 and |D| = 6·100² (the six m values times a 1 % grid of the two continuous
@@ -10,7 +11,7 @@ the theoretical value by 5 (s = 0.2) in their experiments because it over-explor
 paper's small per-task budgets s = 0.2 still does: on the held-out six-task suite
 (:mod:`tuning.testfunctions`, 8 evaluations per task) the recommendations beat random search at
 equal evaluations on 65 % of the functions with s = 0.2 and on 80 % with s = 0.05 (√β_1 ≈ 1.2). The
-recommendation follows :func:`tuning.acquire.recommend` per task.
+recommendation follows :func:`tuning.core.acquire.recommend` per task.
 """
 
 from __future__ import annotations
@@ -20,16 +21,16 @@ import sys
 from collections.abc import Sequence
 
 if __name__ == "__main__":  # the command line is checked before torch is imported
-    from tuning.cli import campaign_main
+    from tuning.cli.campaign import campaign_main
 
     sys.exit(campaign_main("single"))
 
 import numpy as np
 
 from mjswarm.params import ParamSet, PlannerParams
-from tuning.acquire import maximise, recommend, ucb
-from tuning.campaign import Data, Pending, Settings
-from tuning.model import GPModel
+from tuning.campaign.loop import Data, Pending, Settings
+from tuning.core.acquire import maximise, recommend, ucb
+from tuning.core.model import GPModel
 from tuning.space import M_VALUES, decode, initial_design
 
 DELTA = 0.1  # GP-UCB confidence parameter δ
@@ -46,7 +47,7 @@ def beta(n: int, scale: float = 0.05) -> float:
 
 
 class SingleTaskApproach:
-    """The single-task approach as a campaign :class:`~tuning.campaign.Approach`."""
+    """The single-task approach as a campaign :class:`~tuning.campaign.loop.Approach`."""
 
     name = "single"
     uses_model = True
@@ -84,7 +85,7 @@ class SingleTaskApproach:
         return [(x, t) for t, (x, _) in enumerate(best)]
 
     def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
-        """One θ per task (see :func:`tuning.acquire.recommend`), from that task's evaluations."""
+        """One θ per task (:func:`tuning.core.acquire.recommend`), from that task's evaluations."""
         assert model is not None
         per_task = {}
         for t, task in enumerate(settings.tasks):
@@ -97,6 +98,6 @@ class SingleTaskApproach:
 
 def cli(argv: Sequence[str] | None = None) -> int:
     """``python -m tuning.single`` (flags: see ``--help``)."""
-    from tuning.cli import campaign_main
+    from tuning.cli.campaign import campaign_main
 
     return campaign_main(SingleTaskApproach(), argv)

@@ -30,8 +30,8 @@ from mjswarm.errors import ConfigError
 from mjswarm.host import cpu_description
 from mjswarm.mission import outcome_of
 from mjswarm.params import parse_param_set
-from tuning.evalstore import EvaluationStore
-from tuning.objective import EvalRecord, EvalSpec
+from tuning.campaign.objective import EvalRecord, EvalSpec
+from tuning.paper.evalstore import EvaluationStore
 
 SELECTION_SEED = 0  # order in which groups of stored missions are visited (fixed: reproducible)
 
@@ -68,7 +68,7 @@ def _profile_file(profile: dict[str, Any], folder: Path, where: str) -> str:
 
 def evaluation_missions(path: Path, folder: Path) -> list[Stored]:
     """The evaluation's stored missions (status ok or failed) as re-flyable specs."""
-    from tuning.evaluate import MissionJob, _spec
+    from tuning.paper.evaluate import MissionJob, _spec
 
     meta = {k: json.loads(v) for k, v in _read(path, "SELECT key, value FROM meta")}
     profile = _profile_file(meta["compute_profile"], folder, f"{path} meta")

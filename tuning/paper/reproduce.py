@@ -7,11 +7,11 @@ runs, each stage resumable from its SQLite file in ``--out``:
    per task, N_max = 350: 458 evaluations), the single-task approach (350 rounds of 6: 2,208), and
    at the average approach's evaluation count the baselines random search and the average approach
    with one independent GP per task;
-2. after each campaign, the evaluation (``evaluation.db``, :mod:`tuning.evalstore`) of every set
-   that is ready — the hand-tuned baseline and the paper's Table 1 sets at once, each campaign's
+2. after each campaign, the evaluation (``evaluation.db``, :mod:`tuning.paper.evalstore`) of every
+   set that is ready — the hand-tuned baseline and the paper's Table 1 sets at once, each campaign's
    recommendation when it is complete — on the same random circle scenarios and mission seeds;
-3. the report (``<out>.md`` and the figures in ``--out``, :mod:`tuning.report`), rewritten after
-   every stage from the stored data only.
+3. the report (``<out>.md`` and the figures in ``--out``, :mod:`tuning.paper.report`), rewritten
+   after every stage from the stored data only.
 
 Rerunning the same command continues where it stopped (nothing finished is flown again) and
 regenerates the report; ``--report-only`` regenerates it without flying. Missions run in the
@@ -35,16 +35,16 @@ from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_o
 from mjswarm.compute import resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import DEFAULT_BACKEND, ParamSet, load_param_file, parse_param_set
-from tuning import confirm
-from tuning import evaluate as ev
-from tuning.evalstore import EvaluationStore, StoredMission
-from tuning.executor import EXECUTORS, Executor, OnDone, make_executor
-from tuning.objective import EvalRecord, EvalSpec
-from tuning.progress import ProgressLine
-from tuning.settings import CONFIRM_CANDIDATES, Settings
+from tuning.campaign import confirm
+from tuning.campaign.executor import EXECUTORS, Executor, OnDone, make_executor
+from tuning.campaign.objective import EvalRecord, EvalSpec
+from tuning.campaign.progress import ProgressLine
+from tuning.campaign.settings import CONFIRM_CANDIDATES, Settings
+from tuning.paper import evaluate as ev
+from tuning.paper.evalstore import EvaluationStore, StoredMission
 
 if TYPE_CHECKING:  # the campaign machinery (torch) is imported once the command line is checked
-    from tuning.campaign import Approach, Campaign
+    from tuning.campaign.loop import Approach, Campaign
 
 PROG = "python -m tuning.reproduce"
 
@@ -116,14 +116,14 @@ def report_path(out: Path) -> Path:
 def approach_of(plan: CampaignPlan) -> Approach:
     """The campaign approach object of ``plan``."""
     if plan.approach == "average":
-        from tuning.average import AverageApproach
+        from tuning.approaches.average import AverageApproach
 
         return AverageApproach()
     if plan.approach == "single":
-        from tuning.single import SingleTaskApproach
+        from tuning.approaches.single import SingleTaskApproach
 
         return SingleTaskApproach()
-    from tuning.random import RandomApproach
+    from tuning.approaches.random import RandomApproach
 
     return RandomApproach()
 
@@ -174,7 +174,7 @@ class Progress:
     """One line per finished evaluation or mission (stderr) with the whole pipeline's ETA.
 
     On a terminal the lines scroll above a live bar of the current stage; elsewhere each is one
-    complete line (:class:`tuning.progress.ProgressLine`).
+    complete line (:class:`tuning.campaign.progress.ProgressLine`).
 
     The ETA charges every remaining campaign evaluation at the mean wall time per evaluation
     measured in this run, and every remaining evaluation mission at the mean wall time per
@@ -327,7 +327,7 @@ class Reproduction:
             p.name: settings_of(p, self.scale, self.compute, self.compute_profile, self.confirm)
             for p in CAMPAIGNS
         }
-        from tuning.store import Study
+        from tuning.campaign.store import Study
 
         self.stored: dict[str, int] = {}  # finished evaluations per campaign when opened
         for plan in CAMPAIGNS:  # refuses a bad file or other settings (Study), before any flight
@@ -342,7 +342,7 @@ class Reproduction:
 
     def campaign(self, plan: CampaignPlan, executor: Executor) -> Campaign:
         """The campaign of ``plan`` on ``executor`` (no progress lines of its own)."""
-        from tuning.campaign import Campaign
+        from tuning.campaign.loop import Campaign
 
         return Campaign(
             approach_of(plan),
@@ -528,7 +528,7 @@ def hold_lock(out: Path) -> Any:
 
 def parser() -> argparse.ArgumentParser:
     """The command line."""
-    from tuning.cli import add_compute_flags
+    from tuning.cli.campaign import add_compute_flags
 
     p = OneLineParser(
         prog=PROG,
@@ -569,7 +569,7 @@ def parser() -> argparse.ArgumentParser:
 
 def verify_main(args: argparse.Namespace) -> int:
     """``--verify N``: re-fly N stored missions of ``--out``; a summary and one JSON line."""
-    from tuning.verify import print_summary, verify
+    from tuning.paper.verify import print_summary, verify
 
     if args.verify < 1:
         return bad_input(PROG, f"--verify: expected ≥ 1 missions, got {args.verify}")
@@ -591,11 +591,11 @@ def verify_main(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m tuning.reproduce``: bad input → one line, exit status 2, before any flight."""
-    from tuning.cli import compute_profile_spec
+    from tuning.cli.campaign import compute_profile_spec
 
     args = parser().parse_args(argv)
     if args.sweep:
-        from tuning.sweep import sweep_main
+        from tuning.paper.sweep import sweep_main
 
         return sweep_main(args)
     if args.speeds is not None:
@@ -616,8 +616,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return bad_input(PROG, str(err).splitlines()[0])
 
     def report(stage: str) -> None:
-        from tuning import regimes  # imports torch: only once the input is checked
-        from tuning.report import write_report
+        from tuning.paper import regimes  # imports torch: only once the input is checked
+        from tuning.paper.report import write_report
 
         if run_id is not None:
             repro.evaluation.end_stage(run_id, stage)
@@ -654,6 +654,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from tuning import reproduce as _module  # pickled classes as tuning.reproduce, not __main__
+    from tuning.paper import (
+        reproduce as _module,  # pickled classes as tuning.reproduce, not __main__
+    )
 
     raise SystemExit(_module.main())

@@ -44,13 +44,13 @@ from threadpoolctl import threadpool_limits
 
 from mjswarm.errors import ConfigError
 from mjswarm.params import ParamSet, PlannerParams, write_param_file
-from tuning import confirm
-from tuning.executor import Executor
-from tuning.model import GPModel, make_model
-from tuning.objective import EvalRecord, EvalSpec, penalty_from, reward
-from tuning.settings import APPROACHES, STUDIES_DIR, Settings  # noqa: F401 (re-exported)
+from tuning.campaign import confirm
+from tuning.campaign.executor import Executor
+from tuning.campaign.objective import EvalRecord, EvalSpec, penalty_from, reward
+from tuning.campaign.settings import APPROACHES, STUDIES_DIR, Settings  # noqa: F401 (re-exported)
+from tuning.campaign.store import StoredEval, Study
+from tuning.core.model import GPModel, make_model
 from tuning.space import DIM, decode, encode
-from tuning.store import StoredEval, Study
 
 SEED_STRIDE = 100_000  # evaluation seed = seed·SEED_STRIDE + evaluation index
 
@@ -300,7 +300,7 @@ class Campaign:
         executor: where evaluations run (not closed here).
         record_dir: folder for .rrd recordings, or None.
         progress: report every finished evaluation on stderr (a live bar on a terminal, one
-            complete line each otherwise: :class:`tuning.progress.ProgressLine`).
+            complete line each otherwise: :class:`tuning.campaign.progress.ProgressLine`).
     """
 
     approach: Approach
@@ -320,7 +320,7 @@ class Campaign:
             raise ValueError("approach: does not match settings.approach")
         self.db = Study(self.storage, self.study, self.approach.name, self.settings.identity())
         if self.progress:
-            from tuning.progress import ProgressLine
+            from tuning.campaign.progress import ProgressLine
 
             self._progress = ProgressLine()
         self._t0 = time.perf_counter()

@@ -15,15 +15,15 @@ import sys
 from collections.abc import Sequence
 
 if __name__ == "__main__":  # the command line is checked before torch is imported
-    from tuning.cli import campaign_main
+    from tuning.cli.campaign import campaign_main
 
     sys.exit(campaign_main("random"))
 
 import numpy as np
 
 from mjswarm.params import ParamSet, PlannerParams
-from tuning.campaign import Data, Pending, Settings
-from tuning.model import GPModel
+from tuning.campaign.loop import Data, Pending, Settings
+from tuning.core.model import GPModel
 from tuning.space import decode, encode, random_params
 
 
@@ -47,7 +47,7 @@ def best_average(data: Data, n_tasks: int) -> np.ndarray:
 
 
 class RandomApproach:
-    """Random search as a campaign :class:`~tuning.campaign.Approach` (no model)."""
+    """Random search as a campaign :class:`~tuning.campaign.loop.Approach` (no model)."""
 
     name = "random"
     uses_model = False
@@ -91,6 +91,6 @@ class RandomApproach:
 
 def cli(argv: Sequence[str] | None = None) -> int:
     """``python -m tuning.random`` (flags: see ``--help``)."""
-    from tuning.cli import campaign_main
+    from tuning.cli.campaign import campaign_main
 
     return campaign_main(RandomApproach(), argv)

@@ -2,7 +2,8 @@
 
 Every number in the report is computed here from the study databases, the evaluation database
 and the paper's own values (``tuning/defaults/paper_*.yaml``); no figure is typed by hand. The
-statistics are the ones :mod:`tuning.evaluate` uses: mean mission time over successful missions
+statistics are the ones :mod:`tuning.paper.evaluate` uses: mean mission time over successful
+missions
 ± the 95 % Student-t half-width. A *paired* difference compares two sets on the same scenario and
 mission seed (both successful), so scenario-to-scenario spread cancels.
 
@@ -33,14 +34,14 @@ from mjswarm.params import (
     parse_param_set,
     write_param_file,
 )
-from tuning import confirm_report
-from tuning import evaluate as ev
-from tuning.campaign import plot_convergence
-from tuning.evalstore import StoredMission
-from tuning.store import StoredEval, Study
+from tuning.campaign.loop import plot_convergence
+from tuning.campaign.store import StoredEval, Study
+from tuning.paper import confirm_report
+from tuning.paper import evaluate as ev
+from tuning.paper.evalstore import StoredMission
 
 if TYPE_CHECKING:
-    from tuning.reproduce import CampaignPlan, Reproduction
+    from tuning.paper.reproduce import CampaignPlan, Reproduction
 
 PAPER_TABLE2 = ev.DEFAULTS_DIR / "paper_table2.yaml"  # the paper's Table 2 mission times
 PAPER_SETS = {"average": "paper_average", "single": "paper_single"}  # campaign → paper set
@@ -121,7 +122,7 @@ class CampaignData:
 
 def load_campaigns(repro: Reproduction) -> list[CampaignData]:
     """Every campaign of the reproduction as stored (studies opened with their settings)."""
-    from tuning.reproduce import CAMPAIGNS, study_path
+    from tuning.paper.reproduce import CAMPAIGNS, study_path
 
     out = []
     for plan in CAMPAIGNS:
@@ -745,7 +746,7 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
 
     ``appendix``: lines of further sections, written at the end.
     """
-    from tuning.reproduce import FIXED_SETS, report_path
+    from tuning.paper.reproduce import FIXED_SETS, report_path
 
     out = repro.out
     out.mkdir(parents=True, exist_ok=True)

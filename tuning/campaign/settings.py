@@ -1,6 +1,6 @@
 """A campaign's settings: what fixes its decisions, checked without importing torch.
 
-The command lines (:mod:`tuning.cli`) build and check :class:`Settings` before the campaign
+The command lines (:mod:`tuning.cli.campaign`) build and check :class:`Settings` before the campaign
 machinery (torch, BoTorch) is imported, so bad input is refused at once.
 """
 
@@ -15,7 +15,7 @@ from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import N_BASE_TASKS
 from mjswarm.scenario.environment import parse_environment
-from tuning.objective import is_mission, resolve
+from tuning.campaign.objective import is_mission, resolve
 
 STUDIES_DIR = Path("studies")  # default storage folder, relative to where the command runs
 APPROACHES = ("average", "single", "random")

@@ -1,8 +1,8 @@
 """SQLite storage of an evaluation (the paper's Table 2 missions): resumable, one row per mission.
 
 ``tuning.evaluate`` flies a fixed list of missions and writes files at the end; the reproduction
-(:mod:`tuning.reproduce`) flies them over hours and sessions, so every finished mission is stored
-at once and a rerun flies only the missing ones. A file holds:
+(:mod:`tuning.paper.reproduce`) flies them over hours and sessions, so every finished mission is
+stored at once and a rerun flies only the missing ones. A file holds:
 
 - ``meta``: the settings that fix the missions (sizes, scenarios, trials, seed, compute mode and
   profile by content, planner, wall limit); reopening with other settings is refused;
@@ -24,7 +24,7 @@ from typing import Any
 
 from mjswarm.errors import ConfigError
 from mjswarm.host import host_description
-from tuning.store import code_version, sqlite_tables
+from tuning.campaign.store import code_version, sqlite_tables
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);

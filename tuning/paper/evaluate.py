@@ -12,9 +12,9 @@ mission result per row, per-drone θ included), ``table.md`` (mean mission time 
 missions ± 95 % Student-t confidence half-width, success rate, per size and set) and
 ``mission_time.png``. A failed, crashed or hung mission is a row with ``success`` false: it adds
 nothing to the mean and lowers the success rate. Missions run on the tuning executors
-(:mod:`tuning.executor`); a crashed evaluation never stops the evaluation.
+(:mod:`tuning.campaign.executor`); a crashed evaluation never stops the evaluation.
 
-Usage (command line in :mod:`tuning.cli`)::
+Usage (command line in :mod:`tuning.cli.campaign`)::
 
     python -m tuning.evaluate --params avg=avg.yaml single=single.yaml --sizes 2 4 6 --trials 5
 """
@@ -34,8 +34,8 @@ from typing import Any
 import numpy as np
 
 from mjswarm.params import DEFAULT_BACKEND, ParamSet
-from tuning.executor import Executor
-from tuning.objective import EvalRecord, EvalSpec
+from tuning.campaign.executor import Executor
+from tuning.campaign.objective import EvalRecord, EvalSpec
 
 DEFAULTS_DIR = Path(str(files("tuning") / "defaults"))  # package data (importlib.resources)
 DEFAULT_SETS: dict[str, Path] = {
@@ -158,7 +158,7 @@ def _spec(index: int, job: MissionJob) -> EvalSpec:
         params=first.as_dict(),
         task=-1,
         seed=job.seed,
-        objective="tuning.evaluate:fly_job",
+        objective="tuning.paper.evaluate:fly_job",
         record_path=job.record_path,
         wall_limit=kill,
         payload=job,
@@ -502,13 +502,13 @@ def write_outputs(out: Path, rows: Sequence[MissionRow], header: str = "") -> di
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m tuning.evaluate`` (parsing and reporting live in :mod:`tuning.cli`)."""
-    from tuning.cli import evaluate_main
+    """``python -m tuning.evaluate`` (parsing and reporting live in :mod:`tuning.cli.campaign`)."""
+    from tuning.cli.campaign import evaluate_main
 
     return evaluate_main(argv)
 
 
 if __name__ == "__main__":
-    from tuning import evaluate as _module  # classes pickled as tuning.evaluate, not __main__
+    from tuning.paper import evaluate as _module  # classes pickled as tuning.evaluate, not __main__
 
     raise SystemExit(_module.main())

@@ -20,7 +20,7 @@ Baseline: :class:`IndependentModel` (``--model independent``) is one BoTorch ``S
 task with the same Matérn data kernel (scaled by its own outputscale), zero mean, Gaussian noise and
 standardisation, and no covariance between tasks — what the MTGP's transfer is measured against.
 
-Both models hand their fitted prior to :class:`~tuning.posterior.ExactPosterior`, which the
+Both models hand their fitted prior to :class:`~tuning.core.posterior.ExactPosterior`, which the
 acquisition uses for batched, exact posteriors (:meth:`GPModel.exact`).
 """
 
@@ -44,7 +44,7 @@ from gpytorch.mlls import ExactMarginalLogLikelihood
 from gpytorch.priors import LogNormalPrior
 from threadpoolctl import threadpool_limits
 
-from tuning.posterior import Component, ExactPosterior
+from tuning.core.posterior import Component, ExactPosterior
 from tuning.space import DIM
 
 DTYPE = torch.float64

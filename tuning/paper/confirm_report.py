@@ -1,5 +1,6 @@
-"""The report's section on recommendations flown on their own objective (:mod:`tuning.confirm`).
+"""The report's section on recommendations flown on their own objective (confirmation flights).
 
+Flights of :mod:`tuning.campaign.confirm`.
 For each campaign: its rule's θ and the shortlist flown on the base tasks it was tuned on, the
 candidate chosen, and the best θ the campaign itself flew on every base task; then the campaigns'
 confirmed θ side by side on the same missions (one seed per task shared by every campaign), and,
@@ -15,13 +16,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tuning import confirm
-from tuning.campaign import study_penalty
-from tuning.evalstore import StoredMission
+from tuning.campaign import confirm
+from tuning.campaign.loop import study_penalty
+from tuning.paper.evalstore import StoredMission
 
 if TYPE_CHECKING:
-    from tuning.report import CampaignData
-    from tuning.reproduce import Reproduction
+    from tuning.paper.report import CampaignData
+    from tuning.paper.reproduce import Reproduction
 
 
 def shared(c: CampaignData, repro: Reproduction) -> bool:
@@ -31,7 +32,7 @@ def shared(c: CampaignData, repro: Reproduction) -> bool:
 
 def flown(c: CampaignData, repro: Reproduction) -> list[confirm.Flown] | None:
     """The finished confirmation of campaign ``c``'s whole budget (None: none stored)."""
-    from tuning.reproduce import study_path
+    from tuning.paper.reproduce import study_path
 
     settings = repro.settings[c.plan.name]
     path = study_path(repro.out, c.plan.name)
@@ -83,7 +84,7 @@ def section(
     paired: Any,
 ) -> list[str]:
     """The section's lines; ``paired(missions, a, b)`` → per-size paired statistics."""
-    from tuning.reproduce import rule_set_name
+    from tuning.paper.reproduce import rule_set_name
 
     lines = [
         "## Recommendations flown on their own objective",

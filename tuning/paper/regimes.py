@@ -17,11 +17,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mjswarm.compute import resolve_profile, shipped_profiles
-from tuning import report as rp
-from tuning import sweep_report as sr
+from tuning.paper import report as rp
+from tuning.paper import sweep_report as sr
 
 if TYPE_CHECKING:
-    from tuning.reproduce import Reproduction
+    from tuning.paper.reproduce import Reproduction
 
 POINTS = (  # (a, b, sizes): the paper's comparisons, paired T_m(a) − T_m(b) on the same missions
     ("single", "average", "large"),
@@ -51,7 +51,7 @@ def profile_named(stored: dict[str, Any]) -> str | None:
 
 def siblings(repro: Reproduction) -> tuple[list[Reproduction], list[str]]:
     """The sibling reproductions of ``repro`` (opened, no flight) and notes on skipped folders."""
-    from tuning.reproduce import Reproduction, evaluation_path
+    from tuning.paper.reproduce import Reproduction, evaluation_path
 
     here = repro.out.resolve()
     base = here.name

@@ -1,6 +1,7 @@
 """Exact GP posterior of a fitted model in closed form, batched over many points (one Cholesky).
 
-A fitted model (:class:`~tuning.model.MultiTaskModel` or :class:`~tuning.model.IndependentModel`)
+A fitted model (:class:`~tuning.core.model.MultiTaskModel` or
+:class:`~tuning.core.model.IndependentModel`)
 exports its prior as a sum of separable components, k((x, s), (x', s')) = Σ_c B_c[s, s']·k_c(x, x'),
 with k_c a unit-variance Matérn 3/2 ARD kernel of lengthscales ℓ_c and B_c a (T, T) task matrix
 (multi-task GP: one component with the ICM task covariance; independent GPs: one component per task

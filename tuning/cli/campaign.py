@@ -1,7 +1,8 @@
 """Command lines of the tuning package: campaigns (average, single, random) and the evaluation.
 
-Parsing and reporting only; the logic they drive lives in :mod:`tuning.campaign` (and the approach
-modules) and :mod:`tuning.evaluate`. Bad input is one line on stderr and exit status 2, found
+Parsing and reporting only; the logic they drive lives in :mod:`tuning.campaign.loop` (and the
+approach
+modules) and :mod:`tuning.paper.evaluate`. Bad input is one line on stderr and exit status 2, found
 before torch is imported: the campaign machinery (torch, BoTorch) is imported only once the
 command line, the settings and every output have been checked.
 """
@@ -30,21 +31,21 @@ from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import DEFAULT_BACKEND, N_BASE_TASKS, PLANNER_BACKENDS, load_param_file
 from mjswarm.scenario.environment import load_environment
-from tuning import evaluate as ev
-from tuning.executor import EXECUTORS, make_executor
-from tuning.objective import OBJECTIVES
-from tuning.progress import ProgressLine
-from tuning.settings import CONFIRM_CANDIDATES, MODELS, STUDIES_DIR, Settings
-from tuning.store import check_storage
+from tuning.campaign.executor import EXECUTORS, make_executor
+from tuning.campaign.objective import OBJECTIVES
+from tuning.campaign.progress import ProgressLine
+from tuning.campaign.settings import CONFIRM_CANDIDATES, MODELS, STUDIES_DIR, Settings
+from tuning.campaign.store import check_storage
+from tuning.paper import evaluate as ev
 
 if TYPE_CHECKING:
-    from tuning.campaign import Approach
+    from tuning.campaign.loop import Approach
 
 # Each approach's class, imported (with torch) only once its command line has been checked.
 APPROACH_CLASSES = {
-    "average": ("tuning.average", "AverageApproach"),
-    "single": ("tuning.single", "SingleTaskApproach"),
-    "random": ("tuning.random", "RandomApproach"),
+    "average": ("tuning.approaches.average", "AverageApproach"),
+    "single": ("tuning.approaches.single", "SingleTaskApproach"),
+    "random": ("tuning.approaches.random", "RandomApproach"),
 }
 
 
@@ -223,7 +224,7 @@ def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -
         check_storage(storage)
         if isinstance(approach, str):
             approach = load_approach(approach)
-        from tuning.campaign import Campaign
+        from tuning.campaign.loop import Campaign
 
         executor = make_executor(args.executor, args.workers, args.address)
         campaign = Campaign(
@@ -261,7 +262,7 @@ def _print_table(summary: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from tuning.campaign import _fmt_theta
+    from tuning.campaign.loop import _fmt_theta
 
     table = Table(title=f"{summary['approach']} study {summary['study']}")
     table.add_column("task")

@@ -1,7 +1,7 @@
 """Confirmation flights: a campaign's recommendation chosen by flying its shortlist.
 
-A recommendation rule (:func:`tuning.acquire.recommend`, random search's best observed) states a
-belief about the objective; measured on the paper's campaigns it can be wrong where the data are
+A recommendation rule (:func:`tuning.core.acquire.recommend`, random search's best observed) states
+a belief about the objective; measured on the paper's campaigns it can be wrong where the data are
 thin: the multi-task GP's recommendation was the slowest of three campaigns' on its own objective
 (mean T_m over the six base tasks), because the posterior was pessimistic at the θ the other
 campaigns found (0.47–0.50 s too slow there) and confident at its own. Confirmation tests the
@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 
 from mjswarm.params import ParamSet
-from tuning.objective import EvalRecord, reward
+from tuning.campaign.objective import EvalRecord, reward
+from tuning.campaign.store import StoredEval, Study
 from tuning.space import decode, encode
-from tuning.store import StoredEval, Study
 
 SAME_THETA = 1e-9  # encoded θ closer than this (max-norm) are one candidate
 

@@ -1,7 +1,8 @@
 """Where evaluations run: in this process, a local pool of worker processes, or a Ray cluster.
 
 Every executor has the same contract (:class:`Executor`): ``run(specs, on_done)`` evaluates a batch
-of :class:`~tuning.objective.EvalSpec`, calls ``on_done(record)`` as soon as each one finishes (the
+of :class:`~tuning.campaign.objective.EvalSpec`, calls ``on_done(record)`` as soon as each one
+finishes (the
 campaign stores it immediately) and returns the records in spec order. A spec that raises, kills its
 worker or exceeds its wall-clock limit comes back as a ``crashed`` / ``hung`` record; the executor
 keeps going. Records depend only on the specs, so all executors give the same answers for the same
@@ -24,7 +25,7 @@ from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection, wait
 from typing import Any, Protocol
 
-from tuning.objective import EvalRecord, EvalSpec, failure_record, run_spec
+from tuning.campaign.objective import EvalRecord, EvalSpec, failure_record, run_spec
 
 OnDone = Callable[[EvalRecord], None]
 EXECUTORS = ("inprocess", "local", "ray")

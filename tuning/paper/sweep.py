@@ -7,11 +7,11 @@ machine):
 1. the profile ``<out>/profiles/speed-<s>.yaml``: the shared calibration's coefficients (those of
    the shipped default profile, ``calibration: dev-vm``) with ``speedup: s``, named ``speed-<s>``;
    written once and kept (a stored profile of another speed is refused);
-2. a full :class:`~tuning.reproduce.Reproduction` at ``--scale`` (default reduced) in
+2. a full :class:`~tuning.paper.reproduce.Reproduction` at ``--scale`` (default reduced) in
    ``<out>/speed-<s>/`` with that profile: the four campaigns and the evaluation, each stage
    resumable from its SQLite file, and its own report ``<out>/speed-<s>.md``;
-3. the sweep report ``<out>.md`` and its figure ``<out>/sweep.png`` (:mod:`tuning.sweep_report`),
-   written from the stored databases only, after every speed.
+3. the sweep report ``<out>.md`` and its figure ``<out>/sweep.png``
+   (:mod:`tuning.paper.sweep_report`), written from the stored databases only, after every speed.
 
 The speeds run one after the other, slowest first, each to completion, so that an interrupted
 sweep holds finished reproductions at the speeds it got to; rerunning the same command continues
@@ -46,8 +46,8 @@ from mjswarm.compute import (
     write_profile,
 )
 from mjswarm.errors import ConfigError
-from tuning import reproduce as rr
-from tuning.cli import compute_profile_spec
+from tuning.cli.campaign import compute_profile_spec
+from tuning.paper import reproduce as rr
 
 DEFAULT_SPEEDS: tuple[float, ...] = (0.1, 0.25, 0.64, 1.73, 3.0)
 DEFAULT_OUT = Path("docs/sweep")
@@ -159,7 +159,7 @@ def is_complete(repro: rr.Reproduction) -> bool:
 
 def sweep_main(args: argparse.Namespace) -> int:
     """``--sweep``: bad input → one line, exit status 2, before anything flies; Ctrl-C → 130."""
-    from tuning.sweep_report import write_sweep_report
+    from tuning.paper.sweep_report import write_sweep_report
 
     prog = f"{rr.PROG} --sweep"
     out: Path = DEFAULT_OUT if args.out is None else args.out

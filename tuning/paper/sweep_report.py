@@ -1,13 +1,13 @@
 """The compute sweep's report (``<out>.md``) and figure (``<out>/sweep.png``), from stored data.
 
-Per onboard speed (:mod:`tuning.sweep`), from that speed's study and evaluation databases:
+Per onboard speed (:mod:`tuning.paper.sweep`), from that speed's study and evaluation databases:
 
 - the tuned θ of each campaign: one θ for the average-type campaigns and random search; for the
   single-task campaign the mean over the base tasks (min–max in the figure, every task in a
   details section);
 - single − average on the larger half of the evaluation's swarm sizes (8–12 drones at reduced and
   paper scale), paired over the same (size, scenario, trial), mean ± 95 % Student-t half-width
-  (:func:`tuning.report.paired_over`), significant when the interval excludes 0;
+  (:func:`tuning.paper.report.paired_over`), significant when the interval excludes 0;
 - multi-task − independent: the average set of the multi-task GP against the one of independent
   GPs, paired the same way over every size;
 - the success rate of the paper's Table 1 sets and the hand-tuned set over all their missions,
@@ -27,10 +27,10 @@ import numpy as np
 
 from mjswarm.compute import resolve_profile
 from mjswarm.params import parse_param_set
-from tuning import report as rp
-from tuning import reproduce as rr
-from tuning import sweep as sw
-from tuning.evalstore import StoredMission
+from tuning.paper import report as rp
+from tuning.paper import reproduce as rr
+from tuning.paper import sweep as sw
+from tuning.paper.evalstore import StoredMission
 
 THETA_KEYS = (("m", "m", "{:.0f}"), ("T", "T [s]", "{:.3f}"), ("delta_opt", "δ_opt [s]", "{:.3f}"))
 FIXED = ("paper_average", "paper_single", "hand_tuned")  # sets whose success rate is tabled

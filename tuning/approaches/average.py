@@ -4,13 +4,14 @@ Each decision: (1) the incumbent is the best, over evaluated θ, of the task ave
 rewards and, for tasks not observed at that θ, the posterior means (imputation); (2) θ maximises
 LogEI of the averaged objective, whose posterior is the scalarisation of the all-task posterior
 with weights 1/T mapped through the per-task standardisation (mean (1/T)Σμ_t, variance
-(1/T²)ΣΣΣ_tt'); m by enumeration, T and δ_opt continuous (:func:`tuning.acquire.maximise`); (3) the
+(1/T²)ΣΣΣ_tt'); m by enumeration, T and δ_opt continuous (:func:`tuning.core.acquire.maximise`);
+(3) the
 task evaluated is the one with the largest single-task LogEI at θ among the tasks not yet flown
 there (a deterministic mission flown again adds nothing; :func:`choose_task`). A batch of several
 points (parallel workers), and the points still flying, are handled by kriging believer: each is
 added as a pending observation at its posterior mean before the next point is chosen. The
-recommendation follows :func:`tuning.acquire.recommend` on the average (never worse in posterior
-mean than the best evaluated θ, and where the posterior is confident).
+recommendation follows :func:`tuning.core.acquire.recommend` on the average (never worse in
+posterior mean than the best evaluated θ, and where the posterior is confident).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import sys
 from collections.abc import Sequence
 
 if __name__ == "__main__":  # the command line is checked before torch is imported
-    from tuning.cli import campaign_main
+    from tuning.cli.campaign import campaign_main
 
     sys.exit(campaign_main("average"))
 
@@ -27,9 +28,9 @@ import numpy as np
 import torch
 
 from mjswarm.params import ParamSet, PlannerParams
-from tuning.acquire import log_ei, maximise, recommend
-from tuning.campaign import Data, Pending, Settings
-from tuning.model import DTYPE, GPModel
+from tuning.campaign.loop import Data, Pending, Settings
+from tuning.core.acquire import log_ei, maximise, recommend
+from tuning.core.model import DTYPE, GPModel
 from tuning.space import decode, initial_design
 
 
@@ -95,7 +96,7 @@ def choose_task(
 
 
 class AverageApproach:
-    """The average approach as a campaign :class:`~tuning.campaign.Approach`."""
+    """The average approach as a campaign :class:`~tuning.campaign.loop.Approach`."""
 
     name = "average"
     uses_model = True
@@ -141,7 +142,7 @@ class AverageApproach:
         return points
 
     def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
-        """One θ for all tasks (see :func:`tuning.acquire.recommend`)."""
+        """One θ for all tasks (see :func:`tuning.core.acquire.recommend`)."""
         assert model is not None
         weights = np.full(model.n_tasks, 1.0 / model.n_tasks)
         return ParamSet(shared=decode(recommend(model, weights, data.x)))
@@ -149,6 +150,6 @@ class AverageApproach:
 
 def cli(argv: Sequence[str] | None = None) -> int:
     """``python -m tuning.average`` (flags: see ``--help``)."""
-    from tuning.cli import campaign_main
+    from tuning.cli.campaign import campaign_main
 
     return campaign_main(AverageApproach(), argv)

@@ -4,7 +4,8 @@ The domain is 6 values of m × [0, 1]² of encoded (T, δ_opt). A decision has k
 average approach one, the single-task approach one per task), each an acquisition of a
 scalarisation Σ_t w_t f_t of the posterior. It evaluates every objective on the whole grid (6·r²
 points, r per continuous axis) in one batch through the exact posterior
-(:class:`~tuning.posterior.ExactPosterior`: one kernel matrix, one triangular solve), keeps, per
+(:class:`~tuning.core.posterior.ExactPosterior`: one kernel matrix, one triangular solve), keeps,
+per
 objective, the best grid point of each m, and polishes the best ``polish`` of them by L-BFGS-B on
 (T, δ_opt) with m fixed and torch gradients (``maxiter`` iterations), all objectives' starts in one
 run. Everything is deterministic: the same data give the same decision, bit for bit, with no random
@@ -28,7 +29,7 @@ from botorch.acquisition.analytic import _log_ei_helper
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
-from tuning.model import DTYPE, GPModel
+from tuning.core.model import DTYPE, GPModel
 from tuning.space import DIM, M_ENCODED
 
 Transform = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]

@@ -1,0 +1,1 @@
+"""The approaches (average, single-task, random) behind one protocol."""

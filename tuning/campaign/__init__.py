@@ -1,0 +1,1 @@
+"""The campaign engine: loop, store, executors, objective, settings, progress, confirmation."""

@@ -1,0 +1,1 @@
+"""Command lines: they parse, check and call; nothing imports them."""

@@ -1,0 +1,1 @@
+"""The optimisation core: encoded space, GP models, exact posterior, acquisition (no mjswarm)."""

@@ -1,0 +1,1 @@
+"""The paper's experiment: evaluation, reproduction, report, sweep, verification, regimes."""
