@@ -20,6 +20,7 @@ from mjswarm.params import (
     load_param_file,
     write_param_file,
 )
+from tuning import evaluate as evaluate_command
 from tuning.campaign.executor import InProcessExecutor
 from tuning.paper import evaluate
 
@@ -49,7 +50,7 @@ def seed_with_mixed_tasks(size: int) -> int:
 def run_main(argv):
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        code = evaluate.main(argv)
+        code = evaluate_command.main(argv)
     return code, out.getvalue()
 
 
@@ -313,7 +314,7 @@ def bad_inputs(tmp_path):
 def test_bad_input_is_one_line_and_exit_2(case, tmp_path, capsys):
     argv = bad_inputs(tmp_path)[case] + ["--out", str(tmp_path / "out")]
     try:
-        code = evaluate.main(argv)
+        code = evaluate_command.main(argv)
     except SystemExit as stop:
         code = stop.code
     err = capsys.readouterr().err

@@ -22,7 +22,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 SERVER = Path(__file__).resolve().parent / "cli_server.py"
-PRELOAD = ("tuning.campaign", "tuning.evaluate", "mjswarm.mission", "mjswarm.scenario")
+PRELOAD = ("tuning.campaign.loop", "tuning.paper.evaluate", "mjswarm.mission", "mjswarm.scenario")
 ENV = {**os.environ, "PYTHONPATH": str(REPO), "RAY_USAGE_STATS_ENABLED": "0"}
 
 GOOD = "drones:\n  - {start: [0, 0, 1.5], goal: [2, 0, 1.5]}\n"

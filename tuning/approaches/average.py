@@ -1,4 +1,4 @@
-"""Average approach (Swersky et al. 2013, paper §4.2): one θ for all tasks; tuning.average CLI.
+"""Average approach (Swersky et al. 2013, paper §4.2): one θ for all tasks (tuning.average).
 
 Each decision: (1) the incumbent is the best, over evaluated θ, of the task average of observed
 rewards and, for tasks not observed at that θ, the posterior means (imputation); (2) θ maximises
@@ -15,14 +15,6 @@ posterior mean than the best evaluated θ, and where the posterior is confident)
 """
 
 from __future__ import annotations
-
-import sys
-from collections.abc import Sequence
-
-if __name__ == "__main__":  # the command line is checked before torch is imported
-    from tuning.cli.campaign import campaign_main
-
-    sys.exit(campaign_main("average"))
 
 import numpy as np
 import torch
@@ -147,9 +139,3 @@ class AverageApproach:
         weights = np.full(model.n_tasks, 1.0 / model.n_tasks)
         return ParamSet(shared=decode(recommend(model, weights, data.x)))
 
-
-def cli(argv: Sequence[str] | None = None) -> int:
-    """``python -m tuning.average`` (flags: see ``--help``)."""
-    from tuning.cli.campaign import campaign_main
-
-    return campaign_main(AverageApproach(), argv)

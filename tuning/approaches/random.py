@@ -11,14 +11,6 @@ flown on every task), with ``--recommend single`` each task's best evaluated θ.
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Sequence
-
-if __name__ == "__main__":  # the command line is checked before torch is imported
-    from tuning.cli.campaign import campaign_main
-
-    sys.exit(campaign_main("random"))
-
 import numpy as np
 
 from mjswarm.params import ParamSet, PlannerParams
@@ -88,9 +80,3 @@ class RandomApproach:
             per_task[task] = decode(data.x[mine[np.argmax(data.y[mine])]])
         return ParamSet(per_task=per_task)
 
-
-def cli(argv: Sequence[str] | None = None) -> int:
-    """``python -m tuning.random`` (flags: see ``--help``)."""
-    from tuning.cli.campaign import campaign_main
-
-    return campaign_main(RandomApproach(), argv)

@@ -17,13 +17,6 @@ recommendation follows :func:`tuning.core.acquire.recommend` per task.
 from __future__ import annotations
 
 import math
-import sys
-from collections.abc import Sequence
-
-if __name__ == "__main__":  # the command line is checked before torch is imported
-    from tuning.cli.campaign import campaign_main
-
-    sys.exit(campaign_main("single"))
 
 import numpy as np
 
@@ -95,9 +88,3 @@ class SingleTaskApproach:
             per_task[task] = decode(x)
         return ParamSet(per_task=per_task)
 
-
-def cli(argv: Sequence[str] | None = None) -> int:
-    """``python -m tuning.single`` (flags: see ``--help``)."""
-    from tuning.cli.campaign import campaign_main
-
-    return campaign_main(SingleTaskApproach(), argv)

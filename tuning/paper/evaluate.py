@@ -500,15 +500,3 @@ def write_outputs(out: Path, rows: Sequence[MissionRow], header: str = "") -> di
     write_plot(paths["plot"], cells)
     return {k: str(v) for k, v in paths.items()}
 
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m tuning.evaluate`` (parsing and reporting live in :mod:`tuning.cli.campaign`)."""
-    from tuning.cli.campaign import evaluate_main
-
-    return evaluate_main(argv)
-
-
-if __name__ == "__main__":
-    from tuning.paper import evaluate as _module  # classes pickled as tuning.evaluate, not __main__
-
-    raise SystemExit(_module.main())

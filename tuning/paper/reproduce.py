@@ -652,10 +652,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     repro.evaluation.close()
     return 0
 
-
-if __name__ == "__main__":
-    from tuning.paper import (
-        reproduce as _module,  # pickled classes as tuning.reproduce, not __main__
-    )
-
-    raise SystemExit(_module.main())

@@ -1,0 +1,17 @@
+"""``python -m tuning.average``: the average approach's campaign (tuning.approaches.average)."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+from tuning.cli.campaign import campaign_main
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; the approach (and torch) is imported once the input is checked."""
+    return campaign_main("average", argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

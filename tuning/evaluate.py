@@ -1,0 +1,17 @@
+"""``python -m tuning.evaluate``: parameter sets flown on random circles (tuning.paper.evaluate)."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+from tuning.cli.campaign import evaluate_main
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line (flags: ``--help``)."""
+    return evaluate_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
