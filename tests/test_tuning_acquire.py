@@ -67,8 +67,8 @@ def test_grid_screen_with_polish_finds_at_least_the_best_grid_point(models):
     mtgp, _, data = models
     w = np.full(6, 1 / 6)
     acq = log_ei(mtgp, w, [incumbent(mtgp, data)])
-    ((x, value),) = maximise(acq)
-    pts = grid(resolution(len(data)))
+    ((x, value),) = maximise(acq, M_ENCODED)
+    pts = grid(resolution(len(data), len(M_ENCODED)), M_ENCODED)
     with torch.no_grad():
         on_grid = acq(pts, torch.zeros(len(pts), dtype=torch.long))
     assert value >= float(on_grid.max()) - 1e-12
@@ -78,7 +78,7 @@ def test_grid_screen_with_polish_finds_at_least_the_best_grid_point(models):
 def test_acquisition_is_deterministic(models):
     mtgp, _, _ = models
     acq = ucb(mtgp, np.eye(6), 2.0)
-    first, second = maximise(acq), maximise(acq)
+    first, second = maximise(acq, M_ENCODED), maximise(acq, M_ENCODED)
     assert all(np.array_equal(a[0], b[0]) for a, b in zip(first, second, strict=True))
 
 
@@ -87,7 +87,7 @@ def test_recommendation_is_never_worse_in_mean_than_the_best_evaluated_point(mod
     model = models[which]
     data = models[2]
     for weights in (np.full(6, 1 / 6), np.eye(6)[2], np.eye(6)[5]):
-        x = recommend(model, weights, data.x)
+        x = recommend(model, weights, data.x, M_ENCODED)
         mean_rec, sd_rec = model.predict_scalar(x[None], weights)
         mean_ev, sd_ev = model.predict_scalar(data.x, weights)
         assert mean_rec[0] >= mean_ev.max() - 1e-9
@@ -101,7 +101,7 @@ def test_recommendation_avoids_an_unvisited_corner_with_an_optimistic_mean():
     task = np.arange(30) % 2
     y = -10.0 + 2.0 * x[:, 1] + 0.01 * rng.standard_normal(30)  # better with larger T
     model = MultiTaskModel(x, task, y, 2, 1, max_iter=30, seed=0)
-    rec = recommend(model, np.array([0.5, 0.5]), x)
+    rec = recommend(model, np.array([0.5, 0.5]), x, M_ENCODED)
     assert rec[1] < 0.8, rec  # not at T's far corner, where nothing was flown
 
 

@@ -1,8 +1,9 @@
 """Parameter space θ = (m, T, δ_opt): encoding to [0, 1]³ and the initial design (DESIGN §9).
 
-The domain comes from :mod:`mjswarm.params` (M_RANGE, T_RANGE, DELTA_RANGE). Encoded coordinates are
-``x = (x_m, x_T, x_δ)`` with ``x_m = (m − m_lo)/(m_hi − m_lo)`` on the grid of integer m and the two
-continuous parameters mapped linearly. The task index is a separate integer feature, never encoded.
+The domain comes from :mod:`mjswarm.params` (M_RANGE, T_RANGE, DELTA_RANGE); the encoding is the
+core's (:class:`tuning.core.space.Space`): ``x = (x_m, x_T, x_δ)`` with ``x_m = (m − m_lo)/(m_hi −
+m_lo)`` on the grid of integer m and the two continuous parameters mapped linearly. The task index
+is a separate integer feature, never encoded.
 """
 
 from __future__ import annotations
@@ -11,46 +12,30 @@ import numpy as np
 from scipy.stats import qmc
 
 from mjswarm.params import DELTA_RANGE, M_RANGE, T_RANGE, PlannerParams
+from tuning.core.space import DIM, Space
 
-M_VALUES: tuple[int, ...] = tuple(range(M_RANGE[0], M_RANGE[1] + 1))  # admissible m
-DIM = 3  # encoded dimensions (m, T, δ_opt)
+SPACE = Space(M_RANGE, (T_RANGE, DELTA_RANGE), int_name="m")
+assert SPACE.dim == DIM
+M_VALUES: tuple[int, ...] = SPACE.values  # admissible m
 
 
 def encode_m(m: int) -> float:
     """Encoded coordinate of segment count ``m`` in [0, 1]."""
-    if m not in M_VALUES:
-        raise ValueError(f"m: expected one of {M_VALUES}, got {m!r}")
-    return (m - M_RANGE[0]) / (M_RANGE[1] - M_RANGE[0])
+    return SPACE.encode_int(m)
 
 
-M_ENCODED: tuple[float, ...] = tuple(encode_m(m) for m in M_VALUES)  # grid of x_m
+M_ENCODED: tuple[float, ...] = SPACE.levels  # grid of x_m
 
 
 def encode(params: PlannerParams) -> np.ndarray:
     """θ → x ∈ [0, 1]³ (shape (3,))."""
-    return np.array(
-        [
-            encode_m(params.m),
-            (params.T - T_RANGE[0]) / (T_RANGE[1] - T_RANGE[0]),
-            (params.delta_opt - DELTA_RANGE[0]) / (DELTA_RANGE[1] - DELTA_RANGE[0]),
-        ]
-    )
+    return SPACE.encode(params.m, (params.T, params.delta_opt))
 
 
 def decode(x: np.ndarray) -> PlannerParams:
     """Decode x ∈ [0, 1]³ (3,) to θ; m rounded to the nearest admissible value, x clipped."""
-    x = np.asarray(x, dtype=float)
-    if x.shape != (DIM,) or not np.all(np.isfinite(x)):
-        raise ValueError(f"x: expected 3 finite coordinates, got {x!r}")
-    x = np.clip(x, 0.0, 1.0)
-    m = int(round(M_RANGE[0] + x[0] * (M_RANGE[1] - M_RANGE[0])))
-    t_val = T_RANGE[0] + x[1] * (T_RANGE[1] - T_RANGE[0])
-    d_val = DELTA_RANGE[0] + x[2] * (DELTA_RANGE[1] - DELTA_RANGE[0])
-    return PlannerParams(
-        m=m,
-        T=float(min(max(t_val, T_RANGE[0]), T_RANGE[1])),
-        delta_opt=float(min(max(d_val, DELTA_RANGE[0]), DELTA_RANGE[1])),
-    )
+    m, (t_val, d_val) = SPACE.decode(x)
+    return PlannerParams(m=m, T=t_val, delta_opt=d_val)
 
 
 def initial_design(tasks: list[int], per_task: int, seed: int) -> list[tuple[PlannerParams, int]]:

@@ -23,7 +23,7 @@ from mjswarm.params import ParamSet, PlannerParams
 from tuning.campaign.loop import Data, Pending, Settings
 from tuning.core.acquire import log_ei, maximise, recommend
 from tuning.core.model import DTYPE, GPModel
-from tuning.space import decode, initial_design
+from tuning.space import M_ENCODED, decode, initial_design
 
 
 def imputed_table(model: GPModel, data: Data) -> tuple[np.ndarray, np.ndarray]:
@@ -128,7 +128,7 @@ class AverageApproach:
                     np.array([p[0] for p in believed]), np.array([p[1] for p in believed])
                 )
             )
-            ((x, _),) = maximise(log_ei(current, weights, [best_f]), settings.polish)
+            ((x, _),) = maximise(log_ei(current, weights, [best_f]), M_ENCODED, settings.polish)
             taken = flown_tasks(x, data, believed)
             points.append((x, choose_task(current, data, x, taken)))
         return points
@@ -137,5 +137,4 @@ class AverageApproach:
         """One θ for all tasks (see :func:`tuning.core.acquire.recommend`)."""
         assert model is not None
         weights = np.full(model.n_tasks, 1.0 / model.n_tasks)
-        return ParamSet(shared=decode(recommend(model, weights, data.x)))
-
+        return ParamSet(shared=decode(recommend(model, weights, data.x, M_ENCODED)))

@@ -79,4 +79,3 @@ class RandomApproach:
             mine = np.flatnonzero(data.task == t)
             per_task[task] = decode(data.x[mine[np.argmax(data.y[mine])]])
         return ParamSet(per_task=per_task)
-

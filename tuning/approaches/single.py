@@ -24,7 +24,7 @@ from mjswarm.params import ParamSet, PlannerParams
 from tuning.campaign.loop import Data, Pending, Settings
 from tuning.core.acquire import maximise, recommend, ucb
 from tuning.core.model import GPModel
-from tuning.space import M_VALUES, decode, initial_design
+from tuning.space import M_ENCODED, M_VALUES, decode, initial_design
 
 DELTA = 0.1  # GP-UCB confidence parameter δ
 DOMAIN_SIZE = len(M_VALUES) * 100**2  # |D| of the discretised domain
@@ -74,7 +74,7 @@ class SingleTaskApproach:
             )
         b = beta(round_index, settings.beta_scale)
         tasks = min(size, model.n_tasks)
-        best = maximise(ucb(model, np.eye(model.n_tasks)[:tasks], b), settings.polish)
+        best = maximise(ucb(model, np.eye(model.n_tasks)[:tasks], b), M_ENCODED, settings.polish)
         return [(x, t) for t, (x, _) in enumerate(best)]
 
     def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
@@ -84,7 +84,6 @@ class SingleTaskApproach:
         for t, task in enumerate(settings.tasks):
             mine = data.x[data.task == t]
             evaluated = mine if len(mine) else data.x
-            x = recommend(model, np.eye(model.n_tasks)[t], evaluated)
+            x = recommend(model, np.eye(model.n_tasks)[t], evaluated, M_ENCODED)
             per_task[task] = decode(x)
         return ParamSet(per_task=per_task)
-

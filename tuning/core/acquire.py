@@ -20,7 +20,7 @@ log h(z)) and GP-UCB on the posterior of each scalarisation in original units.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import cache
 
 import numpy as np
@@ -30,7 +30,7 @@ from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
 from tuning.core.model import DTYPE, GPModel
-from tuning.space import DIM, M_ENCODED
+from tuning.core.space import DIM
 
 Transform = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 SCREEN_FLOPS = 4e9  # flops of one grid screen (triangular solve n²·points)
@@ -38,17 +38,17 @@ MIN_RES, MAX_RES = 9, 33  # grid points per continuous axis
 LCB_KAPPA = 2.0  # recommendation: posterior standard deviations below the mean (see recommend)
 
 
-def resolution(n_obs: int) -> int:
-    """Grid points per continuous axis for a model of ``n_obs`` observations."""
-    r = math.isqrt(int(SCREEN_FLOPS / (len(M_ENCODED) * max(n_obs, 1) ** 2)))
+def resolution(n_obs: int, n_levels: int) -> int:
+    """Grid points per continuous axis for a model of ``n_obs`` observations, ``n_levels`` of m."""
+    r = math.isqrt(int(SCREEN_FLOPS / (n_levels * max(n_obs, 1) ** 2)))
     return int(min(MAX_RES, max(MIN_RES, r)))
 
 
 @cache
-def grid(res: int) -> torch.Tensor:
-    """All m values × a res × res grid of encoded (T, δ_opt) → (6·res², 3)."""
+def grid(res: int, levels: tuple[float, ...]) -> torch.Tensor:
+    """All m ``levels`` (encoded) × a res × res grid of encoded (T, δ_opt) → (L·res², 3)."""
     lin = torch.linspace(0.0, 1.0, res, dtype=DTYPE)
-    return torch.cartesian_prod(torch.tensor(M_ENCODED, dtype=DTYPE), lin, lin)
+    return torch.cartesian_prod(torch.tensor(levels, dtype=DTYPE), lin, lin)
 
 
 class Objectives:
@@ -87,17 +87,19 @@ class Objectives:
 
 
 def maximise(
-    objectives: Objectives, polish: int = 3, maxiter: int = 10
+    objectives: Objectives, levels: Sequence[float], polish: int = 3, maxiter: int = 10
 ) -> list[tuple[np.ndarray, float]]:
     """Maximise every objective over the domain; per objective the maximiser (3,) and its value.
 
     Args:
         objectives: the k objectives.
+        levels: the encoded values of m (:attr:`tuning.core.space.Space.levels`).
         polish: best-per-m grid points refined by gradient, per objective.
         maxiter: L-BFGS-B iterations of the polish.
     """
-    pts = grid(resolution(objectives.n_obs))
-    masks = [pts[:, 0] == m for m in M_ENCODED]
+    levels = tuple(levels)
+    pts = grid(resolution(objectives.n_obs, len(levels)), levels)
+    masks = [pts[:, 0] == m for m in levels]
     starts, start_idx = [], []
     with torch.no_grad():
         kernels = objectives.exact.kernels(pts)
@@ -171,7 +173,11 @@ def ucb(model: GPModel, weights: np.ndarray, beta: float) -> Objectives:
 
 
 def recommend(
-    model: GPModel, weights: np.ndarray, evaluated: np.ndarray, kappa: float = LCB_KAPPA
+    model: GPModel,
+    weights: np.ndarray,
+    evaluated: np.ndarray,
+    levels: Sequence[float],
+    kappa: float = LCB_KAPPA,
 ) -> np.ndarray:
     """Recommended encoded θ (3,) for Σ_t weights[t]·f_t given the evaluated θ (k, 3).
 
@@ -183,7 +189,7 @@ def recommend(
     """
     lcb = Objectives(model, weights, lambda mean, sd, idx: mean - kappa * sd)
     evaluated = torch.tensor(np.asarray(evaluated, dtype=float).reshape(-1, DIM), dtype=DTYPE)
-    ((x_dom, v_dom),) = maximise(lcb)
+    ((x_dom, v_dom),) = maximise(lcb, levels)
     with torch.no_grad():
         zeros = torch.zeros(len(evaluated), dtype=torch.long)
         mean_e, sd_e = lcb.posterior(evaluated, zeros)

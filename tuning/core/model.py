@@ -45,7 +45,7 @@ from gpytorch.priors import LogNormalPrior
 from threadpoolctl import threadpool_limits
 
 from tuning.core.posterior import Component, ExactPosterior
-from tuning.space import DIM
+from tuning.core.space import DIM
 
 DTYPE = torch.float64
 MODELS = ("mtgp", "independent")  # --model: multi-task GP, or one GP per task (baseline)
