@@ -20,7 +20,8 @@ import numpy as np
 import torch
 
 from mjswarm.params import ParamSet, PlannerParams
-from tuning.campaign.loop import Data, Pending, Settings
+from tuning.approaches.base import Data, Pending
+from tuning.campaign.settings import Settings
 from tuning.core.acquire import log_ei, maximise, recommend
 from tuning.core.model import DTYPE, GPModel
 from tuning.space import M_ENCODED, decode, initial_design
@@ -88,7 +89,7 @@ def choose_task(
 
 
 class AverageApproach:
-    """The average approach as a campaign :class:`~tuning.campaign.loop.Approach`."""
+    """The average approach as a campaign :class:`~tuning.approaches.base.Approach`."""
 
     name = "average"
     uses_model = True

@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from mjswarm.params import ParamSet, PlannerParams
-from tuning.campaign.loop import Data, Pending, Settings
+from tuning.approaches.base import Data, Pending
+from tuning.campaign.settings import Settings
 from tuning.core.model import GPModel
 from tuning.space import decode, encode, random_params
 
@@ -39,7 +40,7 @@ def best_average(data: Data, n_tasks: int) -> np.ndarray:
 
 
 class RandomApproach:
-    """Random search as a campaign :class:`~tuning.campaign.loop.Approach` (no model)."""
+    """Random search as a campaign :class:`~tuning.approaches.base.Approach` (no model)."""
 
     name = "random"
     uses_model = False

@@ -21,7 +21,8 @@ import math
 import numpy as np
 
 from mjswarm.params import ParamSet, PlannerParams
-from tuning.campaign.loop import Data, Pending, Settings
+from tuning.approaches.base import Data, Pending
+from tuning.campaign.settings import Settings
 from tuning.core.acquire import maximise, recommend, ucb
 from tuning.core.model import GPModel
 from tuning.space import M_ENCODED, M_VALUES, decode, initial_design
@@ -40,7 +41,7 @@ def beta(n: int, scale: float = 0.05) -> float:
 
 
 class SingleTaskApproach:
-    """The single-task approach as a campaign :class:`~tuning.campaign.loop.Approach`."""
+    """The single-task approach as a campaign :class:`~tuning.approaches.base.Approach`."""
 
     name = "single"
     uses_model = True

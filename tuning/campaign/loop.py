@@ -36,7 +36,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import torch
@@ -44,6 +44,7 @@ from threadpoolctl import threadpool_limits
 
 from mjswarm.errors import ConfigError
 from mjswarm.params import ParamSet, PlannerParams, write_param_file
+from tuning.approaches.base import Approach, Data
 from tuning.campaign import confirm
 from tuning.campaign.executor import Executor
 from tuning.campaign.objective import EvalRecord, EvalSpec, penalty_from, reward
@@ -53,57 +54,6 @@ from tuning.core.model import GPModel, make_model
 from tuning.space import DIM, decode, encode
 
 SEED_STRIDE = 100_000  # evaluation seed = seed·SEED_STRIDE + evaluation index
-
-
-@dataclass
-class Data:
-    """Finished evaluations as model data: encoded θ (n, 3), model task (n,), reward (n,) −s."""
-
-    x: np.ndarray
-    task: np.ndarray
-    y: np.ndarray
-    penalty: float | None
-
-    def __len__(self) -> int:
-        return len(self.y)
-
-
-Pending = list[tuple[np.ndarray, int]]  # (encoded θ (3,), model task index) still being flown
-
-
-class Approach(Protocol):
-    """What differs between the approaches."""
-
-    name: str
-    uses_model: bool  # False: propose and recommend get model None
-
-    def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
-        """Round 0: (θ, base task) pairs."""
-        ...
-
-    def per_iteration(self, settings: Settings) -> int:
-        """Evaluations one unit of ``--iterations`` buys."""
-        ...
-
-    def batch_size(self, settings: Settings) -> int:
-        """Evaluations per round."""
-        ...
-
-    def propose(
-        self,
-        model: GPModel | None,
-        data: Data,
-        settings: Settings,
-        round_index: int,
-        size: int,
-        pending: Pending,
-    ) -> list[tuple[np.ndarray, int]]:
-        """``size`` points (encoded θ (3,), model task index) to evaluate next."""
-        ...
-
-    def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
-        """Recommended parameter set from the final model and data."""
-        ...
 
 
 def confirm_seed(campaign_seed: int, position: int) -> int:

@@ -31,6 +31,7 @@ from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import DEFAULT_BACKEND, N_BASE_TASKS, PLANNER_BACKENDS, load_param_file
 from mjswarm.scenario.environment import load_environment
+from tuning.approaches.registry import make_approach
 from tuning.campaign.executor import EXECUTORS, make_executor
 from tuning.campaign.objective import OBJECTIVES
 from tuning.campaign.progress import ProgressLine
@@ -39,15 +40,7 @@ from tuning.campaign.store import check_storage
 from tuning.paper import evaluate as ev
 
 if TYPE_CHECKING:
-    from tuning.campaign.loop import Approach
-
-# Each approach's class, imported (with torch) only once its command line has been checked.
-APPROACH_CLASSES = {
-    "average": ("tuning.approaches.average", "AverageApproach"),
-    "single": ("tuning.approaches.single", "SingleTaskApproach"),
-    "random": ("tuning.approaches.random", "RandomApproach"),
-}
-
+    from tuning.approaches.base import Approach
 
 def _tasks(text: str) -> tuple[int, ...]:
     try:
@@ -166,14 +159,6 @@ def default_study(approach: str, model: str) -> str:
     return approach if model == "mtgp" else f"{approach}-{model}"
 
 
-def load_approach(name: str) -> Approach:
-    """The approach object of ``name`` (imports its module, and with it torch)."""
-    import importlib
-
-    module, cls = APPROACH_CLASSES[name]
-    return getattr(importlib.import_module(module), cls)()
-
-
 def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -> int:
     """Run the CLI for ``approach`` (an approach or its name); bad input → one line, exit 2.
 
@@ -223,7 +208,7 @@ def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -
         )
         check_storage(storage)
         if isinstance(approach, str):
-            approach = load_approach(approach)
+            approach = make_approach(approach)
         from tuning.campaign.loop import Campaign
 
         executor = make_executor(args.executor, args.workers, args.address)

@@ -35,6 +35,7 @@ from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_o
 from mjswarm.compute import resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import DEFAULT_BACKEND, ParamSet, load_param_file, parse_param_set
+from tuning.approaches.registry import make_approach
 from tuning.campaign import confirm
 from tuning.campaign.executor import EXECUTORS, Executor, OnDone, make_executor
 from tuning.campaign.objective import EvalRecord, EvalSpec
@@ -44,7 +45,8 @@ from tuning.paper import evaluate as ev
 from tuning.paper.evalstore import EvaluationStore, StoredMission
 
 if TYPE_CHECKING:  # the campaign machinery (torch) is imported once the command line is checked
-    from tuning.campaign.loop import Approach, Campaign
+    from tuning.approaches.base import Approach
+    from tuning.campaign.loop import Campaign
 
 PROG = "python -m tuning.reproduce"
 
@@ -115,17 +117,7 @@ def report_path(out: Path) -> Path:
 
 def approach_of(plan: CampaignPlan) -> Approach:
     """The campaign approach object of ``plan``."""
-    if plan.approach == "average":
-        from tuning.approaches.average import AverageApproach
-
-        return AverageApproach()
-    if plan.approach == "single":
-        from tuning.approaches.single import SingleTaskApproach
-
-        return SingleTaskApproach()
-    from tuning.approaches.random import RandomApproach
-
-    return RandomApproach()
+    return make_approach(plan.approach)
 
 
 def settings_of(
