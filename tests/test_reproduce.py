@@ -19,12 +19,13 @@ from scipy import stats
 
 from mjswarm.params import load_param_file
 from tuning.campaign.store import Study
+from tuning.paper import campaigns, compare, plans
 from tuning.paper import report as rp
 from tuning.paper import reproduce as rr
 from tuning.paper.evalstore import EvaluationStore, StoredMission, check_evaluation_storage
 
 REPO = Path(__file__).resolve().parent.parent
-TINY = rr.SCALES["tiny"]
+TINY = plans.SCALES["tiny"]
 
 
 def command(out: Path, *extra: str) -> list[str]:
@@ -48,8 +49,8 @@ def count(path: Path, sql: str) -> int:
 def finished_rows(out: Path) -> dict[tuple[str, int], tuple]:
     """(study, index) → (finished time, result) of every finished campaign evaluation."""
     rows = {}
-    for plan in rr.CAMPAIGNS:
-        path = rr.study_path(out, plan.name)
+    for plan in plans.CAMPAIGNS:
+        path = plans.study_path(out, plan.name)
         if not path.exists():
             continue
         db = sqlite3.connect(path)
@@ -66,7 +67,7 @@ def finished_rows(out: Path) -> dict[tuple[str, int], tuple]:
 
 
 def mission_rows(out: Path) -> dict[tuple, tuple]:
-    path = rr.evaluation_path(out)
+    path = plans.evaluation_path(out)
     if not path.exists():
         return {}
     db = sqlite3.connect(path)
@@ -100,7 +101,7 @@ def kill_when(out: Path, ready, timeout: float = 900.0) -> None:
 def tiny(tmp_path_factory):
     """A tiny reproduction killed in the evaluation and in the single-task campaign, resumed."""
     out = tmp_path_factory.mktemp("repro") / "results"
-    evaluation, single = rr.evaluation_path(out), rr.study_path(out, "single")
+    evaluation, single = plans.evaluation_path(out), plans.study_path(out, "single")
     kill_when(out, lambda: count(evaluation, "SELECT COUNT(*) FROM missions") >= 3)
     first = {"campaign": finished_rows(out), "missions": mission_rows(out)}
     kill_when(out, lambda: count(single, "SELECT COUNT(*) FROM evaluations "
@@ -117,26 +118,26 @@ def test_killed_twice_loses_and_repeats_nothing(tiny):
     first, second = tiny["kills"]
     per_set = len(TINY.sizes) * TINY.scenarios * TINY.trials
     # The first kill hit the evaluation after the average campaign, the second the single-task one.
-    assert 0 < len(first["missions"]) < per_set * (len(rr.FIXED_SETS) + 1)
+    assert 0 < len(first["missions"]) < per_set * (len(plans.FIXED_SETS) + 1)
     assert 0 < sum(k[0] == "single" for k in second["campaign"]) < rr.Reproduction(
-        out, TINY).campaign_total(rr.CAMPAIGNS[1])  # fmt: skip
+        out, TINY).campaign_total(plans.CAMPAIGNS[1])  # fmt: skip
     for kill in (first, second):  # what was stored before a kill is kept as it was, not re-flown
         for key, row in kill["campaign"].items():
             assert final_campaign[key] == row
         for key, row in kill["missions"].items():
             assert final_missions[key] == row
     repro = rr.Reproduction(out, TINY)
-    for plan in rr.CAMPAIGNS:
+    for plan in plans.CAMPAIGNS:
         indices = sorted(i for name, i in final_campaign if name == plan.name)
         assert indices == list(range(repro.campaign_total(plan)))
-        assert count(rr.study_path(out, plan.name),
+        assert count(plans.study_path(out, plan.name),
                      "SELECT COUNT(*) FROM evaluations WHERE status = 'running'") == 0  # fmt: skip
     expected = {
         (j.set_name, j.size, j.scenario_index, j.trial)
         for j in repro.evaluation_jobs(repro.ready_sets())
     }
     assert set(final_missions) == expected
-    assert len(expected) == per_set * (len(rr.FIXED_SETS) + len(rr.CAMPAIGNS))
+    assert len(expected) == per_set * (len(plans.FIXED_SETS) + len(plans.CAMPAIGNS))
 
 
 def test_missions_were_flown_in_mujoco_and_are_reported(tiny):
@@ -176,12 +177,12 @@ def _expected_cell(times: list[float], flown: int) -> str:
 
 
 def test_table2_equals_values_recomputed_from_the_csv(tiny):
-    text = rr.report_path(tiny["out"]).read_text()
+    text = plans.report_path(tiny["out"]).read_text()
     header, rows = _table(text, "## Mission time by swarm size")
-    labels = {v: k for k, v in rp.set_labels(rp.load_campaigns(rr.Reproduction(
+    labels = {v: k for k, v in rp.set_labels(campaigns.load_campaigns(rr.Reproduction(
         tiny["out"], TINY))).items()}  # fmt: skip
     csv_rows = list(csv.DictReader((tiny["out"] / "results.csv").open()))
-    paper = rp.paper_table2()
+    paper = compare.paper_table2()
     checked = 0
     for row in rows:
         size = int(row[0])
@@ -193,11 +194,11 @@ def test_table2_equals_values_recomputed_from_the_csv(tiny):
             times = [float(r["mission_time"]) for r in mine if r["success"] == "true"]
             assert cell == _expected_cell(times, len(mine))
             checked += 1
-    assert checked == len(TINY.sizes) * (len(rr.FIXED_SETS) + len(rr.CAMPAIGNS))
+    assert checked == len(TINY.sizes) * (len(plans.FIXED_SETS) + len(plans.CAMPAIGNS))
 
 
 def test_paired_differences_equal_values_recomputed_from_the_csv(tiny):
-    text = rr.report_path(tiny["out"]).read_text()
+    text = plans.report_path(tiny["out"]).read_text()
     _, rows = _table(text, "## Single-task − average, paired")
     by = {(r["set"], r["size"], r["scenario"], r["trial"]): r
           for r in csv.DictReader((tiny["out"] / "results.csv").open())}  # fmt: skip
@@ -221,9 +222,9 @@ def test_paired_differences_equal_values_recomputed_from_the_csv(tiny):
 
 def test_table1_and_cost_table_equal_the_databases(tiny):
     out = tiny["out"]
-    text = rr.report_path(out).read_text()
+    text = plans.report_path(out).read_text()
     _, rows = _table(text, "## Parameters found")
-    db = sqlite3.connect(rr.evaluation_path(out))
+    db = sqlite3.connect(plans.evaluation_path(out))
     sets = {n: json.loads(p) for n, p in db.execute("SELECT name, params FROM sets")}
     db.close()
     shown = {}
@@ -231,7 +232,7 @@ def test_table1_and_cost_table_equal_the_databases(tiny):
     for r in rows:
         current = r[0] or current
         shown[(current, r[1])] = r[2:5]
-    for plan in rr.CAMPAIGNS:
+    for plan in plans.CAMPAIGNS:
         stored = sets[plan.name]
         per_task = stored.get("per_task") or {"all": stored["params"]}
         for task, theta in per_task.items():
@@ -241,8 +242,8 @@ def test_table1_and_cost_table_equal_the_databases(tiny):
         written = load_param_file(out / f"{plan.name}_params.yaml").to_yaml_dict()
         assert json.loads(json.dumps(written)) == stored
     _, cost = _table(text, "## Convergence and cost")
-    for plan, row in zip(rr.CAMPAIGNS, cost, strict=True):
-        path = rr.study_path(out, plan.name)
+    for plan, row in zip(plans.CAMPAIGNS, cost, strict=True):
+        path = plans.study_path(out, plan.name)
         mine = f"study = '{plan.name}'"  # the campaign's own, not its confirmation flights
         n = count(path, f"SELECT COUNT(*) FROM evaluations WHERE status != 'running' AND {mine}")
         cpu = count(path, f"SELECT ROUND(SUM(cpu_s)) FROM evaluations WHERE {mine}")
@@ -256,7 +257,7 @@ def test_table1_and_cost_table_equal_the_databases(tiny):
 
 def test_rerun_of_a_finished_pipeline_flies_nothing_and_rewrites_the_report(tiny):
     out = tiny["out"]
-    report = rr.report_path(out)
+    report = plans.report_path(out)
     report.unlink()
     before = finished_rows(out), mission_rows(out)
     done = subprocess.run(command(out), cwd=REPO, capture_output=True, text=True, timeout=600)
@@ -287,7 +288,7 @@ def test_every_stored_mission_names_the_cpu_that_flew_it(tiny):
     hosts = {json.loads(r[1])["host"] for r in mission_rows(tiny["out"]).values() if r[1]}
     hosts |= {json.loads(r[1])["host"] for r in finished_rows(tiny["out"]).values() if r[1]}
     assert hosts == {cpu_description()}
-    runs = EvaluationStore(rr.evaluation_path(tiny["out"]), rr.evaluation_meta(
+    runs = EvaluationStore(plans.evaluation_path(tiny["out"]), plans.evaluation_meta(
         TINY, "modelled", None)).runs()  # fmt: skip
     assert all(cpu_description() in r["host"] for r in runs)
 
@@ -323,22 +324,22 @@ def test_output_folder_that_cannot_be_written_is_refused(tmp_path):
 
 def test_study_from_other_settings_is_refused_before_anything_flies(tmp_path):
     out = tmp_path / "r"
-    other = rr.settings_of(rr.CAMPAIGNS[1], rr.SCALES["reduced"], "modelled", None)
-    Study(rr.study_path(out, "single"), "single", "single", other.identity()).close()
+    other = plans.settings_of(plans.CAMPAIGNS[1], plans.SCALES["reduced"], "modelled", None)
+    Study(plans.study_path(out, "single"), "single", "single", other.identity()).close()
     res = _bad(["--out", str(out), "--scale", "tiny"])
     _one_line_exit_2(res, "different settings")
     assert "init_per_task" in res.stderr
-    assert count(rr.study_path(out, "average"), "SELECT COUNT(*) FROM evaluations") == 0
-    assert not rr.evaluation_path(out).exists()
+    assert count(plans.study_path(out, "average"), "SELECT COUNT(*) FROM evaluations") == 0
+    assert not plans.evaluation_path(out).exists()
 
 
 def test_evaluation_from_other_settings_is_refused(tmp_path):
     out = tmp_path / "r"
-    EvaluationStore(rr.evaluation_path(out), rr.evaluation_meta(rr.SCALES["reduced"], "modelled",
-                                                               None)).close()  # fmt: skip
+    meta = plans.evaluation_meta(plans.SCALES["reduced"], "modelled", None)
+    EvaluationStore(plans.evaluation_path(out), meta).close()
     _one_line_exit_2(_bad(["--out", str(out), "--scale", "tiny"]), "other settings")
-    for plan in rr.CAMPAIGNS:
-        assert count(rr.study_path(out, plan.name), "SELECT COUNT(*) FROM evaluations") == 0
+    for plan in plans.CAMPAIGNS:
+        assert count(plans.study_path(out, plan.name), "SELECT COUNT(*) FROM evaluations") == 0
 
 
 def test_a_study_file_of_another_kind_is_refused(tmp_path):
@@ -366,7 +367,7 @@ def test_paired_differences_skip_failures_and_unmatched_missions():
         _mission("single", 2, 1, 0, None), _mission("average", 2, 1, 0, 9.0),
         _mission("single", 4, 0, 0, 10.0),  # no partner
     ]  # fmt: skip
-    pairs = rp.paired(rows, "single", "average")
+    pairs = compare.paired(rows, "single", "average")
     assert set(pairs) == {2}
     s = pairs[2]
     assert (s.n, s.flown) == (2, 3)
@@ -375,7 +376,7 @@ def test_paired_differences_skip_failures_and_unmatched_missions():
 
 
 def test_table2_counts_failures_against_success_only():
-    cells = rp.table2([_mission("a", 2, 0, 0, 10.0), _mission("a", 2, 0, 1, None)])
+    cells = compare.table2([_mission("a", 2, 0, 0, 10.0), _mission("a", 2, 0, 1, None)])
     cell = cells[("a", 2)]
     assert (cell.n, cell.flown, cell.mean, cell.ci95) == (1, 2, 10.0, None)
     assert cell.text() == "10.00 (1/2)"
@@ -405,7 +406,7 @@ def test_evaluation_store_keeps_sets_and_refuses_a_changed_one(tmp_path):
 def test_scales_paper_and_reduced_sizes():
     repro_sizes = {}
     for name in ("paper", "reduced"):
-        s = rr.SCALES[name]
+        s = plans.SCALES[name]
         average = s.init_per_task * 6 + s.iterations
         single = s.init_per_task * 6 + s.iterations * 6
         repro_sizes[name] = (average, single, len(s.sizes) * s.scenarios * s.trials)
@@ -430,13 +431,13 @@ def test_every_recommendation_is_its_confirmation_s_best_flown_candidate(tiny):
     out = tiny["out"]
     repro = rr.Reproduction(out, TINY)
     sets = repro.evaluation.sets()
-    _, table = _table(rr.report_path(out).read_text(), "## Recommendations flown")
+    _, table = _table(plans.report_path(out).read_text(), "## Recommendations flown")
     shown = {(r[0], r[1], r[3]): (r[4], r[5]) for r in table}
-    labels = {p.name: p.label for p in rr.CAMPAIGNS}
-    for plan in rr.CAMPAIGNS:
+    labels = {p.name: p.label for p in plans.CAMPAIGNS}
+    for plan in plans.CAMPAIGNS:
         total = repro.campaign_total(plan)
         assert repro.confirmed(plan, total)
-        db = sqlite3.connect(rr.study_path(out, plan.name))
+        db = sqlite3.connect(plans.study_path(out, plan.name))
         try:
             flights = db.execute(
                 "SELECT m, T, delta_opt, status, result FROM evaluations "

@@ -19,12 +19,14 @@ from scipy import stats
 from test_reproduce import _table, count, finished_rows, mission_rows
 
 from mjswarm.compute import load_profile
+from tuning.cli import reproduce as reproduce_command
+from tuning.paper import plans
 from tuning.paper import reproduce as rr
 from tuning.paper import sweep as sw
 
 REPO = Path(__file__).resolve().parent.parent
 SPEEDS = (0.5, 3.0)
-TINY = rr.SCALES["tiny"]
+TINY = plans.SCALES["tiny"]
 LARGE = (4,)  # the larger half of the tiny evaluation's sizes (2, 4)
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
@@ -40,7 +42,7 @@ def snapshot(out: Path) -> dict[float, tuple]:
     """Per speed: finished campaign rows, evaluation missions and the number of runs stored."""
     return {
         s: (finished_rows(sw.speed_dir(out, s)), mission_rows(sw.speed_dir(out, s)),
-            count(rr.evaluation_path(sw.speed_dir(out, s)), "SELECT COUNT(*) FROM runs"))
+            count(plans.evaluation_path(sw.speed_dir(out, s)), "SELECT COUNT(*) FROM runs"))
         for s in SPEEDS
     }  # fmt: skip
 
@@ -49,7 +51,7 @@ def snapshot(out: Path) -> dict[float, tuple]:
 def sweep(tmp_path_factory):
     """A tiny sweep interrupted by Ctrl-C in the first speed's first campaign, then resumed."""
     out = tmp_path_factory.mktemp("sweep") / "sweep"
-    first = rr.study_path(sw.speed_dir(out, SPEEDS[0]), "average")
+    first = plans.study_path(sw.speed_dir(out, SPEEDS[0]), "average")
     proc = subprocess.Popen(command(out), cwd=REPO, start_new_session=True, text=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
     t0 = time.monotonic()
@@ -92,8 +94,8 @@ def test_every_speed_is_a_complete_reproduction_with_its_own_profile(sweep):
         for m in repro.evaluation.missions():  # flown on this speed's profile
             assert m.result is None or m.result["compute_profile"] == profile.name
         repro.evaluation.close()
-        assert "**Status: complete.**" in rr.report_path(sw.speed_dir(out, speed)).read_text()
-    assert "**Status: complete.**" in rr.report_path(out).read_text()
+        assert "**Status: complete.**" in plans.report_path(sw.speed_dir(out, speed)).read_text()
+    assert "**Status: complete.**" in plans.report_path(out).read_text()
     assert (out / "sweep.png").stat().st_size > 10_000
 
 
@@ -107,7 +109,7 @@ def test_the_speed_divides_what_each_ccp_iteration_is_charged(sweep):
 
 
 def _results(out: Path, speed: float) -> dict[tuple, dict]:
-    db = sqlite3.connect(rr.evaluation_path(sw.speed_dir(out, speed)))
+    db = sqlite3.connect(plans.evaluation_path(sw.speed_dir(out, speed)))
     try:
         return {tuple(r[:4]): json.loads(r[4]) for r in db.execute(
             "SELECT set_name, size, scenario, trial, result FROM missions WHERE status = 'ok'")}
@@ -117,7 +119,7 @@ def _results(out: Path, speed: float) -> dict[tuple, dict]:
 
 def test_rerun_of_a_finished_sweep_flies_nothing_and_rewrites_the_same_report(sweep):
     out = sweep["out"]
-    report = rr.report_path(out)
+    report = plans.report_path(out)
     text = report.read_text()
     report.unlink()
     before = snapshot(out)
@@ -128,7 +130,7 @@ def test_rerun_of_a_finished_sweep_flies_nothing_and_rewrites_the_same_report(sw
 
 
 def _stored(folder: Path) -> tuple[dict, dict]:
-    db = sqlite3.connect(rr.evaluation_path(folder))
+    db = sqlite3.connect(plans.evaluation_path(folder))
     try:
         sets = {n: json.loads(p) for n, p in db.execute("SELECT name, params FROM sets")}
         missions = {tuple(r[:4]): r[4:] for r in db.execute(
@@ -159,7 +161,8 @@ def _paired_cells(missions: dict, a: str, b: str, sizes) -> list[str]:
 
 def test_comparisons_table_equals_values_recomputed_from_the_databases(sweep):
     out = sweep["out"]
-    header, rows = _table(rr.report_path(out).read_text(), "## Comparisons against onboard speed")
+    text = plans.report_path(out).read_text()
+    header, rows = _table(text, "## Comparisons against onboard speed")
     assert header[1] == "single − average, 4 drones [s]"
     assert [r[0] for r in rows] == [sw.label(s) for s in SPEEDS]
     pairs = 0
@@ -178,7 +181,7 @@ def test_comparisons_table_equals_values_recomputed_from_the_databases(sweep):
 
 def test_theta_tables_equal_the_stored_sets(sweep):
     out = sweep["out"]
-    text = rr.report_path(out).read_text()
+    text = plans.report_path(out).read_text()
     _, rows = _table(text, "## Tuned θ against onboard speed")
     shown = {(r[0], r[1]): r[2:5] for r in rows}
     _, per_task = _table(text, "Single-task θ per base task")
@@ -186,7 +189,7 @@ def test_theta_tables_equal_the_stored_sets(sweep):
     for speed in SPEEDS:
         sets, _ = _stored(sw.speed_dir(out, speed))
         s = sw.label(speed)
-        for plan in rr.CAMPAIGNS:
+        for plan in plans.CAMPAIGNS:
             stored = sets[plan.name]
             if plan.name != "single":
                 theta = stored["params"]
@@ -207,7 +210,7 @@ def _refused(capsys, tmp_path: Path, *argv: str, needle: str) -> None:
     """In this process (fast): ``main`` refuses ``argv`` with one line, writes nothing."""
     out = tmp_path / "s"
     try:
-        status = rr.main(["--quiet", "--out", str(out), "--scale", "tiny", *argv])
+        status = reproduce_command.main(["--quiet", "--out", str(out), "--scale", "tiny", *argv])
     except SystemExit as stop:  # argparse's own refusals
         status = stop.code
     assert status == 2
@@ -270,5 +273,5 @@ def test_a_second_sweep_on_the_same_folder_is_refused(tmp_path):
     finally:
         lock.close()
     assert res.returncode == 2 and "another tuning.reproduce" in res.stderr, res.stderr
-    assert count(rr.study_path(sw.speed_dir(out, SPEEDS[0]), "average"),
+    assert count(plans.study_path(sw.speed_dir(out, SPEEDS[0]), "average"),
                  "SELECT COUNT(*) FROM evaluations") == 0  # fmt: skip

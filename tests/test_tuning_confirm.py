@@ -164,11 +164,12 @@ def test_the_shortlist_keeps_the_rule_first_and_ranks_distinct_evaluated_theta()
 def test_a_rule_set_flown_before_its_confirmation_is_kept_under_its_own_name(tmp_path, capsys):
     import time
 
+    from tuning.paper import plans
     from tuning.paper import reproduce as rr
     from tuning.paper.evalstore import StoredMission
 
-    repro = rr.Reproduction(tmp_path / "results", rr.SCALES["tiny"])
-    plan = rr.CAMPAIGNS[0]
+    repro = rr.Reproduction(tmp_path / "results", plans.SCALES["tiny"])
+    plan = plans.CAMPAIGNS[0]
     rule = {"params": {"m": 4, "T": 1.5, "delta_opt": 0.1}}
     confirmed = {"params": {"m": 5, "T": 1.2, "delta_opt": 0.05}}
     repro.add_campaign_set(plan, {"recommended": rule, "rule": rule})  # flown unconfirmed
@@ -176,9 +177,9 @@ def test_a_rule_set_flown_before_its_confirmation_is_kept_under_its_own_name(tmp
                                                1.0, 1.0, time.time()))  # fmt: skip
     repro.add_campaign_set(plan, {"recommended": confirmed, "rule": rule})
     sets = repro.evaluation.sets()
-    assert sets[plan.name] == confirmed and sets[rr.rule_set_name(plan.name)] == rule
+    assert sets[plan.name] == confirmed and sets[plans.rule_set_name(plan.name)] == rule
     (kept,) = repro.evaluation.missions()
-    assert kept.set_name == rr.rule_set_name(plan.name) and kept.mission_time == 9.5
+    assert kept.set_name == plans.rule_set_name(plan.name) and kept.mission_time == 9.5
     assert "kept as 'average-rule'" in capsys.readouterr().err
     # A recommendation that differs from a confirmed stored set keeps the stored one (flown).
     other = {"params": {"m": 6, "T": 1.0, "delta_opt": 0.05}}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
-from tuning.cli.campaign import evaluate_main
+from tuning.cli.evaluate import main as evaluate_main
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from tuning.paper.reproduce import main
+from tuning.cli.reproduce import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -122,3 +122,15 @@ class Settings:
         # The profile by content: a study refuses to resume under other coefficients.
         out["compute_profile"] = resolve_profile(self.compute_profile).to_dict()
         return out
+
+
+def compute_profile_spec(spec: str | None) -> str | None:
+    """The --compute-profile value, checked now, a file made absolute (workers may cd)."""
+    if spec is None:
+        return None
+    try:
+        resolve_profile(spec)
+    except ConfigError as err:
+        raise ConfigError(f"--compute-profile: {err}") from None
+    path = Path(spec)
+    return str(path.resolve()) if path.suffix in (".yaml", ".yml") or "/" in spec else spec

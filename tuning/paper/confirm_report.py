@@ -19,9 +19,10 @@ import numpy as np
 from tuning.campaign import confirm
 from tuning.campaign.loop import study_penalty
 from tuning.paper.evalstore import StoredMission
+from tuning.paper.plans import rule_set_name, study_path
 
 if TYPE_CHECKING:
-    from tuning.paper.report import CampaignData
+    from tuning.paper.campaigns import CampaignData
     from tuning.paper.reproduce import Reproduction
 
 
@@ -32,8 +33,6 @@ def shared(c: CampaignData, repro: Reproduction) -> bool:
 
 def flown(c: CampaignData, repro: Reproduction) -> list[confirm.Flown] | None:
     """The finished confirmation of campaign ``c``'s whole budget (None: none stored)."""
-    from tuning.paper.reproduce import study_path
-
     settings = repro.settings[c.plan.name]
     path = study_path(repro.out, c.plan.name)
     if not c.complete or not confirm.finished(path, confirm.study_name(c.plan.name, c.total)):
@@ -84,8 +83,6 @@ def section(
     paired: Any,
 ) -> list[str]:
     """The section's lines; ``paired(missions, a, b)`` → per-size paired statistics."""
-    from tuning.paper.reproduce import rule_set_name
-
     lines = [
         "## Recommendations flown on their own objective",
         "",

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mjswarm.compute import resolve_profile, shipped_profiles
-from tuning.paper import report as rp
+from tuning.paper import compare
 from tuning.paper import sweep_report as sr
 
 if TYPE_CHECKING:
@@ -51,7 +51,8 @@ def profile_named(stored: dict[str, Any]) -> str | None:
 
 def siblings(repro: Reproduction) -> tuple[list[Reproduction], list[str]]:
     """The sibling reproductions of ``repro`` (opened, no flight) and notes on skipped folders."""
-    from tuning.paper.reproduce import Reproduction, evaluation_path
+    from tuning.paper.plans import evaluation_path
+    from tuning.paper.reproduce import Reproduction
 
     here = repro.out.resolve()
     base = here.name
@@ -75,10 +76,10 @@ def siblings(repro: Reproduction) -> tuple[list[Reproduction], list[str]]:
     return found, notes
 
 
-def _cell(s: rp.Stat, a: str, b: str) -> str:
+def _cell(s: compare.Stat, a: str, b: str) -> str:
     if s.mean is None:
         return "—"
-    return f"{rp._signed(s)} ({s.n}/{s.flown}; {rp._significance(s, a, b)})"
+    return f"{compare._signed(s)} ({s.n}/{s.flown}; {compare._significance(s, a, b)})"
 
 
 def _theta(raw: dict[str, Any] | None, name: str) -> str:
@@ -147,7 +148,7 @@ def section(repro: Reproduction) -> list[str]:
         cells = []
         for r in regimes:
             missions = r.evaluation.missions()
-            cells.append(_cell(rp.paired_over(missions, a, b, chosen), a, b))
+            cells.append(_cell(compare.paired_over(missions, a, b, chosen), a, b))
         where = sr.span_text(chosen) + " drones"
         row(f"{a} − {b}, {where} [s]", cells)
     lines += ["", *[f"- {text}" for text in changes(regimes, sizes, large)]]
@@ -165,11 +166,11 @@ def changes(regimes: Sequence[Reproduction], sizes: Sequence[int], large: Sequen
         name1 = resolve_profile(other.compute_profile).name
         for a, b, span in POINTS:
             chosen = large if span == "large" else sizes
-            s0 = rp.paired_over(first.evaluation.missions(), a, b, chosen)
-            s1 = rp.paired_over(other.evaluation.missions(), a, b, chosen)
+            s0 = compare.paired_over(first.evaluation.missions(), a, b, chosen)
+            s1 = compare.paired_over(other.evaluation.missions(), a, b, chosen)
             if s0.mean is None or s1.mean is None:
                 continue
-            v0, v1 = rp._significance(s0, a, b), rp._significance(s1, a, b)
+            v0, v1 = compare._significance(s0, a, b), compare._significance(s1, a, b)
             verdict = "the same verdict" if v0 == v1 else f"{v1} on `{name1}`, {v0} here"
             out.append(
                 f"{a} − {b} ({sr.span_text(chosen)} drones): {s0.mean:+.2f} s on `{name0}` "

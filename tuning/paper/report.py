@@ -16,197 +16,45 @@ from __future__ import annotations
 import csv
 import datetime as dt
 import math
-from collections.abc import Collection, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from mjswarm.compute import resolve_profile
-from mjswarm.errors import read_yaml
 from mjswarm.params import (
     DEFAULT_BACKEND,
-    N_BASE_TASKS,
-    ParamSet,
     PlannerLimits,
     load_param_file,
     parse_param_set,
     write_param_file,
 )
-from tuning.campaign.loop import plot_convergence
-from tuning.campaign.store import StoredEval, Study
 from tuning.paper import confirm_report
 from tuning.paper import evaluate as ev
+from tuning.paper.campaigns import CampaignData, load_campaigns
+from tuning.paper.compare import (
+    COMPARISONS,
+    PAPER_SETS,
+    Stat,
+    _percent,
+    _signed,
+    _significance,
+    _theta_of,
+    paired,
+    paper_table2,
+    table2,
+)
 from tuning.paper.evalstore import StoredMission
+from tuning.paper.figures import write_figures
+from tuning.paper.findings import budget_findings, findings
+from tuning.paper.plans import FIXED_SETS, report_path
 
 if TYPE_CHECKING:
-    from tuning.paper.reproduce import CampaignPlan, Reproduction
+    from tuning.paper.reproduce import Reproduction
 
-PAPER_TABLE2 = ev.DEFAULTS_DIR / "paper_table2.yaml"  # the paper's Table 2 mission times
-PAPER_SETS = {"average": "paper_average", "single": "paper_single"}  # campaign → paper set
 CSV_FIELDS = (
     "set", "size", "scenario", "trial", "scenario_seed", "seed", "success", "status", "reason",
     "mission_time", "min_separation", "cpu_time", "wall_time",
 )  # fmt: skip
-
-
-def paper_table2() -> dict[str, dict[int, float]]:
-    """The paper's Table 2: approach (average, single) → swarm size → mean T_m (s)."""
-    raw = read_yaml(PAPER_TABLE2, "paper table")["mission_time"]
-    return {k: {int(n): float(t) for n, t in v.items()} for k, v in raw.items()}
-
-
-@dataclass(frozen=True)
-class CampaignData:
-    """One campaign as stored: its plan, settings, evaluations and rounds."""
-
-    plan: CampaignPlan
-    total: int  # evaluations at this scale
-    evals: list[StoredEval]
-    rounds: list[dict[str, Any]]
-    n_design: int
-
-    @property
-    def finished(self) -> list[StoredEval]:
-        """Evaluations with a record, in index order."""
-        return [e for e in self.evals if e.record is not None]
-
-    @property
-    def complete(self) -> bool:
-        """Every evaluation of the budget finished."""
-        return len(self.finished) >= self.total
-
-    def repeats(self) -> int:
-        """Finished evaluations whose (θ, task) had been flown before in the campaign."""
-        seen: set[tuple] = set()
-        n = 0
-        for e in self.finished:
-            key = (e.spec.task, int(e.spec.params["m"]), e.spec.params["T"],
-                   e.spec.params["delta_opt"])  # fmt: skip
-            n += key in seen
-            seen.add(key)
-        return n
-
-    def eval_cpu(self) -> float:
-        """s, host CPU of the finished evaluations."""
-        return float(sum(e.record.cpu_s for e in self.finished))
-
-    def optimiser_cpu(self) -> float:
-        """s, host CPU of the decisions (GP fits and acquisition) over every round."""
-        return float(sum(r["optimiser_cpu_s"] for r in self.rounds))
-
-    def cumulative(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per finished evaluation (index order): count, campaign CPU so far (s), task-mean best.
-
-        The task-mean best is the mean over the base tasks of the best successful mission time
-        observed so far on each (nan until every task has a success). The CPU charges each round's
-        decision to its first evaluation.
-        """
-        optimiser = {r["round"]: r["optimiser_cpu_s"] for r in self.rounds}
-        charged: set[int] = set()
-        best = np.full(N_BASE_TASKS, np.inf)
-        count, cpu, mean_best, spent = [], [], [], 0.0
-        for k, e in enumerate(self.finished, start=1):
-            if e.round not in charged:
-                spent += optimiser.get(e.round, 0.0)
-                charged.add(e.round)
-            spent += e.record.cpu_s
-            if e.record.success:
-                best[e.spec.task] = min(best[e.spec.task], e.record.mission_time)
-            count.append(k)
-            cpu.append(spent)
-            mean_best.append(float(best.mean()) if np.isfinite(best).all() else math.nan)
-        return np.array(count), np.array(cpu), np.array(mean_best)
-
-
-def load_campaigns(repro: Reproduction) -> list[CampaignData]:
-    """Every campaign of the reproduction as stored (studies opened with their settings)."""
-    from tuning.paper.reproduce import CAMPAIGNS, study_path
-
-    out = []
-    for plan in CAMPAIGNS:
-        settings = repro.settings[plan.name]
-        study = Study(study_path(repro.out, plan.name), plan.name, plan.approach,
-                      settings.identity())  # fmt: skip
-        try:
-            evals, rounds = study.evaluations(), study.rounds()
-        finally:
-            study.close()
-        n_design = settings.init_per_task * len(settings.tasks)
-        out.append(CampaignData(plan, repro.campaign_total(plan), evals, rounds, n_design))
-    return out
-
-
-@dataclass(frozen=True)
-class Stat:
-    """Mean ± 95 % t half-width of successful mission times, and success counts."""
-
-    n: int  # values (successful missions, or pairs)
-    flown: int  # missions flown (or pairs attempted)
-    mean: float | None
-    ci95: float | None
-
-    def text(self, with_success: bool = True) -> str:
-        """``mean ± ci (succ/flown)`` as the tables print it."""
-        if self.mean is None:
-            value = "—"
-        elif self.ci95 is None:
-            value = f"{self.mean:.2f}"
-        else:
-            value = f"{self.mean:.2f} ± {self.ci95:.2f}"
-        return f"{value} ({self.n}/{self.flown})" if with_success else value
-
-
-def stat(values: Sequence[float], flown: int) -> Stat:
-    """:class:`Stat` of ``values`` out of ``flown``."""
-    if not values:
-        return Stat(0, flown, None, None)
-    mean, ci = ev.t_interval(values)
-    return Stat(len(values), flown, mean, ci)
-
-
-def table2(missions: Sequence[StoredMission]) -> dict[tuple[str, int], Stat]:
-    """(set, size) → statistics of its missions."""
-    groups: dict[tuple[str, int], list[StoredMission]] = {}
-    for m in missions:
-        groups.setdefault((m.set_name, m.size), []).append(m)
-    return {
-        key: stat([m.mission_time for m in rows if m.success], len(rows))
-        for key, rows in groups.items()
-    }
-
-
-def paired(missions: Sequence[StoredMission], a: str, b: str) -> dict[int, Stat]:
-    """Per size, statistics of T_m(a) − T_m(b) over (scenario, trial) where both flew.
-
-    ``n`` counts the pairs in which both succeeded (the differences), ``flown`` the pairs flown.
-    """
-    out: dict[int, Stat] = {}
-    for size in sorted({m.size for m in missions if m.set_name == a}):
-        s = paired_over(missions, a, b, {size})
-        if s.flown:
-            out[size] = s
-    return out
-
-
-def paired_over(missions: Sequence[StoredMission], a: str, b: str, sizes: Collection[int]) -> Stat:
-    """Statistics of T_m(a) − T_m(b) pooled over ``sizes``, paired per (size, scenario, trial).
-
-    ``n`` counts the pairs in which both succeeded (the differences), ``flown`` the pairs flown.
-    """
-    by_key = {m.key: m for m in missions}
-    diffs, flown = [], 0
-    for m in missions:
-        if m.set_name != a or m.size not in sizes:
-            continue
-        other = by_key.get((b, m.size, m.scenario, m.trial))
-        if other is None:
-            continue
-        flown += 1
-        if m.success and other.success:
-            diffs.append(m.mission_time - other.mission_time)
-    return stat(diffs, flown)
 
 
 def write_csv(path: Path, missions: Sequence[StoredMission]) -> None:
@@ -230,17 +78,6 @@ def _theta(p: dict[str, Any] | None) -> list[str]:
     if p is None:
         return ["", "", ""]
     return [str(int(p["m"])), f"{p['T']:.3f}", f"{p['delta_opt']:.3f}"]
-
-
-def _theta_of(param_set: ParamSet | None, task: int | None) -> dict[str, Any] | None:
-    """θ of ``task`` (None: the shared θ) in ``param_set`` as a dict, or None."""
-    if param_set is None:
-        return None
-    if param_set.shared is not None:
-        return param_set.shared.as_dict()
-    if task is None or param_set.per_task is None or task not in param_set.per_task:
-        return None
-    return param_set.per_task[task].as_dict()
 
 
 def _rows_table1(sets: dict[str, dict[str, Any]], campaigns: Sequence[CampaignData]) -> list[str]:
@@ -294,12 +131,6 @@ def _num(value: float | None, digits: int = 2) -> str:
     return "" if value is None else f"{value:.{digits}f}"
 
 
-def _signed(s: Stat) -> str:
-    if s.mean is None:
-        return "—"
-    return f"{s.mean:+.2f}" + ("" if s.ci95 is None else f" ± {s.ci95:.2f}")
-
-
 def _rows_paired(pairs: dict[int, Stat], sizes: Sequence[int]) -> list[str]:
     paper = paper_table2()
     lines = [
@@ -325,17 +156,6 @@ def _rows_paired(pairs: dict[int, Stat], sizes: Sequence[int]) -> list[str]:
     return lines
 
 
-def _significance(s: Stat, first: str = "first", second: str = "second") -> str:
-    """Which of a − b is faster when the 95 % interval excludes 0 ("no" if it does not)."""
-    if s.mean is None or s.ci95 is None:
-        return "—"
-    if s.mean + s.ci95 < 0:
-        return f"yes: {first} faster"
-    if s.mean - s.ci95 > 0:
-        return f"yes: {second} faster"
-    return "no"
-
-
 def _rows_comparisons(
     comparisons: dict[tuple[str, str], dict[int, Stat]], sizes: Sequence[int]
 ) -> list[str]:
@@ -350,10 +170,6 @@ def _rows_comparisons(
             cols.append("" if st is None else f"{_signed(st)} ({st.n}/{st.flown})")
         lines.append(f"| {size} | " + " | ".join(cols) + " |")
     return lines
-
-
-def _percent(part: float, whole: float) -> str:
-    return f"{100 * part / whole:.1f} %" if whole else "—"
 
 
 def _rows_planner(missions: Sequence[StoredMission], names: Sequence[str],
@@ -402,303 +218,10 @@ def _rows_cost(campaigns: Sequence[CampaignData]) -> list[str]:
     return lines
 
 
-def _plot_convergence_all(path: Path, campaigns: Sequence[CampaignData]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax_n, ax_cpu) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
-    for c in campaigns:
-        count, cpu, best = c.cumulative()
-        if not np.isfinite(best).any():
-            continue
-        ax_n.step(count, best, where="post", label=c.plan.label)
-        ax_cpu.step(cpu, best, where="post", label=c.plan.label)
-    from matplotlib.ticker import NullFormatter
-
-    if campaigns:
-        ax_n.axvline(campaigns[0].n_design, color="grey", linestyle=":", label="end of design")
-    ax_n.set_xlabel("evaluations")
-    ax_cpu.set_xlabel("campaign CPU [s]: missions + optimiser")
-    ax_cpu.set_xscale("log")
-    ax_cpu.xaxis.set_minor_formatter(NullFormatter())
-    ax_n.set_ylabel("task-mean best T_m so far [s]")
-    ax_n.legend(fontsize=8)
-    for ax in (ax_n, ax_cpu):
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def _plot_paired(path: Path, pairs: dict[str, dict[int, Stat]]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for i, (label, per) in enumerate(pairs.items()):
-        sizes = [s for s, v in sorted(per.items()) if v.mean is not None]
-        x = np.array(sizes, dtype=float) + 0.1 * (i - (len(pairs) - 1) / 2)
-        y = [per[s].mean for s in sizes]
-        err = [per[s].ci95 or 0.0 for s in sizes]
-        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=label)
-    paper = paper_table2()
-    sizes = sorted(paper["single"])
-    ax.plot(sizes, [paper["single"][s] - paper["average"][s] for s in sizes], "k--", marker="x",
-            label="paper: single − average")  # fmt: skip
-    ax.axhline(0.0, color="grey", linewidth=0.8)
-    ax.set_xlabel("swarm size [drones]")
-    ax.set_ylabel("paired difference of T_m [s] (95 % CI)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def _stat_cells(cells: dict[tuple[str, int], Stat], names: Sequence[str]) -> list[ev.Cell]:
-    return [
-        ev.Cell(name, size, s.flown, s.n, s.mean, s.ci95, None)
-        for name in names
-        for (n, size), s in sorted(cells.items(), key=lambda kv: kv[0][1])
-        if n == name
-    ]
-
-
 def _when(t: float | None) -> str:
     if t is None:
         return "—"
     return dt.datetime.fromtimestamp(t, tz=dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
-
-
-def _paper_diffs(paper: dict[str, dict[int, float]], sizes: Sequence[int]) -> str:
-    """The paper's single − average per size, as text."""
-    return ", ".join(
-        f"{paper['single'][n] - paper['average'][n]:+.2f} s at {n}"
-        for n in sizes
-        if n in paper["single"] and n in paper["average"]
-    )
-
-
-COMPARISONS: tuple[tuple[str, str], ...] = (  # paired (a, b): T_m(a) − T_m(b), same missions
-    ("single", "average"),
-    ("average", "independent"),
-    ("average", "random"),
-    ("single", "hand_tuned"),
-    ("average", "paper_average"),
-    ("single", "paper_single"),
-)
-
-
-def pair_summary(per: dict[int, Stat], a: str, b: str) -> str:
-    """Where ``a`` or ``b`` is significantly faster (95 % interval of a − b excludes 0)."""
-    faster = [n for n, v in sorted(per.items()) if _significance(v) == "yes: first faster"]
-    slower = [n for n, v in sorted(per.items()) if _significance(v) == "yes: second faster"]
-    tied = [n for n in sorted(per) if n not in faster and n not in slower]
-    parts = []
-    if faster:
-        parts.append(f"{a} faster at {', '.join(map(str, faster))} drones")
-    if slower:
-        parts.append(f"{b} faster at {', '.join(map(str, slower))} drones")
-    if tied:
-        parts.append(f"no significant difference at {', '.join(map(str, tied))}")
-    return "; ".join(parts)
-
-
-def _bound_note(theta: dict[str, Any]) -> str:
-    from mjswarm.params import DELTA_RANGE, T_RANGE
-
-    notes = []
-    for key, (lo, hi), name in (("T", T_RANGE, "T"), ("delta_opt", DELTA_RANGE, "δ_opt")):
-        span = hi - lo
-        if theta[key] <= lo + 0.01 * span:
-            notes.append(f"{name} at the lower bound of the domain")
-        elif theta[key] >= hi - 0.01 * span:
-            notes.append(f"{name} at the upper bound of the domain")
-    return "" if not notes else " (" + ", ".join(notes) + ")"
-
-
-def table1_findings(sets: dict[str, dict[str, Any]]) -> list[str]:
-    """Sentences comparing the θ found with the paper's Table 1."""
-    out = []
-    for name, paper_name in PAPER_SETS.items():
-        if name not in sets:
-            continue
-        found = parse_param_set(sets[name], name)
-        ref = load_param_file(ev.DEFAULT_SETS[paper_name])
-        keys: list[int | None] = sorted(ref.per_task) if ref.per_task else [None]
-        parts = []
-        for key in keys:
-            mine, theirs = _theta_of(found, key), _theta_of(ref, key)
-            if mine is None or theirs is None:
-                continue
-            where = "" if key is None else f"task {key}: "
-            parts.append(
-                f"{where}m {int(mine['m'])} vs {int(theirs['m'])}, T {mine['T']:.2f} vs "
-                f"{theirs['T']:.2f} s, δ_opt {mine['delta_opt']:.3f} vs "
-                f"{theirs['delta_opt']:.3f} s{_bound_note(mine)}"
-            )
-        same_m = sum(
-            1
-            for key in keys
-            if (_theta_of(found, key) or {}).get("m") == (_theta_of(ref, key) or {}).get("m")
-        )
-        out.append(
-            f"**Table 1, {name} approach** (here vs the paper): "
-            + "; ".join(parts)
-            + f". m agrees in {same_m} of {len(keys)}."
-        )
-    return out
-
-
-def _share(c: CampaignData) -> str:
-    return _percent(c.optimiser_cpu(), c.eval_cpu() + c.optimiser_cpu())
-
-
-def budget_findings(
-    sets: dict[str, dict[str, Any]], missions: Sequence[StoredMission]
-) -> list[str]:
-    """Why a tuned δ_opt sits at the domain's lower bound, from the evaluation's planner stats."""
-    from mjswarm.params import DELTA_RANGE
-
-    out = []
-    for name in PAPER_SETS:
-        if name not in sets:
-            continue
-        found = parse_param_set(sets[name], name)
-        thetas = [found.shared] if found.shared else list((found.per_task or {}).values())
-        low = [p for p in thetas if p is not None and p.delta_opt <= DELTA_RANGE[0] * 1.01]
-        res = [m.result for m in missions if m.set_name == name and m.result is not None]
-        replans = sum(r["replans"] for r in res)
-        if not low or not replans:
-            continue
-        starved = sum(r["starvation"] for r in res)
-        per = sum(r["accepted_iterations"] for r in res) / replans
-        hand = [m.result for m in missions if m.set_name == "hand_tuned" and m.result is not None]
-        hand_replans = sum(r["replans"] for r in hand)
-        hand_theta = load_param_file(ev.DEFAULT_SETS["hand_tuned"]).shared
-        compare = (
-            ""
-            if not hand_replans or hand_theta is None
-            else f" (the hand-tuned δ_opt = {hand_theta.delta_opt:g} s: "
-            f"{sum(r['accepted_iterations'] for r in hand) / hand_replans:.2f})"
-        )
-        out.append(
-            f"**Why δ_opt sits at its lower bound** ({name} set, {len(low)} of {len(thetas)} θ): "
-            f"over its evaluation missions {_percent(starved, replans)} of the replans were "
-            f"starved and a replan accepted {per:.2f} CCP iterations on average{compare}. The "
-            "convex–concave iterations converge within what the shortest budget buys on the "
-            f"modelled onboard computer (profile `{res[0].get('compute_profile', 'default')}`), "
-            "so a longer δ_opt only adds latency: a plan starts δ_opt after its replan. A slower "
-            "onboard computer (`--compute-scale`, or a profile of the paper's) is expected to "
-            "move the optimum up; not measured here."
-        )
-    return out
-
-
-def findings(
-    campaigns: Sequence[CampaignData],
-    sets: dict[str, dict[str, Any]],
-    cells: dict[tuple[str, int], Stat],
-    comparisons: dict[tuple[str, str], dict[int, Stat]],
-    sizes: Sequence[int],
-) -> list[str]:
-    """The point-by-point comparison with the paper, as sentences computed from the data."""
-    paper = paper_table2()
-    pairs = comparisons.get(("single", "average"), {})
-    transfer = comparisons.get(("average", "independent"), {})
-    out: list[str] = table1_findings(sets)
-    small = [s for s in sizes if s <= 4 and s in pairs and pairs[s].mean is not None]
-    large = [s for s in sizes if s >= 8 and s in pairs and pairs[s].mean is not None]
-    if small:
-        text = ", ".join(f"{_signed(pairs[s])} s at {s}" for s in small)
-        sig = [s for s in small if _significance(pairs[s]).startswith("yes")]
-        verdict = (
-            "agrees (no size with a 95 % interval excluding 0)"
-            if not sig
-            else f"differs at {', '.join(map(str, sig))} drones (interval excludes 0)"
-        )
-        out.append(
-            "**Small swarms (2–4 drones).** The paper: comparable, a slight advantage for the "
-            f"average set (single − average {_paper_diffs(paper, small)}). "
-            f"Here single − average is {text}: {verdict}."
-        )
-    if large:
-        text = ", ".join(f"{_signed(pairs[s])} s at {s}" for s in large)
-        faster = [s for s in large if _significance(pairs[s]) == "yes: first faster"]
-        slower = [s for s in large if _significance(pairs[s]) == "yes: second faster"]
-        means = [pairs[s].mean for s in large]
-        growing = all(b <= a for a, b in zip(means, means[1:], strict=False))
-        if len(faster) == len(large):
-            verdict = "agrees: the single-task set is faster at every size, significantly"
-        elif slower:
-            verdict = (f"does not agree: the average set is significantly faster at "
-                       f"{', '.join(map(str, slower))} drones")  # fmt: skip
-        elif faster:
-            verdict = (f"agrees in part: significant at {', '.join(map(str, faster))} drones, "
-                       "within the noise elsewhere")  # fmt: skip
-        else:
-            verdict = "not reproduced: no size with a 95 % interval excluding 0"
-        gap = "the gap grows with the swarm" if growing else "the gap does not grow monotonically"
-        out.append(
-            "**Large swarms (8–12 drones).** The paper: the single-task set is consistently faster "
-            "and the gap grows with the swarm "
-            f"({_paper_diffs(paper, large)}). "
-            f"Here single − average is {text}: {verdict}; {gap}."
-        )
-    by = {c.plan.name: c for c in campaigns}
-    if "average" in by and "single" in by and by["average"].finished and by["single"].finished:
-        a, s = by["average"], by["single"]
-        ratio = (s.eval_cpu() + s.optimiser_cpu()) / max(a.eval_cpu() + a.optimiser_cpu(), 1e-9)
-        per_eval = (s.eval_cpu() / len(s.finished)) / max(a.eval_cpu() / len(a.finished), 1e-9)
-        state = "" if a.complete and s.complete else " (so far; a campaign is not finished)"
-        out.append(
-            "**Cost.** The paper: the single-task approach needs nearly an order of magnitude more "
-            f"computation. Here its campaign CPU is {ratio:.1f}× the average approach's{state}: "
-            f"{len(s.finished)} vs {len(a.finished)} missions, {per_eval:.2f}× the CPU per "
-            f"mission; the optimiser's share of the campaign CPU is {_share(s)} (single) and "
-            f"{_share(a)} (average)."
-        )
-    if transfer:
-        text = ", ".join(f"{_signed(v)} s at {k}" for k, v in sorted(transfer.items()))
-        sig = [k for k, v in transfer.items() if _significance(v).startswith("yes")]
-        out.append(
-            "**Transfer of the multi-task GP** (not in the paper). The same average approach with "
-            "one independent GP per task, at the same number of evaluations: MTGP − independent "
-            f"is {text}: {pair_summary(transfer, 'the multi-task GP', 'independent GPs')}"
-            + (
-                " — at this budget the task covariance buys no measurable mission time."
-                if not sig
-                else "."
-            )
-        )
-    ours = [(n, cells[("average", n)].mean) for n in sizes if ("average", n) in cells]
-    ours = [(n, t) for n, t in ours if t is not None]
-    if ours:
-        text = ", ".join(f"{t:.2f} vs {paper['average'][n]:.2f} s at {n}" for n, t in ours
-                         if n in paper["average"])  # fmt: skip
-        out.append(
-            "**Absolute mission times** of the average set, here vs the paper: " + text + ". "
-            "The vehicles, controllers, limits and solvers differ, and the random chords of the "
-            "circle scenarios are not the paper's, so only the comparisons between sets carry over."
-        )
-    for (a, b), per in comparisons.items():
-        if (a, b) in (("single", "average"), ("average", "independent")) or not per:
-            continue
-        out.append(f"**{a} vs {b}** (paired, same missions): {pair_summary(per, a, b)}.")
-    for c in campaigns:
-        count, _, best = c.cumulative()
-        if len(best) and np.isfinite(best[-1]):
-            design = best[min(c.n_design, len(best)) - 1]
-            out.append(
-                f"**Convergence, {c.plan.label}.** Mean over tasks of the best T_m observed: "
-                + (f"{design:.2f} s after the initial design, " if np.isfinite(design) else "")
-                + f"{best[-1]:.2f} s after {count[-1]} evaluations."
-            )
-    return out
 
 
 def _cpus_of(results: list[dict[str, Any] | None]) -> str:
@@ -746,8 +269,6 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
 
     ``appendix``: lines of further sections, written at the end.
     """
-    from tuning.paper.reproduce import FIXED_SETS, report_path
-
     out = repro.out
     out.mkdir(parents=True, exist_ok=True)
     campaigns = load_campaigns(repro)
@@ -761,7 +282,6 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
     cells = table2(missions)
     comparisons = {(a, b): paired(missions, a, b) for a, b in COMPARISONS}
     pairs = comparisons[("single", "average")]
-    transfer = comparisons[("average", "independent")]
     write_csv(out / "results.csv", missions)
     for c in campaigns:
         if c.plan.name in sets:
@@ -773,14 +293,7 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
                 parse_param_set(sets[c.plan.name], c.plan.name),
                 comment,
             )
-    _plot_convergence_all(out / "convergence.png", campaigns)
-    for c in campaigns:
-        if c.finished:
-            plot_convergence(c.evals, c.rounds, repro.settings[c.plan.name],
-                             out / f"convergence_{c.plan.name}.png", c.plan.label)  # fmt: skip
-    if cells:
-        ev.write_plot(out / "mission_time.png", _stat_cells(cells, names))
-    _plot_paired(out / "paired.png", {"single − average": pairs, "MTGP − independent": transfer})
+    write_figures(out, repro, campaigns, cells, names, comparisons)
 
     per_set = len(scale.sizes) * scale.scenarios * scale.trials
     expected = per_set * (len(FIXED_SETS) + len(campaigns))

@@ -21,9 +21,7 @@ the average approach decides :data:`BATCH` points per round whatever the worker 
 
 from __future__ import annotations
 
-import argparse
 import math
-import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -31,18 +29,30 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_outputs
-from mjswarm.compute import resolve_profile
+from mjswarm.cli import check_outputs
 from mjswarm.errors import ConfigError
-from mjswarm.params import DEFAULT_BACKEND, ParamSet, load_param_file, parse_param_set
+from mjswarm.params import ParamSet, load_param_file, parse_param_set
 from tuning.approaches.registry import make_approach
 from tuning.campaign import confirm
-from tuning.campaign.executor import EXECUTORS, Executor, OnDone, make_executor
+from tuning.campaign.executor import Executor, OnDone
 from tuning.campaign.objective import EvalRecord, EvalSpec
 from tuning.campaign.progress import ProgressLine
-from tuning.campaign.settings import CONFIRM_CANDIDATES, Settings
 from tuning.paper import evaluate as ev
 from tuning.paper.evalstore import EvaluationStore, StoredMission
+from tuning.paper.plans import (
+    CAMPAIGNS,
+    EVALUATION_SEED,
+    FIXED_SETS,
+    MISSION_WALL_LIMIT,
+    CampaignPlan,
+    Scale,
+    evaluation_meta,
+    evaluation_path,
+    report_path,
+    rule_set_name,
+    settings_of,
+    study_path,
+)
 
 if TYPE_CHECKING:  # the campaign machinery (torch) is imported once the command line is checked
     from tuning.approaches.base import Approach
@@ -51,110 +61,9 @@ if TYPE_CHECKING:  # the campaign machinery (torch) is imported once the command
 PROG = "python -m tuning.reproduce"
 
 
-@dataclass(frozen=True)
-class Scale:
-    """Size of a reproduction: campaign budgets and the evaluation grid."""
-
-    name: str
-    init_per_task: int  # initial design points per base task (paper: 18)
-    iterations: int  # N_max (paper: 350): evaluations after the design; single: rounds of 6
-    sizes: tuple[int, ...]  # swarm sizes of the evaluation (paper: 2..12 by 2)
-    scenarios: int  # random circle scenarios per size (paper: 3)
-    trials: int  # mission seeds per scenario (paper: 5)
-    confirm: int = CONFIRM_CANDIDATES  # candidates flown to confirm each recommendation
-
-
-SCALES: dict[str, Scale] = {
-    "paper": Scale("paper", 18, 350, ev.DEFAULT_SIZES, 3, 5),
-    "reduced": Scale("reduced", 3, 35, ev.DEFAULT_SIZES, 3, 1),  # ~1/10 of the campaigns' cost
-    "tiny": Scale("tiny", 1, 1, (2, 4), 1, 2, 2),  # the whole pipeline in a few minutes (tests)
-}
-
-
-@dataclass(frozen=True)
-class CampaignPlan:
-    """One campaign of the reproduction: its study (and set) name, approach and GP model."""
-
-    name: str  # study name, storage <out>/<name>.db and evaluation set name
-    approach: str  # average | single | random
-    model: str  # mtgp | independent (unused by random)
-    label: str  # how the report names it
-
-
-CAMPAIGNS: tuple[CampaignPlan, ...] = (
-    CampaignPlan("average", "average", "mtgp", "average MTBO"),
-    CampaignPlan("single", "single", "mtgp", "single-task MTBO"),
-    CampaignPlan("random", "random", "mtgp", "random search"),
-    CampaignPlan("independent", "average", "independent", "average, independent GPs"),
-)
-FIXED_SETS: dict[str, Path] = dict(ev.DEFAULT_SETS)  # hand-tuned and the paper's Table 1 sets
-CAMPAIGN_SEED = 0  # one seed for every campaign: average, single and independent share a design
-EVALUATION_SEED = 0  # fixes the evaluation's circle scenarios and mission seeds
-BATCH = 2  # average approach: points decided per round (fixed: decisions independent of --workers)
-EVAL_TIMEOUT = 900.0  # s of wall clock per campaign evaluation: a safety net, never reached here
-MISSION_WALL_LIMIT = 1800.0  # s of wall clock per evaluation mission (same)
-
-
-def rule_set_name(campaign: str) -> str:
-    """Evaluation set of a campaign's unconfirmed rule, when it was flown before confirmation."""
-    return f"{campaign}-rule"
-
-
-def study_path(out: Path, name: str) -> Path:
-    """The SQLite file of campaign ``name``."""
-    return out / f"{name}.db"
-
-
-def evaluation_path(out: Path) -> Path:
-    """The SQLite file of the evaluation."""
-    return out / "evaluation.db"
-
-
-def report_path(out: Path) -> Path:
-    """The report: ``<out>.md`` beside the folder (``docs/results`` → ``docs/results.md``)."""
-    return out.with_name(out.name + ".md")
-
-
 def approach_of(plan: CampaignPlan) -> Approach:
     """The campaign approach object of ``plan``."""
     return make_approach(plan.approach)
-
-
-def settings_of(
-    plan: CampaignPlan, scale: Scale, compute: str, profile: str | None, confirm: int | None = None
-) -> Settings:
-    """The study settings of ``plan`` at ``scale`` (every other setting is the paper's default).
-
-    ``confirm``: candidates of the confirmation flights (None: the scale's).
-    """
-    return Settings(
-        approach=plan.approach,
-        init_per_task=scale.init_per_task,
-        seed=CAMPAIGN_SEED,
-        batch=BATCH,
-        model=plan.model,
-        recommend="average",
-        eval_timeout=EVAL_TIMEOUT,
-        compute=compute,
-        compute_profile=profile,
-        confirm=scale.confirm if confirm is None else confirm,
-    )
-
-
-def evaluation_meta(scale: Scale, compute: str, profile: str | None) -> dict[str, Any]:
-    """What fixes the evaluation's missions (stored in ``evaluation.db``, compared on resume)."""
-    return {
-        "sizes": list(scale.sizes),
-        "scenarios": scale.scenarios,
-        "trials": scale.trials,
-        "seed": EVALUATION_SEED,
-        "radius": ev.RADIUS,
-        "start_jitter": ev.START_JITTER,
-        "planner": DEFAULT_BACKEND,
-        "compute": compute,
-        "compute_profile": resolve_profile(profile).to_dict(),
-        "wall_limit": MISSION_WALL_LIMIT,
-    }
 
 
 def set_dict(param_set: ParamSet) -> dict[str, Any]:
@@ -516,131 +425,3 @@ def hold_lock(out: Path) -> Any:
         handle.close()
         raise ConfigError(f"--out {out}: another tuning.reproduce is running there") from None
     return handle
-
-
-def parser() -> argparse.ArgumentParser:
-    """The command line."""
-    from tuning.cli.campaign import add_compute_flags
-
-    p = OneLineParser(
-        prog=PROG,
-        description="reproduce the paper: both MTBO campaigns, the baselines, the evaluation, "
-        "and the report written from the stored data (resumable)",
-        formatter_class=DefaultsHelpFormatter,
-    )
-    p.add_argument(
-        "--out",
-        type=Path,
-        help="folder of the studies, evaluation and figures; the report is <out>.md "
-        "(default: docs/results; with --sweep docs/sweep)",
-    )
-    p.add_argument("--scale", choices=SCALES,
-                   help="paper, reduced (~1/10), tiny (default: paper; with --sweep reduced)")
-    p.add_argument("--sweep", action="store_true",
-                   help="the compute sweep: the reproduction at several onboard speeds "
-                   "(tuning.sweep), in <out>/speed-<s>/, and its report <out>.md")
-    p.add_argument("--speeds", metavar="S,S,...",
-                   help="with --sweep: onboard speedups over the calibration machine "
-                   "(default: 0.1,0.25,0.64,1.73,3)")  # fmt: skip
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel missions")
-    p.add_argument("--executor", choices=EXECUTORS, default="local")
-    p.add_argument("--address", help="Ray cluster address (with --executor ray)")
-    p.add_argument("--report-only", action="store_true",
-                   help="write the report from what is stored; fly nothing")  # fmt: skip
-    p.add_argument("--confirm", type=int, metavar="K",
-                   help="candidates flown to confirm each campaign's recommendation "
-                   f"(default: {CONFIRM_CANDIDATES}; tiny scale {SCALES['tiny'].confirm}; "
-                   "0: none)")  # fmt: skip
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
-    p.add_argument("--verify", type=int, metavar="N",
-                   help="re-fly N stored missions of --out as they were flown and report "
-                   "the drift (identical outcomes, success flips, T_m drift, CPUs)")  # fmt: skip
-    add_compute_flags(p)
-    return p
-
-
-def verify_main(args: argparse.Namespace) -> int:
-    """``--verify N``: re-fly N stored missions of ``--out``; a summary and one JSON line."""
-    from tuning.paper.verify import print_summary, verify
-
-    if args.verify < 1:
-        return bad_input(PROG, f"--verify: expected ≥ 1 missions, got {args.verify}")
-    if args.workers < 1:
-        return bad_input(PROG, f"--workers: expected ≥ 1, got {args.workers}")
-    if not args.out.is_dir():
-        return bad_input(PROG, f"--out {args.out}: no such folder")
-    studies = [study_path(args.out, plan.name) for plan in CAMPAIGNS]
-    executor = make_executor(args.executor, args.workers, args.address)
-    try:
-        summary = verify(evaluation_path(args.out), studies, args.verify, executor.run)
-    except ConfigError as err:
-        return bad_input(PROG, str(err).splitlines()[0])
-    finally:
-        executor.close()
-    print_summary(summary, print)
-    return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m tuning.reproduce``: bad input → one line, exit status 2, before any flight."""
-    from tuning.cli.campaign import compute_profile_spec
-
-    args = parser().parse_args(argv)
-    if args.sweep:
-        from tuning.paper.sweep import sweep_main
-
-        return sweep_main(args)
-    if args.speeds is not None:
-        return bad_input(PROG, "--speeds: only with --sweep")
-    args.out = Path("docs/results") if args.out is None else args.out
-    args.scale = "paper" if args.scale is None else args.scale
-    if args.verify is not None:
-        return verify_main(args)
-    try:
-        if args.workers < 1:
-            raise ConfigError(f"--workers: expected ≥ 1, got {args.workers}")
-        if args.address and args.executor != "ray":
-            raise ConfigError("--address: only with --executor ray")
-        scale = SCALES[args.scale]
-        profile = compute_profile_spec(args.compute_profile)
-        repro = Reproduction(args.out, scale, args.compute, profile, args.confirm)
-    except (ConfigError, ValueError) as err:
-        return bad_input(PROG, str(err).splitlines()[0])
-
-    def report(stage: str) -> None:
-        from tuning.paper import regimes  # imports torch: only once the input is checked
-        from tuning.paper.report import write_report
-
-        if run_id is not None:
-            repro.evaluation.end_stage(run_id, stage)
-        for plan in CAMPAIGNS:
-            checkpoint(study_path(repro.out, plan.name))
-        repro.evaluation.checkpoint()
-        path = write_report(repro, regimes.section(repro))
-        progress.note(f"report {path} written ({stage})")
-
-    run_id = None
-    if args.report_only:
-        progress = Progress(enabled=not args.quiet)
-        report("report only")
-        progress.close()
-        return 0
-    try:
-        lock = hold_lock(repro.out)
-    except ConfigError as err:
-        return bad_input(PROG, str(err))
-    executor = make_executor(args.executor, args.workers, args.address)
-    run_id = repro.evaluation.start_run(scale.name, args.workers, args.executor)
-    progress = Progress(not args.quiet, lambda: repro.evaluation.touch_run(run_id))
-    try:
-        repro.run(executor, progress, report)
-    except KeyboardInterrupt:
-        sys.stderr.write(f"{PROG}: interrupted; run the same command again to continue\n")
-        return 130
-    finally:
-        progress.close()
-        executor.close()
-        lock.close()
-    repro.evaluation.close()
-    return 0
-

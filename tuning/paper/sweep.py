@@ -31,13 +31,11 @@ what the profile models.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
-import sys
 from pathlib import Path
 
-from mjswarm.cli import bad_input, check_outputs
+from mjswarm.cli import check_outputs
 from mjswarm.compute import (
     DEFAULT_PROFILE,
     ComputeProfile,
@@ -46,7 +44,8 @@ from mjswarm.compute import (
     write_profile,
 )
 from mjswarm.errors import ConfigError
-from tuning.cli.campaign import compute_profile_spec
+from tuning.campaign.settings import compute_profile_spec
+from tuning.paper import plans
 from tuning.paper import reproduce as rr
 
 DEFAULT_SPEEDS: tuple[float, ...] = (0.1, 0.25, 0.64, 1.73, 3.0)
@@ -142,78 +141,16 @@ def open_speed(
     store it by content, the missions by name, so no path is stored.
     """
     spec = compute_profile_spec(str(ensure_profile(out, speed)))
-    return rr.Reproduction(speed_dir(out, speed), rr.SCALES[scale_name], "modelled", spec,
+    return rr.Reproduction(speed_dir(out, speed), plans.SCALES[scale_name], "modelled", spec,
                            confirm)  # fmt: skip
 
 
 def expected_missions(repro: rr.Reproduction) -> int:
     """Evaluation missions of a complete reproduction (every set on the whole grid)."""
     s = repro.scale
-    return len(s.sizes) * s.scenarios * s.trials * (len(rr.FIXED_SETS) + len(rr.CAMPAIGNS))
+    return len(s.sizes) * s.scenarios * s.trials * (len(plans.FIXED_SETS) + len(plans.CAMPAIGNS))
 
 
 def is_complete(repro: rr.Reproduction) -> bool:
     """Every campaign of ``repro`` finished and confirmed, and every evaluation mission flown."""
     return repro.is_complete()
-
-
-def sweep_main(args: argparse.Namespace) -> int:
-    """``--sweep``: bad input → one line, exit status 2, before anything flies; Ctrl-C → 130."""
-    from tuning.paper.sweep_report import write_sweep_report
-
-    prog = f"{rr.PROG} --sweep"
-    out: Path = DEFAULT_OUT if args.out is None else args.out
-    scale: str = DEFAULT_SCALE if args.scale is None else args.scale
-    try:
-        if args.verify is not None:
-            raise ConfigError("--verify: not with --sweep (verify one speed's folder)")
-        if args.compute != "modelled":
-            raise ConfigError("--compute: a sweep is modelled-mode only (the speed is modelled)")
-        if args.compute_profile is not None:
-            raise ConfigError("--compute-profile: not with --sweep (each speed has its own)")
-        if args.workers < 1:
-            raise ConfigError(f"--workers: expected ≥ 1, got {args.workers}")
-        if args.address and args.executor != "ray":
-            raise ConfigError("--address: only with --executor ray")
-        speeds = DEFAULT_SPEEDS if args.speeds is None else parse_speeds(args.speeds)
-        check_outputs(files=[("report", rr.report_path(out)), ("figure", out / "sweep.png")],
-                      dirs=[("--out", out)])  # fmt: skip
-        repros = [open_speed(out, s, scale, args.confirm) for s in speeds]  # files checked
-        done = [is_complete(r) for r in repros]
-        for r in repros:
-            r.evaluation.close()
-    except (ConfigError, ValueError) as err:
-        return bad_input(prog, str(err).splitlines()[0])
-    common = ["--scale", scale, "--workers", str(args.workers), "--executor", args.executor]
-    common += ["--address", args.address] if args.address else []
-    common += ["--quiet"] if args.quiet else []
-    common += ["--confirm", str(args.confirm)] if args.confirm is not None else []
-    lock = None
-    try:
-        if not args.report_only:
-            lock = rr.hold_lock(out)
-    except ConfigError as err:
-        return bad_input(prog, str(err))
-    try:
-        for k, (speed, complete) in enumerate(zip(speeds, done, strict=True), start=1):
-            only = args.report_only or complete
-            if not args.quiet:
-                what = "complete: report only" if complete else "report only" if only else "run"
-                sys.stderr.write(f"sweep: speed {label(speed)} ({k}/{len(speeds)}, {what}): "
-                                 f"{speed_dir(out, speed)}\n")  # fmt: skip
-            status = rr.main(["--out", str(speed_dir(out, speed)), "--compute-profile",
-                              str(profile_path(out, speed)), *common,
-                              *(["--report-only"] if only else [])])  # fmt: skip
-            if status:
-                return status  # the sub-run said why (one line), e.g. 130 after Ctrl-C
-            if not only or k == len(speeds):
-                path = write_sweep_report(out, speeds, scale, args.confirm)
-                if not args.quiet:
-                    sys.stderr.write(f"sweep: report {path} written\n")
-    except KeyboardInterrupt:
-        sys.stderr.write(f"{prog}: interrupted; run the same command again to continue\n")
-        return 130
-    finally:
-        if lock is not None:
-            lock.close()
-    return 0

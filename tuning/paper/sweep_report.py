@@ -27,9 +27,11 @@ import numpy as np
 
 from mjswarm.compute import resolve_profile
 from mjswarm.params import parse_param_set
+from tuning.paper import compare, plans
 from tuning.paper import report as rp
 from tuning.paper import reproduce as rr
 from tuning.paper import sweep as sw
+from tuning.paper.campaigns import CampaignData, load_campaigns
 from tuning.paper.evalstore import StoredMission
 
 THETA_KEYS = (("m", "m", "{:.0f}"), ("T", "T [s]", "{:.3f}"), ("delta_opt", "δ_opt [s]", "{:.3f}"))
@@ -69,17 +71,17 @@ class SpeedData:
 
     speed: float
     complete: bool
-    campaigns: list[rp.CampaignData]
+    campaigns: list[CampaignData]
     thetas: dict[str, Theta]  # campaign name → θ (finished campaigns only)
-    single_average: rp.Stat  # on the large sizes
-    transfer: rp.Stat  # average − independent over every size
+    single_average: compare.Stat  # on the large sizes
+    transfer: compare.Stat  # average − independent over every size
     success: dict[str, tuple[int, int]]  # set → (successful, flown)
-    large_time: dict[str, rp.Stat]  # set → T_m on the large sizes
+    large_time: dict[str, compare.Stat]  # set → T_m on the large sizes
 
 
 def load_speed(repro: rr.Reproduction, speed: float) -> SpeedData:
     """What the report shows of one speed, from its databases."""
-    campaigns = rp.load_campaigns(repro)
+    campaigns = load_campaigns(repro)
     missions: list[StoredMission] = repro.evaluation.missions()
     sets = repro.evaluation.sets()
     sizes = repro.scale.sizes
@@ -91,15 +93,15 @@ def load_speed(repro: rr.Reproduction, speed: float) -> SpeedData:
     large_time = {}
     for name in sets:
         mine = [m for m in missions if m.set_name == name and m.size in large]
-        large_time[name] = rp.stat([m.mission_time for m in mine if m.success], len(mine))
+        large_time[name] = compare.stat([m.mission_time for m in mine if m.success], len(mine))
     return SpeedData(
         speed=speed,
         complete=sw.is_complete(repro),
         campaigns=campaigns,
         thetas={c.plan.name: theta_of(sets[c.plan.name], c.plan.name)
                 for c in campaigns if c.plan.name in sets},  # fmt: skip
-        single_average=rp.paired_over(missions, "single", "average", large),
-        transfer=rp.paired_over(missions, "average", "independent", sizes),
+        single_average=compare.paired_over(missions, "single", "average", large),
+        transfer=compare.paired_over(missions, "average", "independent", sizes),
         success=success,
         large_time=large_time,
     )
@@ -107,7 +109,7 @@ def load_speed(repro: rr.Reproduction, speed: float) -> SpeedData:
 
 def _rate(done: tuple[int, int]) -> str:
     ok, flown = done
-    return f"{rp._percent(ok, flown)} ({ok}/{flown})" if flown else "not flown"
+    return f"{compare._percent(ok, flown)} ({ok}/{flown})" if flown else "not flown"
 
 
 def _rows_theta(data: Sequence[SpeedData]) -> list[str]:
@@ -142,8 +144,8 @@ def _rows_per_task(data: Sequence[SpeedData]) -> list[str]:
     return lines
 
 
-def _pair_cells(s: rp.Stat, a: str, b: str) -> list[str]:
-    return [rp._signed(s), f"{s.n}/{s.flown}", rp._significance(s, a, b)]
+def _pair_cells(s: compare.Stat, a: str, b: str) -> list[str]:
+    return [compare._signed(s), f"{s.n}/{s.flown}", compare._significance(s, a, b)]
 
 
 def _rows_comparisons(data: Sequence[SpeedData], large: Sequence[int], labels: dict[str, str]
@@ -245,7 +247,7 @@ def write_sweep_report(
             data.append(load_speed(repro, speed))
         finally:
             repro.evaluation.close()
-    sizes = rr.SCALES[scale].sizes
+    sizes = plans.SCALES[scale].sizes
     large = large_sizes(sizes)
     span = span_text(large)
     labels = rp.set_labels(data[0].campaigns)
@@ -302,6 +304,6 @@ def write_sweep_report(
         "",
         "</details>",
     ]
-    path = rr.report_path(out)
+    path = plans.report_path(out)
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -1,0 +1,117 @@
+"""What the reproduction runs and where it keeps it: scales, campaign plans, seeds, file paths.
+
+Shared by the pipeline (:mod:`tuning.paper.reproduce`), its report and the sweep, which read the
+plans and paths without importing the pipeline.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mjswarm.compute import resolve_profile
+from mjswarm.params import DEFAULT_BACKEND
+from tuning.campaign.settings import CONFIRM_CANDIDATES, Settings
+from tuning.paper import evaluate as ev
+
+
+@dataclass(frozen=True)
+class Scale:
+    """Size of a reproduction: campaign budgets and the evaluation grid."""
+
+    name: str
+    init_per_task: int  # initial design points per base task (paper: 18)
+    iterations: int  # N_max (paper: 350): evaluations after the design; single: rounds of 6
+    sizes: tuple[int, ...]  # swarm sizes of the evaluation (paper: 2..12 by 2)
+    scenarios: int  # random circle scenarios per size (paper: 3)
+    trials: int  # mission seeds per scenario (paper: 5)
+    confirm: int = CONFIRM_CANDIDATES  # candidates flown to confirm each recommendation
+
+
+SCALES: dict[str, Scale] = {
+    "paper": Scale("paper", 18, 350, ev.DEFAULT_SIZES, 3, 5),
+    "reduced": Scale("reduced", 3, 35, ev.DEFAULT_SIZES, 3, 1),  # ~1/10 of the campaigns' cost
+    "tiny": Scale("tiny", 1, 1, (2, 4), 1, 2, 2),  # the whole pipeline in a few minutes (tests)
+}
+
+
+@dataclass(frozen=True)
+class CampaignPlan:
+    """One campaign of the reproduction: its study (and set) name, approach and GP model."""
+
+    name: str  # study name, storage <out>/<name>.db and evaluation set name
+    approach: str  # average | single | random
+    model: str  # mtgp | independent (unused by random)
+    label: str  # how the report names it
+
+
+CAMPAIGNS: tuple[CampaignPlan, ...] = (
+    CampaignPlan("average", "average", "mtgp", "average MTBO"),
+    CampaignPlan("single", "single", "mtgp", "single-task MTBO"),
+    CampaignPlan("random", "random", "mtgp", "random search"),
+    CampaignPlan("independent", "average", "independent", "average, independent GPs"),
+)
+FIXED_SETS: dict[str, Path] = dict(ev.DEFAULT_SETS)  # hand-tuned and the paper's Table 1 sets
+CAMPAIGN_SEED = 0  # one seed for every campaign: average, single and independent share a design
+EVALUATION_SEED = 0  # fixes the evaluation's circle scenarios and mission seeds
+BATCH = 2  # average approach: points decided per round (fixed: decisions independent of --workers)
+EVAL_TIMEOUT = 900.0  # s of wall clock per campaign evaluation: a safety net, never reached here
+MISSION_WALL_LIMIT = 1800.0  # s of wall clock per evaluation mission (same)
+
+
+def rule_set_name(campaign: str) -> str:
+    """Evaluation set of a campaign's unconfirmed rule, when it was flown before confirmation."""
+    return f"{campaign}-rule"
+
+
+def study_path(out: Path, name: str) -> Path:
+    """The SQLite file of campaign ``name``."""
+    return out / f"{name}.db"
+
+
+def evaluation_path(out: Path) -> Path:
+    """The SQLite file of the evaluation."""
+    return out / "evaluation.db"
+
+
+def report_path(out: Path) -> Path:
+    """The report: ``<out>.md`` beside the folder (``docs/results`` → ``docs/results.md``)."""
+    return out.with_name(out.name + ".md")
+
+
+def settings_of(
+    plan: CampaignPlan, scale: Scale, compute: str, profile: str | None, confirm: int | None = None
+) -> Settings:
+    """The study settings of ``plan`` at ``scale`` (every other setting is the paper's default).
+
+    ``confirm``: candidates of the confirmation flights (None: the scale's).
+    """
+    return Settings(
+        approach=plan.approach,
+        init_per_task=scale.init_per_task,
+        seed=CAMPAIGN_SEED,
+        batch=BATCH,
+        model=plan.model,
+        recommend="average",
+        eval_timeout=EVAL_TIMEOUT,
+        compute=compute,
+        compute_profile=profile,
+        confirm=scale.confirm if confirm is None else confirm,
+    )
+
+
+def evaluation_meta(scale: Scale, compute: str, profile: str | None) -> dict[str, Any]:
+    """What fixes the evaluation's missions (stored in ``evaluation.db``, compared on resume)."""
+    return {
+        "sizes": list(scale.sizes),
+        "scenarios": scale.scenarios,
+        "trials": scale.trials,
+        "seed": EVALUATION_SEED,
+        "radius": ev.RADIUS,
+        "start_jitter": ev.START_JITTER,
+        "planner": DEFAULT_BACKEND,
+        "compute": compute,
+        "compute_profile": resolve_profile(profile).to_dict(),
+        "wall_limit": MISSION_WALL_LIMIT,
+    }
