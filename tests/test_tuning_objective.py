@@ -1,7 +1,7 @@
 import pytest
 
 from mjswarm.params import DEFAULT_BACKEND
-from tuning.campaign.objective import EvalSpec, penalty_from, resolve, reward, run_spec
+from tuning.campaign.objective import EvalSpec, is_mission, penalty_from, resolve, reward, run_spec
 from tuning.synthetic import true_time
 
 THETA = {"m": 3, "T": 1.0, "delta_opt": 0.1}
@@ -49,3 +49,17 @@ def test_mission_objectives_fly_the_base_task_with_their_planner(objective, plan
     assert rec.status == "ok", rec.reason
     assert rec.result["planner"] == planner and rec.result["scenario"] == "task0"
     assert rec.mission_time > 0 and rec.cpu_s > 0
+
+
+@pytest.mark.parametrize(
+    ("stored", "module"),
+    [
+        ("tuning.objective:evaluate_mission", "tuning.campaign.objective"),
+        ("tuning.objective:evaluate_mission_ipopt", "tuning.campaign.objective"),
+        ("tuning.evaluate:fly_job", "tuning.paper.evaluate"),
+        ("tuning.synthetic:evaluate", "tuning.synthetic"),
+    ],
+)
+def test_objectives_stored_before_the_package_layout_still_resolve(stored, module):
+    assert resolve(stored).__module__ == module
+    assert is_mission(stored) == stored.startswith("tuning.objective:")
