@@ -36,7 +36,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import torch
@@ -44,66 +44,17 @@ from threadpoolctl import threadpool_limits
 
 from mjswarm.errors import ConfigError
 from mjswarm.params import ParamSet, PlannerParams, write_param_file
-from tuning import confirm
-from tuning.executor import Executor
-from tuning.model import GPModel, make_model
-from tuning.objective import EvalRecord, EvalSpec, penalty_from, reward
-from tuning.settings import APPROACHES, STUDIES_DIR, Settings  # noqa: F401 (re-exported)
+from tuning.approaches.base import Approach, Data
+from tuning.campaign import confirm
+from tuning.campaign.executor import Executor
+from tuning.campaign.objective import EvalRecord, EvalSpec, penalty_from, reward
+from tuning.campaign.plot import plot_convergence
+from tuning.campaign.settings import APPROACHES, STUDIES_DIR, Settings  # noqa: F401 (re-exported)
+from tuning.campaign.store import StoredEval, Study
+from tuning.core.model import GPModel, make_model
 from tuning.space import DIM, decode, encode
-from tuning.store import StoredEval, Study
 
 SEED_STRIDE = 100_000  # evaluation seed = seed·SEED_STRIDE + evaluation index
-
-
-@dataclass
-class Data:
-    """Finished evaluations as model data: encoded θ (n, 3), model task (n,), reward (n,) −s."""
-
-    x: np.ndarray
-    task: np.ndarray
-    y: np.ndarray
-    penalty: float | None
-
-    def __len__(self) -> int:
-        return len(self.y)
-
-
-Pending = list[tuple[np.ndarray, int]]  # (encoded θ (3,), model task index) still being flown
-
-
-class Approach(Protocol):
-    """What differs between the approaches."""
-
-    name: str
-    uses_model: bool  # False: propose and recommend get model None
-
-    def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
-        """Round 0: (θ, base task) pairs."""
-        ...
-
-    def per_iteration(self, settings: Settings) -> int:
-        """Evaluations one unit of ``--iterations`` buys."""
-        ...
-
-    def batch_size(self, settings: Settings) -> int:
-        """Evaluations per round."""
-        ...
-
-    def propose(
-        self,
-        model: GPModel | None,
-        data: Data,
-        settings: Settings,
-        round_index: int,
-        size: int,
-        pending: Pending,
-    ) -> list[tuple[np.ndarray, int]]:
-        """``size`` points (encoded θ (3,), model task index) to evaluate next."""
-        ...
-
-    def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
-        """Recommended parameter set from the final model and data."""
-        ...
 
 
 def confirm_seed(campaign_seed: int, position: int) -> int:
@@ -300,7 +251,7 @@ class Campaign:
         executor: where evaluations run (not closed here).
         record_dir: folder for .rrd recordings, or None.
         progress: report every finished evaluation on stderr (a live bar on a terminal, one
-            complete line each otherwise: :class:`tuning.progress.ProgressLine`).
+            complete line each otherwise: :class:`tuning.campaign.progress.ProgressLine`).
     """
 
     approach: Approach
@@ -320,7 +271,7 @@ class Campaign:
             raise ValueError("approach: does not match settings.approach")
         self.db = Study(self.storage, self.study, self.approach.name, self.settings.identity())
         if self.progress:
-            from tuning.progress import ProgressLine
+            from tuning.campaign.progress import ProgressLine
 
             self._progress = ProgressLine()
         self._t0 = time.perf_counter()
@@ -606,55 +557,3 @@ class Campaign:
         png = out.with_suffix(".png")
         plot_convergence(self.db.evaluations(), self.db.rounds(), self.settings, png, self.study)
         return png
-
-
-def plot_convergence(
-    evals: Sequence[StoredEval],
-    rounds: Sequence[dict[str, Any]],
-    settings: Settings,
-    path: Path,
-    title: str,
-) -> None:
-    """Best mission time so far per task against evaluations and against CPU time (PNG).
-
-    The CPU axis is the campaign's cumulative cost in evaluation order: each evaluation's CPU time
-    plus the optimiser CPU time of the round that chose it (the paper's cost comparison).
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    optimiser = {r["round"]: r["optimiser_cpu_s"] for r in rounds}
-    cpu, charged, spent = {}, set(), 0.0
-    for e in sorted(evals, key=lambda e: e.spec.index):
-        if e.round not in charged:
-            spent += optimiser.get(e.round, 0.0)
-            charged.add(e.round)
-        spent += e.record.cpu_s if e.record is not None else 0.0
-        cpu[e.spec.index] = spent
-    fig, (ax_n, ax_cpu) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
-    n_design = settings.init_per_task * len(settings.tasks)
-    for t in settings.tasks:
-        xs, ys, best = [], [], math.inf
-        for e in evals:
-            if e.spec.task != t or e.record is None:
-                continue
-            if e.record.success:
-                best = min(best, e.record.mission_time)
-            if math.isfinite(best):
-                xs.append(e.spec.index)
-                ys.append(best)
-        if xs:
-            ax_n.step(xs, ys, where="post", label=f"task {t}")
-            ax_cpu.step([cpu[x] for x in xs], ys, where="post", label=f"task {t}")
-    ax_n.axvline(n_design - 0.5, color="grey", linestyle=":", label="end of initial design")
-    ax_n.set_xlabel("evaluation")
-    ax_cpu.set_xlabel("campaign CPU time (s): evaluations + optimiser")
-    ax_n.set_ylabel("best mission time so far (s)")
-    fig.suptitle(title)
-    ax_n.legend(fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)

@@ -1,0 +1,242 @@
+"""Command line of the campaigns: ``python -m tuning.average`` / ``single`` / ``random``.
+
+Parsing and reporting only; the logic they drive lives in :mod:`tuning.campaign.loop` and the
+approaches. Bad input is one line on stderr and exit status 2, found before torch is imported: the
+campaign machinery (torch, BoTorch) is imported only once the command line, the settings and
+every output have been checked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from mjswarm.cli import (
+    DefaultsHelpFormatter,
+    OneLineParser,
+    bad_input,
+    check_outputs,
+    write_failed,
+)
+from mjswarm.errors import ConfigError
+from mjswarm.params import N_BASE_TASKS
+from mjswarm.scenario.environment import load_environment
+from tuning.approaches.registry import make_approach
+from tuning.campaign.executor import EXECUTORS, make_executor
+from tuning.campaign.objective import OBJECTIVES
+from tuning.campaign.settings import (
+    CONFIRM_CANDIDATES,
+    MODELS,
+    STUDIES_DIR,
+    Settings,
+    compute_profile_spec,
+)
+from tuning.campaign.store import check_storage
+from tuning.cli.common import add_compute_flags
+
+if TYPE_CHECKING:
+    from tuning.approaches.base import Approach
+
+def _tasks(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.replace(",", " ").split())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected integers like 0,1,2, got {text!r}") from None
+
+
+def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
+    """The CLI shared by ``python -m tuning.average``, ``tuning.single`` and ``tuning.random``."""
+    p = OneLineParser(
+        prog=prog,
+        description=("random search" if approach == "random" else f"{approach} multi-task BO")
+        + " of ATOMICA's θ = (m, T, δ_opt)",
+        formatter_class=DefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "--study",
+        help=f"study name; resumes if it exists (default: {approach}, or {approach}-independent "
+        "with --model independent)",
+    )
+    p.add_argument(
+        "--storage",
+        type=Path,
+        help=f"SQLite file (default: {STUDIES_DIR}/<study>.db in the working folder)",
+    )
+    p.add_argument(
+        "--iterations",
+        type=int,
+        default=350,
+        help="budget after the design (average, random: evaluations; single: rounds)",
+    )
+    p.add_argument("--init-per-task", type=int, default=18, help="initial points per task")
+    p.add_argument("--rank", type=int, default=2, help="ICM task-covariance rank")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel evaluations")
+    p.add_argument("--executor", choices=EXECUTORS, default="local")
+    p.add_argument("--address", help="Ray cluster address (with --executor ray)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--out", type=Path, help="parameter file (default: <study>.yaml beside the --storage file)"
+    )
+    p.add_argument(
+        "--tasks", type=_tasks, default=tuple(range(N_BASE_TASKS)), help="base tasks, e.g. 0,1,2"
+    )
+    p.add_argument("--record-dir", type=Path, help="write a .rrd recording per evaluation here")
+    p.add_argument("--json", action="store_true", help="print the final summary as one JSON line")
+    p.add_argument("--beta-scale", type=float, default=0.05, help="single: β_n multiplier")
+    p.add_argument("--penalty", type=float, help="failure reward (default: from initial design)")
+    p.add_argument(
+        "--objective", default="mission", help=f"{', '.join(OBJECTIVES)} or module:function"
+    )
+    p.add_argument("--eval-timeout", type=float, help="per-evaluation wall-clock limit (s)")
+    p.add_argument(
+        "--model", choices=MODELS, default="mtgp", help="mtgp, or independent: one GP per task"
+    )
+    p.add_argument(
+        "--no-overlap",
+        dest="overlap",
+        action="store_false",
+        help="decide only when no evaluation flies (default: decide the next round meanwhile)",
+    )
+    p.add_argument(
+        "--refit-z", type=float, default=3.0, help="refit when prediction errors exceed this"
+    )
+    p.add_argument("--fit-maxiter", type=int, default=50, help="L-BFGS iterations per fit")
+    p.add_argument("--polish", type=int, default=3, help="grid maxima polished by gradient")
+    p.add_argument(
+        "--recommend",
+        choices=("average", "single"),
+        default="average",
+        help="random: write one shared set or one set per task",
+    )
+    p.add_argument(
+        "--confirm",
+        type=int,
+        default=CONFIRM_CANDIDATES,
+        help="θ flown on the objective at the end to choose the recommendation (rule's θ and "
+        "the next-ranked evaluated ones; 0: the rule's θ unflown)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--environment", type=Path, help="environment block file to tune under")
+    add_compute_flags(p)
+    return p
+
+
+def default_study(approach: str, model: str) -> str:
+    """The study name when ``--study`` is not given: the approach's, and the model's if not MTGP."""
+    return approach if model == "mtgp" else f"{approach}-{model}"
+
+
+def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -> int:
+    """Run the CLI for ``approach`` (an approach or its name); bad input → one line, exit 2.
+
+    With a name, the approach's module (and torch) is imported only after every check passed.
+    """
+    name = approach if isinstance(approach, str) else approach.name
+    prog = f"python -m tuning.{name}"
+    args = campaign_parser(prog, name).parse_args(argv)
+    executor = None
+    try:
+        if args.workers < 1:
+            raise ConfigError(f"--workers: expected ≥ 1, got {args.workers}")
+        if args.address and args.executor != "ray":
+            raise ConfigError("--address: only with --executor ray")
+        settings = Settings(
+            approach=name,
+            tasks=args.tasks,
+            init_per_task=args.init_per_task,
+            rank=args.rank,
+            seed=args.seed,
+            objective=args.objective,
+            penalty=args.penalty,
+            beta_scale=args.beta_scale,
+            batch=args.workers if name == "average" else 1,
+            model=args.model,
+            overlap=args.overlap,
+            refit_z=args.refit_z,
+            fit_maxiter=args.fit_maxiter,
+            polish=args.polish,
+            recommend=args.recommend,
+            eval_timeout=args.eval_timeout,
+            environment=None
+            if args.environment is None
+            else load_environment(args.environment).to_dict(),
+            compute=args.compute,
+            compute_profile=compute_profile_spec(args.compute_profile),
+            confirm=args.confirm,
+        )
+        study = args.study if args.study is not None else default_study(name, args.model)
+        if not study.strip():
+            raise ConfigError("--study: expected a name, got an empty one")
+        storage = args.storage or STUDIES_DIR / f"{study}.db"
+        out = args.out or storage.parent / f"{study}.yaml"
+        check_outputs(
+            files=[("--storage", storage), ("--out", out), ("plot", out.with_suffix(".png"))],
+            dirs=[("--record-dir", args.record_dir)],
+        )
+        check_storage(storage)
+        if isinstance(approach, str):
+            approach = make_approach(approach)
+        from tuning.campaign.loop import Campaign
+
+        executor = make_executor(args.executor, args.workers, args.address)
+        campaign = Campaign(
+            approach,
+            settings,
+            storage,
+            study,
+            args.iterations,
+            executor,
+            record_dir=args.record_dir,
+            progress=not args.quiet,
+        )
+        summary = campaign.run()
+    except (ConfigError, ValueError) as err:
+        return bad_input(prog, str(err).splitlines()[0])
+    finally:
+        if executor is not None:
+            executor.close()
+    status = 0
+    try:
+        png = campaign.write_outputs(summary, out)
+        summary["parameter_file"], summary["plot"] = str(out), str(png)
+    except OSError as err:  # the evaluations are in the study; rerunning writes the files
+        summary["parameter_file"] = summary["plot"] = None
+        path = err.filename or out
+        status = write_failed(prog, "the parameter file or plot", path, err, "the study has it all")
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_table(summary)
+    return status
+
+
+def _print_table(summary: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from tuning.campaign.loop import _fmt_theta
+
+    table = Table(title=f"{summary['approach']} study {summary['study']}")
+    table.add_column("task")
+    table.add_column("best observed (s)")
+    table.add_column("θ")
+    for task, best in summary["best_observed"].items():
+        if best is None:
+            table.add_row(task, "no success", "")
+        else:
+            table.add_row(task, f"{best['mission_time']:.3f}", _fmt_theta(best["params"]))
+    console = Console(soft_wrap=True)  # lines are never wrapped (a log file reads line by line)
+    console.print(table)
+    console.print(f"recommended: {summary['recommended']}")
+    console.print(
+        f"evaluations {summary['evaluations']} (failures {summary['failures']}), CPU s: "
+        f"evaluations {summary['eval_cpu_s']:.1f}, optimiser {summary['optimiser_cpu_s']:.1f}"
+    )
+    if summary["parameter_file"] is not None:
+        console.print(f"parameter file {summary['parameter_file']}, plot {summary['plot']}")
+
+
