@@ -414,7 +414,7 @@ class Campaign:
             )
         return self.summary()
 
-    # -- confirmation (tuning.confirm) -----------------------------------------------------------
+    # -- confirmation (tuning.campaign.confirm) ----------------------------------------------
     def _final(self) -> tuple[GPModel | None, Data, ParamSet, float]:
         """Final model, data, the rule's recommendation and their CPU time (s), computed once."""
         if self._final_cache is None:

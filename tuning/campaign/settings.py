@@ -19,7 +19,7 @@ from tuning.campaign.objective import is_mission, resolve
 
 STUDIES_DIR = Path("studies")  # default storage folder, relative to where the command runs
 APPROACHES = ("average", "single", "random")
-CONFIRM_CANDIDATES = 4  # θ flown per recommendation group at the end (tuning.confirm)
+CONFIRM_CANDIDATES = 4  # θ flown per recommendation group at the end (tuning.campaign.confirm)
 MODELS = ("mtgp", "independent")  # = tuning.model.MODELS, which imports torch (a test checks)
 
 
@@ -118,7 +118,7 @@ class Settings:
             out.pop(key)
         if self.environment is None:
             out.pop("environment")  # studies from before the option resume unchanged
-        out.pop("confirm")  # flown after the budget, stored apart (tuning.confirm): no decision
+        out.pop("confirm")  # flown after the budget, stored apart (confirm.py): no decision
         # The profile by content: a study refuses to resume under other coefficients.
         out["compute_profile"] = resolve_profile(self.compute_profile).to_dict()
         return out

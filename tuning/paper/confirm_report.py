@@ -90,8 +90,8 @@ def section(
         f"rule's θ and the {repro.settings['average'].confirm - 1} evaluated θ the campaign "
         "ranks next (posterior mean; random search: observed mean) were flown on the base tasks "
         "they are for, every candidate on the same mission seed per task, and the "
-        "recommendation is the candidate of best flown mean reward (`tuning.confirm`). Mean "
-        "T_m over those flights:",
+        "recommendation is the candidate of best flown mean reward "
+        "(`tuning.campaign.confirm`). Mean T_m over those flights:",
         "",
         "| campaign | task | candidate | θ | mean T_m (s) | chosen |",
         "|---|---|---|---|---|---|",

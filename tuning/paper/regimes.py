@@ -107,8 +107,8 @@ def section(repro: Reproduction) -> list[str]:
         "## The same pipeline on other onboard computers",
         "",
         "Point by point beside the reproductions of the same scale flown on other onboard "
-        "computers (`tuning.regimes`). Paired differences: mean ± 95 % half-width (pairs both "
-        "successful / flown; whether the interval excludes 0).",
+        "computers (`tuning.paper.regimes`). Paired differences: mean ± 95 % half-width (pairs "
+        "both successful / flown; whether the interval excludes 0).",
         "",
         "| | " + " | ".join(heads) + " |",
         "|---|" + "---|" * len(regimes),

@@ -258,7 +258,7 @@ def setup_differences(repro: Reproduction) -> list[str]:
         + "; the paper evaluates one point per iteration. At the chosen θ it passes over tasks "
         "already flown there (a deterministic mission flown again adds nothing).",
         f"Single-task approach: GP-UCB with β scaled by {single.beta_scale:g} (see "
-        "`tuning/single.py`); the paper does not give its β_n schedule.",
+        "`tuning/approaches/single.py`); the paper does not give its β_n schedule.",
         "Failures (collision, crash, deadlock, timeout) score a penalty slightly worse than the "
         "worst success of the initial design, as in the paper.",
     ]
