@@ -141,15 +141,7 @@ def test_the_cycle_finder_names_a_circle():
     assert cycles(edges) == [["a", "b", "c", "a"]]
 
 
-@pytest.mark.parametrize(
-    "package",
-    [
-        "tuning",
-        pytest.param("mjswarm", marks=pytest.mark.xfail(strict=True, reason=(
-            "mjswarm.atomica → mjswarm.atomica.ccp → mjswarm.atomica: ccp's lazy import of the "
-            "backend registry (outside the tuning layout; issue 24)"))),
-    ],
-)  # fmt: skip
+@pytest.mark.parametrize("package", ["tuning", "mjswarm"])
 def test_no_import_circle(package):
     edges = graph()
     mine = {n: {t for t in e if t.split(".")[0] == package} for n, e in edges.items()

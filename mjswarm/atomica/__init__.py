@@ -7,7 +7,8 @@ The package is laid out as the problem apart from its solvers:
 - ``backend``: the protocol every subproblem solver implements and the work record it reports
   for the compute model;
 - ``ipopt``, ``qp``: the two backends (Ipopt on the exact problem; DAQP on a polytope QP);
-- ``ccp``: the backend-agnostic CCP loop and its budget (``plan``, ``PlanResult``).
+- ``ccp``: the backend-agnostic CCP loop and its budget (``plan``, ``PlanResult``);
+- ``registry``: the backends by name (``BACKENDS``), one instance each.
 
 Public API: ``plan``, ``PlanResult``, ``BACKENDS``, ``guess_ctrl``, ``snap_weight``,
 ``clear_cache``.
@@ -17,21 +18,9 @@ from __future__ import annotations
 
 from mjswarm.atomica.backend import Backend, SolverWork
 from mjswarm.atomica.ccp import Budget, PlanResult, plan
-from mjswarm.atomica.ipopt import IpoptBackend
 from mjswarm.atomica.problem import SIDESTEP_ANGLE, guess_ctrl, snap_weight
-from mjswarm.atomica.qp import POLYTOPE_FACETS, POLYTOPE_LOSS, QPBackend, ball_polytope
-from mjswarm.params import PLANNER_BACKENDS
-
-_IPOPT = IpoptBackend()
-BACKENDS: dict[str, Backend] = {"ipopt": _IPOPT, "qp": QPBackend(_IPOPT)}
-assert tuple(BACKENDS) == PLANNER_BACKENDS, "params.PLANNER_BACKENDS names the registry"
-
-
-def clear_cache() -> None:
-    """Forget every compiled solver (tests, memory)."""
-    for backend in BACKENDS.values():
-        backend.clear()
-
+from mjswarm.atomica.qp import POLYTOPE_FACETS, POLYTOPE_LOSS, ball_polytope
+from mjswarm.atomica.registry import BACKENDS, clear_cache
 
 __all__ = [
     "BACKENDS",

@@ -27,6 +27,7 @@ from mjswarm.atomica.problem import (
     subproblem,
     va_ok,
 )
+from mjswarm.atomica.registry import BACKENDS
 from mjswarm.compute import ComputeMode, ComputeProfile, resolve_profile
 from mjswarm.params import DEFAULT_BACKEND, PlannerLimits, PlannerParams
 from mjswarm.trajectory import Trajectory
@@ -170,8 +171,6 @@ def plan(
     Returns:
         PlanResult; at worst the guess, with the status saying why.
     """
-    from mjswarm.atomica import BACKENDS  # noqa: PLC0415 - the registry imports this module
-
     t_clock = time.thread_time()
     goal_v = check_inputs(
         commit, t_s, goal, neighbours, params, limits, compute_scale, max_iterations
