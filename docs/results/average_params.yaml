@@ -1,5 +1,5 @@
 # average MTBO: recommendation of study 'average' (paper scale)
 params:
   m: 7
-  T: 1.1585352523642771
-  delta_opt: 0.08258921038844749
+  T: 1.1629126949833453
+  delta_opt: 0.07799037356281181
