@@ -61,8 +61,13 @@ def first_difference(a: object, b: object, path: str = "") -> str:
     return "" if a == b else f"{path}: {a!r} vs {b!r}"
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(
+    flights: dict[str, Scenario] | None = None,
+    benchmark: str = "identity",
+    description: str = __doc__,
+) -> None:
+    """Fly ``flights`` (default: :func:`missions`); write or compare their outcomes."""
+    parser = argparse.ArgumentParser(description=description.splitlines()[0])
     mode = parser.add_mutually_exclusive_group(required=True)
     mode.add_argument("--write", type=Path, help="write the outcomes to this JSON file")
     mode.add_argument("--check", type=Path, help="compare the outcomes with this JSON file")
@@ -72,7 +77,7 @@ def main() -> None:
     ref = json.loads(args.check.read_text()) if args.check else {}
     outcomes: dict[str, dict] = {}
     different: list[str] = []
-    for name, sc in missions().items():
+    for name, sc in (missions() if flights is None else flights).items():
         if only and name.split("/")[0] not in only:
             continue
         t0 = time.monotonic()
@@ -95,7 +100,7 @@ def main() -> None:
     total = len(outcomes)
     identical = total - len(different) if args.check else None
     summary = {"identical": identical, "total": total, "different": different}
-    print(json.dumps({"benchmark": "identity", **summary}))
+    print(json.dumps({"benchmark": benchmark, **summary}))
 
 
 if __name__ == "__main__":

@@ -14,12 +14,8 @@ Last line: {"benchmark": "ipopt_identity", "identical": k, "total": n, "differen
 
 from __future__ import annotations
 
-import argparse
-import json
-import time
-from pathlib import Path
+from identity import main as identity_main  # benchmarks/identity.py: the shared harness
 
-from mjswarm.mission import run_mission
 from mjswarm.scenario import base_task, load_scenario
 from mjswarm.scenario.schema import SCENARIO_DIR
 
@@ -38,49 +34,5 @@ def missions() -> dict[str, object]:
     return out
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    mode = parser.add_mutually_exclusive_group(required=True)
-    mode.add_argument("--write", type=Path, help="write the outcomes to this JSON file")
-    mode.add_argument("--check", type=Path, help="compare the outcomes with this JSON file")
-    parser.add_argument("--only", default="", help="comma-separated scenario names to fly")
-    args = parser.parse_args()
-    only = {s for s in args.only.split(",") if s}
-    ref = json.loads(args.check.read_text()) if args.check else {}
-    outcomes: dict[str, dict] = {}
-    different: list[str] = []
-    for name, sc in missions().items():
-        if only and name.split("/")[0] not in only:
-            continue
-        t0 = time.monotonic()
-        # JSON round trip: the comparison sees exactly what the file holds.
-        out = json.loads(json.dumps(run_mission(sc).outcome()))  # type: ignore[arg-type]
-        outcomes[name] = out
-        verdict = ""
-        if args.check:
-            same = ref.get(name) == out
-            verdict = "identical" if same else "DIFFERENT"
-            if not same:
-                different.append(name)
-        print(
-            f"{name:>20} {out['reason'] or 'success':>9} iters {out['ccp_iterations']:>5} "
-            f"{time.monotonic() - t0:7.1f} s wall  {verdict}",
-            flush=True,
-        )
-    if args.write:
-        args.write.write_text(json.dumps(outcomes, indent=1, sort_keys=True))
-    total = len(outcomes)
-    print(
-        json.dumps(
-            {
-                "benchmark": "ipopt_identity",
-                "identical": total - len(different) if args.check else None,
-                "total": total,
-                "different": different,
-            }
-        )
-    )
-
-
 if __name__ == "__main__":
-    main()
+    identity_main(missions(), "ipopt_identity", __doc__)
