@@ -20,7 +20,7 @@ from test_reproduce import _table, count, finished_rows, mission_rows
 
 from mjswarm.compute import load_profile
 from tuning.cli import reproduce as reproduce_command
-from tuning.paper import plans
+from tuning.paper import plans, sweep_report
 from tuning.paper import reproduce as rr
 from tuning.paper import sweep as sw
 
@@ -203,6 +203,20 @@ def test_theta_tables_equal_the_stored_sets(sweep):
             for task, theta in stored["per_task"].items():
                 assert per_task_shown[(s, str(task))] == [
                     str(theta["m"]), f"{theta['T']:.3f}", f"{theta['delta_opt']:.3f}"]
+
+
+def test_a_reproduction_beside_the_sweep_embeds_its_figure_and_tables(sweep, tmp_path):
+    out = sweep["out"]
+    lines = sweep_report.section(out.parent / "results")  # docs/results beside docs/sweep
+    text = "\n".join(lines)
+    assert lines[0] == "## The compute sweep"
+    assert "(complete;" in text  # every speed's evaluation is flown (the sweep ran --confirm 0)
+    assert "![compute sweep](sweep/sweep.png)" in text and (out / "sweep.png").is_file()
+    own = plans.report_path(out).read_text()
+    assert _table(text, "## The compute sweep") == _table(own, "## Comparisons against onboard")
+    theta = "| speed | campaign |" + text.split("| speed | campaign |", 1)[1]
+    assert _table(theta, "") == _table(own, "## Tuned θ against onboard speed")
+    assert sweep_report.section(tmp_path / "results") == []  # no sweep beside: no section
 
 
 # -- bad input: one line, exit 2, nothing written or flown -----------------------------------

@@ -107,7 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return bad_input(PROG, str(err).splitlines()[0])
 
     def report(stage: str) -> None:
-        from tuning.paper import regimes  # imports torch: only once the input is checked
+        from tuning.paper import regimes, sweep_report  # imports torch: once the input is checked
         from tuning.paper.report import write_report
 
         if run_id is not None:
@@ -115,7 +115,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         for plan in CAMPAIGNS:
             checkpoint(study_path(repro.out, plan.name))
         repro.evaluation.checkpoint()
-        path = write_report(repro, regimes.section(repro))
+        appendix: list[str] = []
+        for part in (regimes.section(repro), sweep_report.section(repro.out)):
+            appendix += ([""] if appendix and part else []) + part
+        path = write_report(repro, appendix)
         progress.note(f"report {path} written ({stage})")
 
     run_id = None

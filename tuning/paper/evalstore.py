@@ -263,3 +263,15 @@ def _restore(params: dict[str, Any]) -> dict[str, Any]:
 def _short(value: Any, limit: int = 120) -> str:
     text = json.dumps(value, sort_keys=True)
     return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def read_meta(path: Path) -> dict[str, Any] | None:
+    """The ``meta`` table of the evaluation database ``path``, read-only (None if unreadable)."""
+    try:
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            return {k: json.loads(v) for k, v in db.execute("SELECT key, value FROM meta")}
+        finally:
+            db.close()
+    except sqlite3.DatabaseError:
+        return None

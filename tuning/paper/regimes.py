@@ -10,15 +10,13 @@ one that matches none is skipped with a note). Everything is read from the store
 
 from __future__ import annotations
 
-import json
-import sqlite3
 from collections.abc import Sequence
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mjswarm.compute import resolve_profile, shipped_profiles
 from tuning.paper import compare
 from tuning.paper import sweep_report as sr
+from tuning.paper.evalstore import read_meta
 
 if TYPE_CHECKING:
     from tuning.paper.reproduce import Reproduction
@@ -28,17 +26,6 @@ POINTS = (  # (a, b, sizes): the paper's comparisons, paired T_m(a) − T_m(b) o
     ("average", "independent", "all"),
     ("average", "random", "all"),
 )
-
-
-def _meta(path: Path) -> dict[str, Any] | None:
-    try:
-        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
-        try:
-            return {k: json.loads(v) for k, v in db.execute("SELECT key, value FROM meta")}
-        finally:
-            db.close()
-    except sqlite3.DatabaseError:
-        return None
 
 
 def profile_named(stored: dict[str, Any]) -> str | None:
@@ -63,7 +50,7 @@ def siblings(repro: Reproduction) -> tuple[list[Reproduction], list[str]]:
     for folder in sorted(here.parent.glob(f"{base}*")):
         if folder.resolve() == here or not evaluation_path(folder).is_file():
             continue
-        meta = _meta(evaluation_path(folder))
+        meta = read_meta(evaluation_path(folder))
         if meta is None or list(meta.get("sizes", [])) != list(repro.scale.sizes):
             continue
         name = profile_named(meta.get("compute_profile", {}))

@@ -25,14 +25,15 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.compute import resolve_profile
+from mjswarm.compute import load_profile, resolve_profile
+from mjswarm.errors import ConfigError
 from mjswarm.params import parse_param_set
 from tuning.paper import compare, plans
 from tuning.paper import report as rp
 from tuning.paper import reproduce as rr
 from tuning.paper import sweep as sw
 from tuning.paper.campaigns import CampaignData, load_campaigns
-from tuning.paper.evalstore import StoredMission
+from tuning.paper.evalstore import StoredMission, read_meta
 
 THETA_KEYS = (("m", "m", "{:.0f}"), ("T", "T [s]", "{:.3f}"), ("delta_opt", "δ_opt [s]", "{:.3f}"))
 FIXED = ("paper_average", "paper_single", "hand_tuned")  # sets whose success rate is tabled
@@ -307,3 +308,68 @@ def write_sweep_report(
     path = plans.report_path(out)
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def stored_sweep(folder: Path) -> tuple[tuple[float, ...], str] | None:
+    """The speeds and scale of the sweep stored in ``folder`` (None if it holds none).
+
+    Speeds are those whose profile and evaluation database are stored; the scale is the one whose
+    evaluation grid (sizes, scenarios, trials) the databases hold.
+    """
+    speeds = []
+    for path in sorted((folder / "profiles").glob("speed-*.yaml")):
+        try:
+            speed = load_profile(path).speedup
+        except ConfigError:
+            continue
+        if plans.evaluation_path(sw.speed_dir(folder, speed)).is_file():
+            speeds.append(speed)
+    if len(speeds) < sw.MIN_SPEEDS:
+        return None
+    meta = read_meta(plans.evaluation_path(sw.speed_dir(folder, speeds[0]))) or {}
+    grid = (meta.get("sizes"), meta.get("scenarios"), meta.get("trials"))
+    for name, scale in plans.SCALES.items():
+        if grid == (list(scale.sizes), scale.scenarios, scale.trials):
+            return tuple(sorted(speeds)), name
+    return None
+
+
+def section(report_out: Path) -> list[str]:
+    """The sweep beside a reproduction's report: its figure and tables (none without a sweep).
+
+    The sweep is the one in the folder ``sweep`` beside ``report_out`` (``docs/results`` →
+    ``docs/sweep``, the sweep's default ``--out``), read from its databases.
+    """
+    folder = report_out.parent / sw.DEFAULT_OUT.name
+    found = stored_sweep(folder)
+    if found is None:
+        return []
+    speeds, scale = found
+    data, counts = [], []  # a speed is complete when every set of its evaluation is flown
+    for speed in speeds:
+        repro = sw.open_speed(folder, speed, scale)
+        try:
+            data.append(load_speed(repro, speed))
+            sets = {*plans.FIXED_SETS, *(plan.name for plan in plans.CAMPAIGNS)}
+            flown = sum(m.set_name in sets for m in repro.evaluation.missions())
+            counts.append((flown, sw.expected_missions(repro)))
+        finally:
+            repro.evaluation.close()
+    large = large_sizes(plans.SCALES[scale].sizes)
+    done = sum(flown == expected for flown, expected in counts)
+    status = "complete" if done == len(data) else f"partial, {done} of {len(data)} speeds complete"
+    return [
+        "## The compute sweep",
+        "",
+        f"The whole pipeline at {scale} scale on {len(data)} onboard speeds from "
+        f"{sw.label(speeds[0])}× to {sw.label(speeds[-1])}× the calibration machine "
+        f"({status}; [{folder.name}.md]({folder.name}.md) has every table, "
+        f"`python -m tuning.reproduce --sweep --out {rp._rel(folder)}` runs it). Figure and "
+        "tables read from its databases.",
+        "",
+        f"![compute sweep]({folder.name}/sweep.png)",
+        "",
+        *_rows_comparisons(data, large, rp.set_labels(data[0].campaigns)),
+        "",
+        *_rows_theta(data),
+    ]
