@@ -101,7 +101,7 @@ def test_a_streamed_mission_flies_as_an_unwatched_one_and_reaches_the_viewer(
         plain = play(*args, cwd=tmp_path)
     finally:
         os.killpg(server.pid, signal.SIGINT)
-        server.wait(timeout=30)
+        server.wait(timeout=120)  # it flushes the file first; slow on a loaded machine
 
     def outcome(text: str) -> dict:
         d = json.loads(text)
