@@ -167,6 +167,25 @@ def test_executor_choice_does_not_change_the_answers(tmp_path):
     assert rows(tmp_path / "db.sqlite", "inproc") == rows(tmp_path / "db.sqlite", "local")
 
 
+def test_rounds_overlap_on_the_workers_and_store_what_one_worker_stores(tmp_path):
+    """Uneven evaluations (a slow and a fast one per round): the fast one's worker starts the next
+    round's point while the slow one flies, and the study is the one flown in this process."""
+    common = dict(tasks=(0, 1), init_per_task=2, objective="tuning.synthetic:uneven", batch=2)
+    run(tmp_path, AverageApproach(), 8, name="inproc", **common)
+    pool = LocalExecutor(workers=2)
+    try:
+        run(tmp_path, AverageApproach(), 8, name="local", executor=pool, **common)
+    finally:
+        pool.close()
+    assert rows(tmp_path / "db.sqlite", "inproc") == rows(tmp_path / "db.sqlite", "local")
+    with sqlite3.connect(tmp_path / "db.sqlite") as con:
+        done = con.execute("SELECT round, finished FROM evaluations WHERE study = 'local'")
+        done = done.fetchall()
+    last_of = {r: max(t for q, t in done if q == r) for r, _ in done}
+    overtaken = [r for r, t in done if r >= 2 and t < last_of[r - 1]]
+    assert overtaken  # a point of round r finished before round r − 1 had
+
+
 def test_study_with_different_settings_is_refused(tmp_path):
     run(tmp_path, AverageApproach(), 0, tasks=(0, 1), init_per_task=2, objective="synthetic")
     with pytest.raises(ConfigError, match="different settings.*rank"):

@@ -27,9 +27,15 @@ class Spy(InProcessExecutor):
         super().__init__()
         self.specs = []
 
-    def run(self, specs, on_done=None):
+    def run(self, specs, on_done=None, feed=None):
         self.specs += list(specs)
-        return super().run(specs, on_done)
+
+        def more(idle):
+            got = feed(idle)
+            self.specs += list(got or ())
+            return got
+
+        return super().run(specs, on_done, more if feed else None)
 
 
 def campaign(tmp_path, approach, iterations, executor=None, name="s", **kw):

@@ -56,6 +56,30 @@ def test_worker_death_is_a_failure_and_the_pool_recovers(pool):
     assert all(r.status == "ok" for r in pool.run(specs("synthetic")))
 
 
+@pytest.mark.parametrize("kind", ["inprocess", "local"])
+def test_a_fed_spec_takes_the_first_free_worker_and_every_record_comes_back(kind, pool):
+    slow, fast = specs("tuning.synthetic:uneven", n=2)  # index 0 sleeps 0.6 s, index 1 0.02 s
+    fed = specs("synthetic", n=4)[2:]
+    order = []
+
+    def feed(idle):  # one more spec after each finished evaluation, none before the first
+        if not order:
+            return None if idle else []
+        return [fed.pop(0)] if fed else None
+
+    ex = pool if kind == "local" else InProcessExecutor()
+    records = ex.run([slow, fast], lambda r: order.append(r.index), feed)
+    assert [r.index for r in records] == [0, 1, 2, 3]  # in the order the specs came
+    assert sorted(order) == [0, 1, 2, 3] and all(r.status == "ok" for r in records)
+    if kind == "local":  # the fed specs flew on the fast one's worker while the slow one flew
+        assert order.index(3) < order.index(0)
+
+
+def test_a_feed_that_brings_nothing_while_nothing_flies_is_an_error(pool):
+    with pytest.raises(RuntimeError, match="no specs while nothing was flying"):
+        pool.run([], None, lambda idle: [])
+
+
 RAY_LISTENERS = """
 import json, psutil
 from tuning.campaign.executor import RayExecutor

@@ -138,3 +138,15 @@ def slow(params: PlannerParams, task: int, seed: int, record_path: Path | None) 
     """Like :func:`evaluate` after 0.2 s of sleep, so a campaign can be killed mid-way."""
     time.sleep(0.2)
     return evaluate(params, task, seed, record_path)
+
+
+
+def uneven(params: PlannerParams, task: int, seed: int, record_path: Path | None) -> dict:
+    """Like :func:`evaluate_noisy` after a sleep of 0.6 s at even seeds, 0.02 s at odd ones.
+
+    A campaign's seed of evaluation i is seed·100 000 + i, so every round of two consecutive
+    evaluations has a slow and a fast one, as missions of one round end at different times
+    (scheduling tests: the fast one's worker should start the next point at once).
+    """
+    time.sleep(0.6 if seed % 2 == 0 else 0.02)
+    return evaluate_noisy(params, task, seed, record_path)

@@ -1,12 +1,18 @@
 """Where evaluations run: in this process, a local pool of worker processes, or a Ray cluster.
 
-Every executor has the same contract (:class:`Executor`): ``run(specs, on_done)`` evaluates a batch
-of :class:`~tuning.campaign.objective.EvalSpec`, calls ``on_done(record)`` as soon as each one
-finishes (the
-campaign stores it immediately) and returns the records in spec order. A spec that raises, kills its
-worker or exceeds its wall-clock limit comes back as a ``crashed`` / ``hung`` record; the executor
-keeps going. Records depend only on the specs, so all executors give the same answers for the same
-deterministic objective.
+Every executor has the same contract (:class:`Executor`): ``run(specs, on_done, feed)`` evaluates
+:class:`~tuning.campaign.objective.EvalSpec` s, calls ``on_done(record)`` as soon as each one
+finishes (the campaign stores it immediately) and returns the records in the order the specs came.
+A spec that raises, kills its worker or exceeds its wall-clock limit comes back as a ``crashed`` /
+``hung`` record; the executor keeps going. Records depend only on the specs, so all executors give
+the same answers for the same deterministic objective.
+
+``feed`` (optional) brings more specs while the first ones fly, so that a worker that frees starts
+the next evaluation at once instead of waiting for the slowest of a batch: the executor calls
+``feed(idle)`` after every finished evaluation and, while a worker is free and nothing is queued,
+every :data:`FEED_POLL` seconds. It returns the specs to queue (none yet: ``[]``) or None when
+there will be no more; with ``idle`` true nothing is flying or queued, and it must then answer
+(wait for its specs, or return None).
 
 A local Ray instance (no ``address``) listens on loopback only: its dashboard is off, and Ray binds
 its servers (GCS, raylet, object manager, workers, runtime-env agent) to the node address, which is
@@ -28,6 +34,8 @@ from typing import Any, Protocol
 from tuning.campaign.objective import EvalRecord, EvalSpec, failure_record, run_spec
 
 OnDone = Callable[[EvalRecord], None]
+Feed = Callable[[bool], Sequence[EvalSpec] | None]
+FEED_POLL = 0.01  # s between calls of a feed while a worker waits for it
 EXECUTORS = ("inprocess", "local", "ray")
 RAY_LOCAL_ONLY = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}  # Ray: no clustering, node IP loopback
 
@@ -37,8 +45,10 @@ class Executor(Protocol):
 
     workers: int
 
-    def run(self, specs: Sequence[EvalSpec], on_done: OnDone | None = None) -> list[EvalRecord]:
-        """Evaluate ``specs``; records in spec order."""
+    def run(
+        self, specs: Sequence[EvalSpec], on_done: OnDone | None = None, feed: Feed | None = None
+    ) -> list[EvalRecord]:
+        """Evaluate ``specs`` and what ``feed`` brings; records in the order the specs came."""
         ...
 
     def close(self) -> None:
@@ -50,21 +60,58 @@ class _Timeout(BaseException):  # not caught by run_spec
     pass
 
 
+class _Queue:
+    """Specs waiting for a worker, refilled from the feed; every spec's position kept."""
+
+    def __init__(self, specs: Sequence[EvalSpec], feed: Feed | None) -> None:
+        self.items = list(specs)
+        self.order = [s.index for s in specs]
+        self._feed = feed
+        self.open = feed is not None  # the feed may still bring specs
+
+    def pull(self, idle: bool) -> None:
+        """Ask the feed for more (``idle``: nothing flies or waits, so it must answer)."""
+        if not self.open:
+            return
+        assert self._feed is not None
+        more = self._feed(idle and not self.items)
+        if more is None:
+            self.open = False
+            return
+        if idle and not self.items and not more:
+            raise RuntimeError("feed: returned no specs while nothing was flying")
+        self.items.extend(more)
+        self.order.extend(s.index for s in more)
+
+    def poll_after(self, free: bool) -> float | None:
+        """Seconds until the feed should be asked again (None: only when an evaluation ends)."""
+        return FEED_POLL if self.open and free and not self.items else None
+
+
+def _soonest(*timeouts: float | None) -> float | None:
+    given = [t for t in timeouts if t is not None]
+    return min(given) if given else None
+
+
 class InProcessExecutor:
     """Runs evaluations one after another in this process (limit via SIGALRM on the main thread)."""
 
     def __init__(self, workers: int = 1) -> None:
         self.workers = max(1, int(workers))
 
-    def run(self, specs: Sequence[EvalSpec], on_done: OnDone | None = None) -> list[EvalRecord]:
-        """Evaluate ``specs`` sequentially."""
-        records = []
-        for spec in specs:
-            record = self._run_one(spec)
+    def run(
+        self, specs: Sequence[EvalSpec], on_done: OnDone | None = None, feed: Feed | None = None
+    ) -> list[EvalRecord]:
+        """Evaluate ``specs`` (and what ``feed`` brings) one after another."""
+        queue, records = _Queue(specs, feed), []
+        while True:
+            queue.pull(idle=True)  # nothing flies between two evaluations here
+            if not queue.items:
+                return records
+            record = self._run_one(queue.items.pop(0))
             if on_done is not None:
                 on_done(record)
             records.append(record)
-        return records
 
     def _run_one(self, spec: EvalSpec) -> EvalRecord:
         use_alarm = (
@@ -138,29 +185,36 @@ class LocalExecutor:
         worker.kill()
         return _Worker(self._ctx)
 
-    def run(self, specs: Sequence[EvalSpec], on_done: OnDone | None = None) -> list[EvalRecord]:
-        """Evaluate ``specs`` on the pool, at most ``workers`` at a time."""
+    def run(
+        self, specs: Sequence[EvalSpec], on_done: OnDone | None = None, feed: Feed | None = None
+    ) -> list[EvalRecord]:
+        """Evaluate ``specs`` (and what ``feed`` brings) on the pool, ``workers`` at a time."""
         self._ensure()
-        queue = list(specs)
+        queue = _Queue(specs, feed)
         done: dict[int, EvalRecord] = {}
-        order = [s.index for s in specs]
 
         def finish(record: EvalRecord) -> None:
             done[record.index] = record
             if on_done is not None:
                 on_done(record)
 
-        while queue or any(w.spec is not None for w in self._pool):
+        while True:
+            queue.pull(idle=all(w.spec is None for w in self._pool))
             for worker in self._pool:
-                if worker.spec is None and queue:
-                    worker.spec, worker.started = queue.pop(0), time.perf_counter()
+                if worker.spec is None and queue.items:
+                    worker.spec, worker.started = queue.items.pop(0), time.perf_counter()
                     worker.conn.send(worker.spec)
             busy = [w for w in self._pool if w.spec is not None]
+            if not busy:
+                break
             now = time.perf_counter()
             deadlines = [
                 w.started + w.spec.wall_limit - now for w in busy if w.spec.wall_limit is not None
             ]
-            timeout = max(0.0, min(deadlines)) if deadlines else None
+            timeout = _soonest(
+                max(0.0, min(deadlines)) if deadlines else None,
+                queue.poll_after(len(busy) < len(self._pool)),
+            )
             ready = wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout)
             now = time.perf_counter()
             for i, worker in enumerate(self._pool):
@@ -186,7 +240,7 @@ class LocalExecutor:
                     reason = f"time limit {spec.wall_limit:g} s"
                     finish(failure_record(spec, "hung", reason, wall))
                     self._pool[i] = self._replace(worker)
-        return [done[i] for i in order]
+        return [done[i] for i in queue.order]
 
     def close(self) -> None:
         """Stop all workers."""
@@ -230,10 +284,12 @@ class RayExecutor:
                 ray.init(num_cpus=self.workers, dashboard_host=node, **kwargs)
         self._remote = ray.remote(num_cpus=1, max_retries=0)(run_spec)
 
-    def run(self, specs: Sequence[EvalSpec], on_done: OnDone | None = None) -> list[EvalRecord]:
-        """Evaluate ``specs`` as Ray tasks, at most ``workers`` in flight."""
+    def run(
+        self, specs: Sequence[EvalSpec], on_done: OnDone | None = None, feed: Feed | None = None
+    ) -> list[EvalRecord]:
+        """Evaluate ``specs`` (and what ``feed`` brings) as Ray tasks, ``workers`` in flight."""
         ray = self._ray
-        queue = list(specs)
+        queue = _Queue(specs, feed)
         flight: dict[Any, tuple[EvalSpec, float]] = {}
         done: dict[int, EvalRecord] = {}
 
@@ -242,15 +298,21 @@ class RayExecutor:
             if on_done is not None:
                 on_done(record)
 
-        while queue or flight:
-            while queue and len(flight) < self.workers:
-                spec = queue.pop(0)
+        while True:
+            queue.pull(idle=not flight)
+            while queue.items and len(flight) < self.workers:
+                spec = queue.items.pop(0)
                 flight[self._remote.remote(spec)] = (spec, time.perf_counter())
+            if not flight:
+                break
             now = time.perf_counter()
             limits = [
                 s.wall_limit - (now - t0) for s, t0 in flight.values() if s.wall_limit is not None
             ]
-            timeout = max(0.0, min(limits)) if limits else None
+            timeout = _soonest(
+                max(0.0, min(limits)) if limits else None,
+                queue.poll_after(len(flight) < self.workers),
+            )
             ready, _ = ray.wait(list(flight), num_returns=1, timeout=timeout)
             now = time.perf_counter()
             for ref in ready:
@@ -266,7 +328,7 @@ class RayExecutor:
                     flight.pop(ref)
                     reason = f"time limit {spec.wall_limit:g} s"
                     finish(failure_record(spec, "hung", reason, now - t0))
-        return [done[s.index] for s in specs]
+        return [done[i] for i in queue.order]
 
     def close(self) -> None:
         """Shut down the Ray instance if this executor started it; restore Ray's clustering flag."""

@@ -8,10 +8,15 @@ Inputs of a decision are fixed by round membership, never by timing. Without ove
 decision of round r+1 sees every evaluation of rounds ≤ r. With overlap (the default), it is made
 while round r flies: it sees the finished rounds ≤ r−1 and takes round r's points as pending
 (kriging-believer) observations, so workers do not wait for the optimiser and the answers still do
-not depend on the executor or on which worker finishes first. Rerunning the same command resumes a
-killed campaign with exactly the decisions of an uninterrupted run: the round being flown when it
-died is flown again (its unfinished evaluations) while the next decision is made from the same
-inputs.
+not depend on the executor or on which worker finishes first.
+
+Evaluations never wait for a round to end: the rounds are the executor's feed (:class:`_Rounds`).
+A decision starts as soon as the evaluations it sees have finished, and its points queue as soon as
+it is made, so a worker that frees takes the next point while the rest of its round still flies
+(rounds overlap on the workers; a round waits for nothing but its decision's inputs). Rerunning the
+same command resumes a killed campaign with exactly the decisions of an uninterrupted run: the
+evaluations that were flying when it died are flown again while the next decision is made from the
+same inputs.
 
 Model fits are warm-started from the hyperparameters stored with the previous round and refitted
 only on evidence: the standardised one-step-ahead prediction errors z_i of the observations since
@@ -46,7 +51,7 @@ from mjswarm.errors import ConfigError
 from mjswarm.params import ParamSet, PlannerParams, write_param_file
 from tuning.approaches.base import Approach, Data
 from tuning.campaign import confirm
-from tuning.campaign.executor import Executor
+from tuning.campaign.executor import Executor, Feed
 from tuning.campaign.objective import EvalRecord, EvalSpec, penalty_from, reward
 from tuning.campaign.plot import plot_convergence
 from tuning.campaign.settings import APPROACHES, STUDIES_DIR, Settings  # noqa: F401 (re-exported)
@@ -230,12 +235,68 @@ class _Background:
         except BaseException as err:  # noqa: BLE001 - re-raised in the main thread
             self._error = err
 
+    def done(self) -> bool:
+        return not self._thread.is_alive()
+
     def result(self) -> Decision:
         self._thread.join()
         if self._error is not None:
             raise self._error
         assert self._result is not None
         return self._result
+
+
+class _Rounds:
+    """The campaign's rounds as the executor's feed: each decided once its inputs have finished.
+
+    The decision of round r+1 runs on a thread as soon as every evaluation it sees has finished
+    (with overlap: rounds ≤ r−1, round r pending; without: rounds ≤ r), and its evaluations queue
+    as soon as it is made: a worker that frees starts the next evaluation even while the rest of
+    round r flies. The inputs are those of one round after another, so the decisions are too.
+    """
+
+    def __init__(self, campaign: Campaign) -> None:
+        self.c = campaign
+        self.job: tuple[int, _Background] | None = None
+        self._seen: tuple[int, int] | None = None  # (finished here, rounds) at the last look
+
+    def _launch(self) -> None:
+        """Start the next decision if its inputs have finished (looked at once per change)."""
+        c = self.c
+        rounds = c.db.rounds()
+        if self.job is not None or self._seen == (c._done_here, len(rounds)):
+            return
+        self._seen = (c._done_here, len(rounds))
+        evals, last = c.db.evaluations(), rounds[-1]["round"]
+        remaining = c._total() - len(evals)
+        overlap = c.settings.overlap and last >= 1
+        seen = [e for e in evals if e.round < last] if overlap else evals
+        if remaining <= 0 or any(e.record is None for e in seen):
+            return
+        pending = [e for e in evals if e.round == last] if overlap else []
+        size = min(c.approach.batch_size(c.settings), remaining)
+        job = functools.partial(decide, c.approach, c.settings, seen, pending, last + 1, size,
+                                c.db.model_state(last), c._n_fit())  # fmt: skip
+        self.job = (last + 1, _Background(job, c.threads))
+
+    def feed(self, idle: bool) -> list[EvalSpec] | None:
+        """The next round's specs once decided (``idle``: wait for it); None when the budget is."""
+        c = self.c
+        self._launch()
+        if self.job is None:
+            return None if c._total() <= len(c.db.evaluations()) else []
+        index, background = self.job
+        if not (idle or background.done()):
+            return []
+        decision = background.result()
+        self.job = None
+        start = len(c.db.evaluations())
+        specs = [c._spec(start + k, decode(x), c.settings.tasks[t])
+                 for k, (x, t) in enumerate(decision.points)]  # fmt: skip
+        c.db.add_round(index, specs, decision.n_obs, decision.refit, decision.cpu_s,
+                       decision.state)  # fmt: skip
+        self._launch()  # the next decision may have its inputs already
+        return specs
 
 
 @dataclass
@@ -351,11 +412,15 @@ class Campaign:
             stage=self.study,
         )
 
-    def _execute(self, specs: Sequence[EvalSpec]) -> None:
-        if not specs:
-            return
+    def _execute(self, specs: Sequence[EvalSpec], feed: Feed) -> None:
         spec_of = {s.index: s for s in specs}
-        self.executor.run(specs, lambda rec: self._on_done(rec, spec_of))
+
+        def more(idle: bool) -> Sequence[EvalSpec] | None:
+            got = feed(idle)
+            spec_of.update((s.index, s) for s in got or ())
+            return got
+
+        self.executor.run(specs, lambda rec: self._on_done(rec, spec_of), more)
 
     def _n_fit(self) -> int:
         """Observations of the last refit (0 if none): where the refit test starts looking."""
@@ -372,46 +437,14 @@ class Campaign:
                 self._progress.close()
 
     def _run(self) -> dict[str, Any]:
-        settings = self.settings
         torch.set_num_threads(self.threads)
         if not self.db.rounds():
-            design = self.approach.design(settings)
+            design = self.approach.design(self.settings)
             specs = [self._spec(i, p, t) for i, (p, t) in enumerate(design)]
             self.db.add_round(0, specs, 0, False, 0.0, None)
-        while True:
-            evals = self.db.evaluations()
-            last = self.db.rounds()[-1]["round"]
-            running = [self._respec(e.spec) for e in evals if e.status == "running"]
-            remaining = self._total() - len(evals)
-            if remaining <= 0:
-                self._execute(running)
-                self._confirm()
-                break
-            size = min(self.approach.batch_size(settings), remaining)
-            overlap = settings.overlap and last >= 1
-            state, n_fit = self.db.model_state(last), self._n_fit()
-            if overlap:  # decide round last+1 from rounds < last, round last pending
-                seen = [e for e in evals if e.round < last]
-                pending = [e for e in evals if e.round == last]
-
-                job = functools.partial(
-                    decide, self.approach, settings, seen, pending, last + 1, size, state, n_fit
-                )
-                background = _Background(job, self.threads)
-                self._execute(running)
-                decision = background.result()
-            else:
-                self._execute(running)
-                evals = self.db.evaluations()
-                decision = decide(self.approach, settings, evals, [], last + 1, size, state, n_fit)
-            start = len(evals)
-            specs = [
-                self._spec(start + k, decode(x), settings.tasks[t])
-                for k, (x, t) in enumerate(decision.points)
-            ]
-            self.db.add_round(
-                last + 1, specs, decision.n_obs, decision.refit, decision.cpu_s, decision.state
-            )
+        running = [self._respec(e.spec) for e in self.db.evaluations() if e.status == "running"]
+        self._execute(running, _Rounds(self).feed)
+        self._confirm()
         return self.summary()
 
     # -- confirmation (tuning.campaign.confirm) ----------------------------------------------

@@ -34,7 +34,7 @@ from mjswarm.errors import ConfigError
 from mjswarm.params import ParamSet, load_param_file, parse_param_set
 from tuning.approaches.registry import make_approach
 from tuning.campaign import confirm
-from tuning.campaign.executor import Executor, OnDone
+from tuning.campaign.executor import Executor, Feed, OnDone
 from tuning.campaign.objective import EvalRecord, EvalSpec
 from tuning.campaign.progress import ProgressLine
 from tuning.paper import evaluate as ev
@@ -183,7 +183,9 @@ class _Counted:
         self.total, self.done = total, done
         self.workers = inner.workers
 
-    def run(self, specs: Sequence[EvalSpec], on_done: OnDone | None = None) -> list[EvalRecord]:
+    def run(
+        self, specs: Sequence[EvalSpec], on_done: OnDone | None = None, feed: Feed | None = None
+    ) -> list[EvalRecord]:
         spec_of = {s.index: s for s in specs}
 
         def counted(record: EvalRecord) -> None:
@@ -192,7 +194,12 @@ class _Counted:
             self.done += 1
             self.progress.campaign(self.stage, self.done, self.total, record, spec_of[record.index])
 
-        return self.inner.run(specs, counted)
+        def more(idle: bool) -> Sequence[EvalSpec] | None:
+            got = feed(idle) if feed is not None else None
+            spec_of.update((s.index, s) for s in got or ())
+            return got
+
+        return self.inner.run(specs, counted, more if feed is not None else None)
 
     def close(self) -> None:
         self.inner.close()
