@@ -179,11 +179,11 @@ def test_rounds_overlap_on_the_workers_and_store_what_one_worker_stores(tmp_path
         pool.close()
     assert rows(tmp_path / "db.sqlite", "inproc") == rows(tmp_path / "db.sqlite", "local")
     with sqlite3.connect(tmp_path / "db.sqlite") as con:
-        done = con.execute("SELECT round, finished FROM evaluations WHERE study = 'local'")
-        done = done.fetchall()
-    last_of = {r: max(t for q, t in done if q == r) for r, _ in done}
-    overtaken = [r for r, t in done if r >= 2 and t < last_of[r - 1]]
-    assert overtaken  # a point of round r finished before round r − 1 had
+        done = con.execute("SELECT round, finished - wall_s, finished FROM evaluations "
+                           "WHERE study = 'local'").fetchall()  # fmt: skip
+    last_of = {r: max(end for q, _, end in done if q == r) for r, _, _ in done}
+    overtaken = [r for r, start, _ in done if r >= 2 and start < last_of[r - 1]]
+    assert overtaken  # a point of round r started before round r − 1 had finished
 
 
 def test_study_with_different_settings_is_refused(tmp_path):
