@@ -11,9 +11,11 @@ Usage: python benchmarks/campaign.py [--evaluations N] [--workers W] [--sizes 10
    evaluations per hour of wall time, and pure mission throughput: the very same evaluations flown
    again on the same executor with no optimiser.
 
-The baseline is today's code before issue 11 (git ``--baseline-ref``, exported with ``git archive``
-into a temporary folder and run in subprocesses in the same run): its decision at each size and
-the same campaigns. Prints figures and ends with one JSON line.
+The baseline is older code (git ``--baseline-ref``, exported with ``git archive`` into a temporary
+folder and run in subprocesses in the same run): its decision at each size (``--baseline-sizes``;
+its own benchmarks/tuning.py measure) and the same campaigns. For issue 23, pass the last commit of
+the round-by-round loop (``--baseline-ref c0cd859 --baseline-sizes ""``). Prints figures and ends
+with one JSON line.
 """
 
 from __future__ import annotations
@@ -140,8 +142,8 @@ def _campaign_flags(name: str, evaluations: int, init: int, workers: int, object
     iterations = max(0, (evaluations - 6 * init) // per)
     return [
         "--init-per-task", str(init), "--iterations", str(iterations), "--workers", str(workers),
-        "--executor", "local", "--objective", objective, "--quiet", "--json",
-    ]  # fmt: skip
+        "--executor", "local", "--objective", objective, "--quiet", "--json", "--confirm", "0",
+    ]  # fmt: skip (confirmation flights are no campaign evaluations: they would count as wall)
 
 
 def run_campaign(
@@ -264,7 +266,7 @@ def main() -> None:
                             tmp, args.workers,
                         )
                     )  # fmt: skip
-                if old_root is not None and name != "random":
+                if old_root is not None:
                     rows.append(
                         campaign_row(old_root, f"{name}/baseline", name, flags, tmp, args.workers)
                     )
