@@ -17,6 +17,20 @@ from mjswarm import bernstein
 from mjswarm.trajectory import DEGREE, Trajectory, common_intervals
 
 HOVER_TAIL = 1.0  # s checked past the later end: both curves are constant there
+BOX_MARGIN = 1e-6  # m: a gap of the control boxes this far past a bound is no rounding artefact
+
+
+def box_gap(a: Trajectory, b: Trajectory, scale: np.ndarray | None = None) -> float:
+    """Distance (m) between the control-point boxes of ``a`` and ``b``, in the metric ‖S x‖.
+
+    A lower bound on the distance of any control hull of a − b on any interval (restricted control
+    points are convex combinations of the segments'), so of the curves themselves.
+    """
+    (lo_a, hi_a), (lo_b, hi_b) = a.box(), b.box()
+    gap = np.maximum(0.0, np.maximum(lo_b - hi_a, lo_a - hi_b))
+    if scale is not None:
+        gap = gap * scale
+    return float(np.sqrt(gap @ gap))
 
 
 @lru_cache(maxsize=1)
@@ -48,12 +62,14 @@ def hull_separated(
 
     ``scale`` (3,): the distance is ‖scale ⊙ (a − b)‖ (an ellipsoidal separation shape).
     """
+    bound = d_min - tol
+    if box_gap(a, b, scale) > bound + BOX_MARGIN:
+        return True  # every hull below lies that far out: the first test would pass them all
     t0, t1 = window(a, b, t0)
     _, pa, pb = common_intervals(a, b, t0, t1)
     rel = pa - pb  # (Q, n+1, 3) control points of the difference curve on each interval
     if scale is not None:
         rel = rel * scale
-    bound = d_min - tol
     for _ in range(depth + 1):
         dist = np.linalg.norm(bernstein.hull_closest_points(rel), axis=-1)
         rel = rel[dist < bound]

@@ -22,7 +22,7 @@ class Trajectory:
         ctrl: (m, DEGREE+1, 3) m, control points of each segment.
     """
 
-    __slots__ = ("knots", "ctrl", "_deriv", "_h", "_const")
+    __slots__ = ("knots", "ctrl", "_deriv", "_h", "_const", "_box")
 
     def __init__(self, knots: np.ndarray, ctrl: np.ndarray) -> None:
         """Validate and store ``knots`` (m+1,) s and ``ctrl`` (m, DEGREE+1, 3) m (read-only)."""
@@ -45,6 +45,7 @@ class Trajectory:
         self._deriv: list[np.ndarray] | None = None
         self._h = np.diff(k)  # (m,) s, segment durations (private: never handed out)
         self._const: np.ndarray | None = None  # (m,) bool, segments with all points equal
+        self._box: tuple[np.ndarray, np.ndarray] | None = None
 
     # ----------------------------------------------------------------- construction
     @staticmethod
@@ -97,6 +98,17 @@ class Trajectory:
         if self._const is None:
             self._const = np.all(self.ctrl == self.ctrl[:, :1], axis=(1, 2))
         return self._const
+
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) (3,) m: the axis-aligned box of every control point, computed once.
+
+        The curve and every restriction of it (hover extensions included) lie inside: restricted
+        control points are convex combinations of a segment's (:mod:`bernstein`).
+        """
+        if self._box is None:
+            pts = self.ctrl.reshape(-1, 3)
+            self._box = (pts.min(axis=0), pts.max(axis=0))
+        return self._box
 
     def _derivs(self) -> list[np.ndarray]:
         if self._deriv is None:
