@@ -388,9 +388,10 @@ class _Mission:
     # ------------------------------------------------------------------ monitors
     def _failure(self, state: Any, sep_now: float) -> tuple[str, str] | None:
         """(reason, detail) if the swarm collided or crashed, else None."""
-        if not (np.isfinite(state.pos).all() and np.isfinite(state.quat).all()):
+        finite, moving, tilted = monitor.health(state, MAX_TILT_COS)
+        if not finite:
             return "crash", "non-finite state"
-        if self.swarm.warnings():
+        if self.swarm.flagged() or not moving:  # Swarm.warnings() for this state
             return "crash", "MuJoCo reported a simulation instability"
         pairs, floor = self.swarm.contacts()
         if pairs:
@@ -400,10 +401,8 @@ class _Mission:
             return "collision", f"separation {sep_now:.3f} m below the vehicle size"
         if floor:
             return "crash", f"drone {floor[0]} hit the floor at t={self.t:.2f} s"
-        q = state.quat
-        cos_tilt = 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)
-        if np.any(cos_tilt < MAX_TILT_COS):
-            return "crash", f"drone {int(np.argmin(cos_tilt))} tilted beyond 90°"
+        if tilted >= 0:
+            return "crash", f"drone {tilted} tilted beyond 90°"
         return None
 
     def _arrivals(self, state: Any, dist: np.ndarray, speed: np.ndarray) -> None:

@@ -7,6 +7,7 @@ sums three squares, so the monitors see the same bits as the numpy expressions t
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -48,9 +49,50 @@ def _distances(
     return best
 
 
+def _all_finite(x: np.ndarray) -> bool:
+    for i in range(x.shape[0]):
+        for k in range(x.shape[1]):
+            if not math.isfinite(x[i, k]):
+                return False
+    return True
+
+
+def _health(
+    pos: np.ndarray, quat: np.ndarray, vel: np.ndarray, omega: np.ndarray, max_tilt_cos: float
+) -> tuple[bool, bool, int]:
+    """(qpos finite, qvel finite, the most tilted drone past ``max_tilt_cos`` or −1)."""
+    if not (_all_finite(pos) and _all_finite(quat)):
+        return False, False, -1
+    moving = _all_finite(vel) and _all_finite(omega)
+    worst, lowest = -1, math.inf
+    for i in range(quat.shape[0]):
+        cos_tilt = 1.0 - 2.0 * (quat[i, 1] * quat[i, 1] + quat[i, 2] * quat[i, 2])
+        if cos_tilt < lowest:
+            worst, lowest = i, cos_tilt
+    return True, moving, worst if lowest < max_tilt_cos else -1
+
+
 if HAVE_NUMBA:
     _norm3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(_norm3)
     _distances = numba.njit(cache=True, fastmath=False, nogil=True)(_distances)
+    _all_finite = numba.njit(cache=True, nogil=True, inline="always")(_all_finite)
+    _health = numba.njit(cache=True, fastmath=False, nogil=True)(_health)
+
+
+def health(state: Any, max_tilt_cos: float) -> tuple[bool, bool, int]:
+    """Whether a swarm state is sound, in one pass.
+
+    Args:
+        state: a :class:`~mjswarm.sim.SwarmState` (pos, quat, vel, omega of every drone).
+        max_tilt_cos: cos of the tilt beyond which a drone has crashed.
+
+    Returns:
+        (positions and attitudes finite, velocities finite (False when the first is),
+        index of the most tilted drone — the argmin of cos tilt = 1 − 2 (q₁² + q₂²), the first on a
+        tie — if it is below ``max_tilt_cos``, else −1).
+    """
+    ok, moving, tilted = _health(state.pos, state.quat, state.vel, state.omega, max_tilt_cos)
+    return bool(ok), bool(moving), int(tilted)
 
 
 def distances(

@@ -93,6 +93,7 @@ class Swarm:
         qpos = self.data.qpos.reshape(n, 7)
         qvel = self.data.qvel.reshape(n, 6)
         self._pos, self._quat = qpos[:, 0:3], qpos[:, 3:7]
+        self._warning_number = self.data.warning.number  # a view: read per step without a lookup
         self._vel, self._omega = qvel[:, 0:3], qvel[:, 3:6]
         self._ctrl = self.data.ctrl.reshape(n, 4)  # (N, 4) [T, Mx, My, Mz] per drone
         b0 = int(self._bodies[0])
@@ -204,9 +205,13 @@ class Swarm:
 
     def warnings(self) -> bool:
         """True if MuJoCo flagged an unstable or non-finite state since the start."""
-        if self.data.warning.number[_BAD_STATE_INDEX].any():
+        if self.flagged():
             return True
         return not (np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all())
+
+    def flagged(self) -> bool:
+        """True if MuJoCo raised one of its bad-state warnings since the start (counters only)."""
+        return bool(self._warning_number[_BAD_STATE_INDEX].any())
 
     def warning_messages(self) -> list[str]:
         """Names and counts of the MuJoCo warnings raised so far (for failure reasons)."""

@@ -26,3 +26,37 @@ def test_monitor_separation_is_nan_for_a_non_finite_position():
     pos = np.array([[0.0, 0.0, 1.0], [np.nan, 0.0, 1.0], [3.0, 0.0, 1.0]])
     sep, *_ = monitor.distances(pos, np.zeros((3, 3)), np.zeros((3, 3)), pos)
     assert math.isnan(sep)
+
+
+def _state(n, rng):
+    from mjswarm.sim import SwarmState
+
+    quat = rng.normal(size=(n, 4))
+    quat /= np.linalg.norm(quat, axis=1)[:, None]
+    return SwarmState(pos=rng.normal(size=(n, 3)), vel=rng.normal(size=(n, 3)), quat=quat,
+                      omega=rng.normal(size=(n, 3)))  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_health_finds_the_drone_the_numpy_tilt_test_finds(seed):
+    rng = np.random.default_rng(seed)
+    state = _state(12, rng)
+    q = state.quat
+    cos_tilt = 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)
+    want = int(np.argmin(cos_tilt)) if np.any(cos_tilt < 0.0) else -1
+    assert monitor.health(state, 0.0) == (True, True, want)
+    state.quat[:] = [1.0, 0.0, 0.0, 0.0]  # level: nothing tilted
+    state.quat[[3, 7]] = [0.0, 1.0, 0.0, 0.0]  # two drones upside down: the first is named
+    assert monitor.health(state, 0.0) == (True, True, 3)
+
+
+BROKEN = {"pos": (False, False, -1), "quat": (False, False, -1), "vel": (True, False, -1),
+          "omega": (True, False, -1)}  # fmt: skip
+
+
+@pytest.mark.parametrize(("field", "want"), BROKEN.items())
+def test_health_reports_non_finite_positions_before_velocities(field, want):
+    state = _state(4, np.random.default_rng(0))
+    state.quat[:] = [1.0, 0.0, 0.0, 0.0]
+    getattr(state, field)[2, 1] = np.inf if field in ("pos", "vel") else np.nan
+    assert monitor.health(state, 0.0) == want
