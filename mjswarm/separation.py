@@ -62,9 +62,22 @@ def hull_separated(
 
     ``scale`` (3,): the distance is ‖scale ⊙ (a − b)‖ (an ellipsoidal separation shape).
     """
+    if box_gap(a, b, scale) > d_min - tol + BOX_MARGIN:
+        return True  # every hull of the test lies that far out: its first pass would accept all
+    return _hull_test(a, b, t0, d_min, depth, tol, scale)
+
+
+def _hull_test(
+    a: Trajectory,
+    b: Trajectory,
+    t0: float,
+    d_min: float,
+    depth: int,
+    tol: float,
+    scale: np.ndarray | None,
+) -> bool:
+    """The hull test of :func:`hull_separated` on the common refinement, without the box check."""
     bound = d_min - tol
-    if box_gap(a, b, scale) > bound + BOX_MARGIN:
-        return True  # every hull below lies that far out: the first test would pass them all
     t0, t1 = window(a, b, t0)
     _, pa, pb = common_intervals(a, b, t0, t1)
     rel = pa - pb  # (Q, n+1, 3) control points of the difference curve on each interval
