@@ -149,8 +149,13 @@ def _campaign_flags(name: str, evaluations: int, init: int, workers: int, object
 def run_campaign(
     root: Path, name: str, flags: list[str], storage: Path, study: str
 ) -> tuple[dict, float]:
-    """Run ``python -m tuning.<name>`` from ``root``; returns its JSON summary and wall seconds."""
-    env = {**os.environ, "PYTHONPATH": str(root)}
+    """Run ``python -m tuning.<name>`` from ``root``; returns its JSON summary and wall seconds.
+
+    ``root`` goes first on the path, before the caller's PYTHONPATH (where a ``module:function``
+    objective may live).
+    """
+    path = os.pathsep.join(p for p in (str(root), os.environ.get("PYTHONPATH")) if p)
+    env = {**os.environ, "PYTHONPATH": path}
     cmd = [sys.executable, "-m", f"tuning.{name}", "--study", study, "--storage", str(storage),
            "--out", str(storage.with_suffix(".yaml")), *flags]  # fmt: skip
     t0 = time.perf_counter()
