@@ -1,5 +1,5 @@
 # average MTBO: recommendation of study 'average' (paper scale)
 params:
   m: 7
-  T: 1.5108706854060994
+  T: 1.5108693654883514
   delta_opt: 0.01
