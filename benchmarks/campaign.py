@@ -8,7 +8,8 @@ Usage: python benchmarks/campaign.py [--evaluations N] [--workers W] [--sizes 10
    "conditioned" (the refit test passes) and "refit" (forced warm-started refit, capped).
 2. Real campaigns (``--objective``, default real missions) of N evaluations on W workers per
    approach: optimiser CPU share of campaign CPU (optimiser / (optimiser + evaluations)), campaign
-   evaluations per hour of wall time, and pure mission throughput: the very same evaluations flown
+   evaluations per hour of the command's wall time and of its loop alone (first evaluation's start
+   to last one's end, from the store), and pure mission throughput: the very same evaluations flown
    again on the same executor with no optimiser.
 
 The baseline is older code (git ``--baseline-ref``, exported with ``git archive`` into a temporary
@@ -192,6 +193,23 @@ def pure_throughput(storage: Path, study: str, workers: int) -> float:
         ex.close()
 
 
+def loop_throughput(storage: Path, study: str) -> float:
+    """Evaluations per hour between the first evaluation's start and the last one's end.
+
+    From the stored times (start = finished − wall): the campaign loop alone, without the process
+    start, imports, the final model and the outputs, which the whole command's wall also holds.
+    """
+    import sqlite3
+
+    with sqlite3.connect(storage) as con:
+        n, first, last = con.execute(
+            "SELECT COUNT(*), MIN(finished - wall_s), MAX(finished) FROM evaluations "
+            "WHERE study = ?",
+            (study,),
+        ).fetchone()
+    return 3600.0 * n / (last - first)
+
+
 def campaign_row(
     root: Path, label: str, name: str, flags: list[str], tmp: Path, workers: int
 ) -> dict:
@@ -199,12 +217,14 @@ def campaign_row(
     storage = tmp / f"{label.replace('/', '_')}.db"
     summary, wall = run_campaign(root, name, flags, storage, "bench")
     pure = pure_throughput(storage, "bench", workers)
+    loop = loop_throughput(storage, "bench")
     opt, ev = summary["optimiser_cpu_s"], summary["eval_cpu_s"]
     row = {
         "approach": label,
         "evaluations": summary["evaluations"],
         "optimiser_share": round(opt / (opt + ev), 4),
         "campaign_evals_per_hour": round(3600.0 * summary["evaluations"] / wall, 1),
+        "loop_evals_per_hour": round(loop, 1),
         "pure_evals_per_hour": round(pure, 1),
         "optimiser_cpu_s": round(opt, 2),
         "eval_cpu_s": round(ev, 2),
@@ -215,7 +235,9 @@ def campaign_row(
         f"optimiser {100 * row['optimiser_share']:5.1f} %"
         f" of CPU ({opt:.1f} s vs {ev:.1f} s), {row['campaign_evals_per_hour']:7.0f} evals/h vs"
         f" pure {row['pure_evals_per_hour']:7.0f} "
-        f"({100 * row['campaign_evals_per_hour'] / row['pure_evals_per_hour']:.0f} %)",
+        f"({100 * row['campaign_evals_per_hour'] / row['pure_evals_per_hour']:.0f} %); loop alone "
+        f"{row['loop_evals_per_hour']:7.0f} evals/h "
+        f"({100 * row['loop_evals_per_hour'] / row['pure_evals_per_hour']:.0f} % of pure)",
         flush=True,
     )
     return row
