@@ -85,6 +85,7 @@ def test_a_streamed_mission_flies_as_an_unwatched_one_and_reaches_the_viewer(
     server = subprocess.Popen(
         ["rerun", "--save", str(live), "--port", str(port)], cwd=tmp_path,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # even under nohup
     )  # fmt: skip
     try:
         deadline = time.monotonic() + 30

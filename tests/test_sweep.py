@@ -53,7 +53,9 @@ def sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep") / "sweep"
     first = plans.study_path(sw.speed_dir(out, SPEEDS[0]), "average")
     proc = subprocess.Popen(command(out), cwd=REPO, start_new_session=True, text=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+                            )  # fmt: skip (Ctrl-C reaches it even if pytest runs with it ignored)
     t0 = time.monotonic()
     try:
         while count(first, "SELECT COUNT(*) FROM evaluations WHERE status != 'running'") < 2:

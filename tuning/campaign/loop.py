@@ -258,6 +258,7 @@ class _Rounds:
     def __init__(self, campaign: Campaign) -> None:
         self.c = campaign
         self.job: tuple[int, _Background] | None = None
+        self.spent = False  # every evaluation of the budget is stored: no round comes any more
         self._seen: tuple[int, int] | None = None  # (finished here, rounds) at the last look
 
     def _launch(self) -> None:
@@ -269,9 +270,10 @@ class _Rounds:
         self._seen = (c._done_here, len(rounds))
         evals, last = c.db.evaluations(), rounds[-1]["round"]
         remaining = c._total() - len(evals)
+        self.spent = remaining <= 0
         overlap = c.settings.overlap and last >= 1
         seen = [e for e in evals if e.round < last] if overlap else evals
-        if remaining <= 0 or any(e.record is None for e in seen):
+        if self.spent or any(e.record is None for e in seen):
             return
         pending = [e for e in evals if e.round == last] if overlap else []
         size = min(c.approach.batch_size(c.settings), remaining)
@@ -282,9 +284,9 @@ class _Rounds:
     def feed(self, idle: bool) -> list[EvalSpec] | None:
         """The next round's specs once decided (``idle``: wait for it); None when the budget is."""
         c = self.c
-        self._launch()
+        self._launch()  # reads the store only when an evaluation or a round was added
         if self.job is None:
-            return None if c._total() <= len(c.db.evaluations()) else []
+            return None if self.spent else []
         index, background = self.job
         if not (idle or background.done()):
             return []
