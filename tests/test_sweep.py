@@ -216,8 +216,8 @@ def test_a_reproduction_beside_the_sweep_embeds_its_figure_and_tables(sweep, tmp
     assert "![compute sweep](sweep/sweep.png)" in text and (out / "sweep.png").is_file()
     own = plans.report_path(out).read_text()
     assert _table(text, "## The compute sweep") == _table(own, "## Comparisons against onboard")
-    theta = "| speed | campaign |" + text.split("| speed | campaign |", 1)[1]
-    assert _table(theta, "") == _table(own, "## Tuned θ against onboard speed")
+    theta = "tuned θ\n| speed | campaign |" + text.split("| speed | campaign |", 1)[1]
+    assert _table(theta, "tuned θ") == _table(own, "## Tuned θ against onboard speed")
     assert sweep_report.section(tmp_path / "results") == []  # no sweep beside: no section
 
 
