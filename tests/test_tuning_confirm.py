@@ -12,7 +12,7 @@ from tuning.approaches.average import AverageApproach
 from tuning.approaches.random import RandomApproach
 from tuning.approaches.single import SingleTaskApproach
 from tuning.campaign import confirm
-from tuning.campaign.executor import InProcessExecutor
+from tuning.campaign.executor import InProcessExecutor, noting
 from tuning.campaign.loop import Campaign, Data, Settings, confirm_seed
 from tuning.space import encode
 from tuning.synthetic import true_time
@@ -29,13 +29,7 @@ class Spy(InProcessExecutor):
 
     def run(self, specs, on_done=None, feed=None):
         self.specs += list(specs)
-
-        def more(idle):
-            got = feed(idle)
-            self.specs += list(got or ())
-            return got
-
-        return super().run(specs, on_done, more if feed else None)
+        return super().run(specs, on_done, feed and noting(feed, self.specs.extend))
 
 
 def campaign(tmp_path, approach, iterations, executor=None, name="s", **kw):

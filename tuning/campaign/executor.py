@@ -56,6 +56,21 @@ class Executor(Protocol):
         ...
 
 
+def noting(feed: Feed, note: Callable[[Sequence[EvalSpec]], None]) -> Feed:
+    """``feed`` with every batch of specs it brings shown to ``note`` first.
+
+    For wrappers that map records back to their specs (the campaign's progress, the pipeline's).
+    """
+
+    def noted(idle: bool) -> Sequence[EvalSpec] | None:
+        got = feed(idle)
+        if got:
+            note(got)
+        return got
+
+    return noted
+
+
 class _Timeout(BaseException):  # not caught by run_spec
     pass
 

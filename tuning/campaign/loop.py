@@ -51,7 +51,7 @@ from mjswarm.errors import ConfigError
 from mjswarm.params import ParamSet, PlannerParams, write_param_file
 from tuning.approaches.base import Approach, Data
 from tuning.campaign import confirm
-from tuning.campaign.executor import Executor, Feed
+from tuning.campaign.executor import Executor, Feed, noting
 from tuning.campaign.objective import EvalRecord, EvalSpec, penalty_from, reward
 from tuning.campaign.plot import plot_convergence
 from tuning.campaign.settings import APPROACHES, STUDIES_DIR, Settings  # noqa: F401 (re-exported)
@@ -259,16 +259,16 @@ class _Rounds:
         self.c = campaign
         self.job: tuple[int, _Background] | None = None
         self.spent = False  # every evaluation of the budget is stored: no round comes any more
-        self._seen: tuple[int, int] | None = None  # (finished here, rounds) at the last look
+        self._added = 0  # rounds this feed stored
+        self._seen: tuple[int, int] | None = None  # (finished here, rounds added) at the last look
 
     def _launch(self) -> None:
         """Start the next decision if its inputs have finished (looked at once per change)."""
         c = self.c
-        rounds = c.db.rounds()
-        if self.job is not None or self._seen == (c._done_here, len(rounds)):
+        if self.job is not None or self._seen == (c._done_here, self._added):
             return
-        self._seen = (c._done_here, len(rounds))
-        evals, last = c.db.evaluations(), rounds[-1]["round"]
+        self._seen = (c._done_here, self._added)
+        evals, last = c.db.evaluations(), c.db.rounds()[-1]["round"]
         remaining = c._total() - len(evals)
         self.spent = remaining <= 0
         overlap = c.settings.overlap and last >= 1
@@ -284,7 +284,7 @@ class _Rounds:
     def feed(self, idle: bool) -> list[EvalSpec] | None:
         """The next round's specs once decided (``idle``: wait for it); None when the budget is."""
         c = self.c
-        self._launch()  # reads the store only when an evaluation or a round was added
+        self._launch()  # reads the store only after an evaluation finished or a round was added
         if self.job is None:
             return None if self.spent else []
         index, background = self.job
@@ -297,6 +297,7 @@ class _Rounds:
                  for k, (x, t) in enumerate(decision.points)]  # fmt: skip
         c.db.add_round(index, specs, decision.n_obs, decision.refit, decision.cpu_s,
                        decision.state)  # fmt: skip
+        self._added += 1
         self._launch()  # the next decision may have its inputs already
         return specs
 
@@ -416,12 +417,7 @@ class Campaign:
 
     def _execute(self, specs: Sequence[EvalSpec], feed: Feed) -> None:
         spec_of = {s.index: s for s in specs}
-
-        def more(idle: bool) -> Sequence[EvalSpec] | None:
-            got = feed(idle)
-            spec_of.update((s.index, s) for s in got or ())
-            return got
-
+        more = noting(feed, lambda got: spec_of.update((s.index, s) for s in got))
         self.executor.run(specs, lambda rec: self._on_done(rec, spec_of), more)
 
     def _n_fit(self) -> int:

@@ -34,7 +34,7 @@ from mjswarm.errors import ConfigError
 from mjswarm.params import ParamSet, load_param_file, parse_param_set
 from tuning.approaches.registry import make_approach
 from tuning.campaign import confirm
-from tuning.campaign.executor import Executor, Feed, OnDone
+from tuning.campaign.executor import Executor, Feed, OnDone, noting
 from tuning.campaign.objective import EvalRecord, EvalSpec
 from tuning.campaign.progress import ProgressLine
 from tuning.paper import evaluate as ev
@@ -194,12 +194,9 @@ class _Counted:
             self.done += 1
             self.progress.campaign(self.stage, self.done, self.total, record, spec_of[record.index])
 
-        def more(idle: bool) -> Sequence[EvalSpec] | None:
-            got = feed(idle) if feed is not None else None
-            spec_of.update((s.index, s) for s in got or ())
-            return got
-
-        return self.inner.run(specs, counted, more if feed is not None else None)
+        if feed is not None:
+            feed = noting(feed, lambda got: spec_of.update((s.index, s) for s in got))
+        return self.inner.run(specs, counted, feed)
 
     def close(self) -> None:
         self.inner.close()

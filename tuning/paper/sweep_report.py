@@ -346,11 +346,11 @@ def section(report_out: Path) -> list[str]:
         return []
     speeds, scale = found
     data, counts = [], []  # a speed is complete when every set of its evaluation is flown
+    sets = {*plans.FIXED_SETS, *(plan.name for plan in plans.CAMPAIGNS)}
     for speed in speeds:
         repro = sw.open_speed(folder, speed, scale)
         try:
             data.append(load_speed(repro, speed))
-            sets = {*plans.FIXED_SETS, *(plan.name for plan in plans.CAMPAIGNS)}
             flown = sum(m.set_name in sets for m in repro.evaluation.missions())
             counts.append((flown, sw.expected_missions(repro)))
         finally:
