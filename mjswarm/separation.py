@@ -20,6 +20,15 @@ HOVER_TAIL = 1.0  # s checked past the later end: both curves are constant there
 BOX_MARGIN = 1e-6  # m: a gap of the control boxes this far past a bound is no rounding artefact
 
 
+def _boxes_apart(
+    lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray, scale: np.ndarray | None
+) -> float:
+    gap = np.maximum(0.0, np.maximum(lo_b - hi_a, lo_a - hi_b))
+    if scale is not None:
+        gap = gap * scale
+    return float(np.sqrt(gap @ gap))
+
+
 def box_gap(a: Trajectory, b: Trajectory, scale: np.ndarray | None = None) -> float:
     """Distance (m) between the control-point boxes of ``a`` and ``b``, in the metric ‖S x‖.
 
@@ -27,10 +36,16 @@ def box_gap(a: Trajectory, b: Trajectory, scale: np.ndarray | None = None) -> fl
     points are convex combinations of the segments'), so of the curves themselves.
     """
     (lo_a, hi_a), (lo_b, hi_b) = a.box(), b.box()
-    gap = np.maximum(0.0, np.maximum(lo_b - hi_a, lo_a - hi_b))
-    if scale is not None:
-        gap = gap * scale
-    return float(np.sqrt(gap @ gap))
+    return _boxes_apart(lo_a, hi_a, lo_b, hi_b, scale)
+
+
+def box_distance(a: Trajectory, point: np.ndarray, scale: np.ndarray | None = None) -> float:
+    """Distance (m, metric ‖S x‖) from ``point`` (3,) to the control box of ``a``.
+
+    A lower bound on the distance of every restricted control hull of ``a`` from it (as box_gap).
+    """
+    lo, hi = a.box()
+    return _boxes_apart(lo, hi, point, point, scale)
 
 
 @lru_cache(maxsize=1)

@@ -68,7 +68,7 @@ def test_a_neighbour_out_of_reach_by_its_box_is_out_of_reach_on_every_interval()
         t_s = float(rng.uniform(0.0, 0.5))
         kept = problem.intervals([nb], t_s, m, h, p0, limits).slots
         reach = max(1.0, limits.separation_scale.max()) * limits.v_max * m * h + limits.d_min
-        if problem._box_distance(nb, p0, limits.separation_scale) > reach + 1e-9 + 1e-6:
+        if separation.box_distance(nb, p0, limits.separation_scale) > reach + 1e-9 + 1e-6:
             culled += 1
             ks = np.unique(np.concatenate(([t_s], nb.knots[nb.knots > t_s], [t_s + m * h])))
             q = nb.pieces_on(ks[ks >= t_s])

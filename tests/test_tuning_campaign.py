@@ -156,14 +156,19 @@ def test_all_failure_initial_design_is_handled(tmp_path):
     assert summary2["penalty"] is None and summary2["failures"] == summary2["evaluations"] == 8
 
 
-def test_executor_choice_does_not_change_the_answers(tmp_path):
-    common = dict(tasks=(0, 1), init_per_task=3, objective="synthetic", batch=2)
-    run(tmp_path, AverageApproach(), 4, name="inproc", **common)
+def in_process_and_on_two_workers(tmp_path, iterations, **kw):
+    """The average approach's study flown in this process ("inproc") and on a 2-worker pool."""
+    run(tmp_path, AverageApproach(), iterations, name="inproc", **kw)
     pool = LocalExecutor(workers=2)
     try:
-        run(tmp_path, AverageApproach(), 4, name="local", executor=pool, **common)
+        run(tmp_path, AverageApproach(), iterations, name="local", executor=pool, **kw)
     finally:
         pool.close()
+
+
+def test_executor_choice_does_not_change_the_answers(tmp_path):
+    common = dict(tasks=(0, 1), init_per_task=3, objective="synthetic", batch=2)
+    in_process_and_on_two_workers(tmp_path, 4, **common)
     assert rows(tmp_path / "db.sqlite", "inproc") == rows(tmp_path / "db.sqlite", "local")
 
 
@@ -171,12 +176,7 @@ def test_rounds_overlap_on_the_workers_and_store_what_one_worker_stores(tmp_path
     """Uneven evaluations (a slow and a fast one per round): the fast one's worker starts the next
     round's point while the slow one flies, and the study is the one flown in this process."""
     common = dict(tasks=(0, 1), init_per_task=2, objective="tuning.synthetic:uneven", batch=2)
-    run(tmp_path, AverageApproach(), 8, name="inproc", **common)
-    pool = LocalExecutor(workers=2)
-    try:
-        run(tmp_path, AverageApproach(), 8, name="local", executor=pool, **common)
-    finally:
-        pool.close()
+    in_process_and_on_two_workers(tmp_path, 8, **common)
     assert rows(tmp_path / "db.sqlite", "inproc") == rows(tmp_path / "db.sqlite", "local")
     with sqlite3.connect(tmp_path / "db.sqlite") as con:
         done = con.execute("SELECT round, finished - wall_s, finished FROM evaluations "

@@ -33,7 +33,7 @@ import numpy as np
 
 from mjswarm import bernstein
 from mjswarm.params import M_RANGE, PlannerLimits, PlannerParams
-from mjswarm.separation import BOX_MARGIN
+from mjswarm.separation import BOX_MARGIN, box_distance
 from mjswarm.trajectory import DEGREE, KNOT_TOL, Trajectory
 
 N = DEGREE
@@ -203,16 +203,6 @@ class Intervals:
         return len(self.pattern)
 
 
-def _box_distance(nb: Trajectory, p0: np.ndarray, scale: np.ndarray) -> float:
-    """Distance (m, metric ‖S x‖) from ``p0`` to the control box of ``nb``.
-
-    A lower bound on the distance of every restricted control hull of ``nb`` from ``p0``.
-    """
-    lo, hi = nb.box()
-    gap = np.maximum(0.0, np.maximum(lo - p0, p0 - hi)) * scale
-    return float(np.sqrt(gap @ gap))
-
-
 def intervals(
     neighbours: Sequence[Trajectory],
     t_s: float,
@@ -228,7 +218,7 @@ def intervals(
     reach_max = max(1.0, float(scale.max())) * limits.v_max * (t_hor - t_s) + limits.d_min
     per_nb = []
     for nb in neighbours:
-        if _box_distance(nb, p0, scale) > reach_max + 1e-9 + BOX_MARGIN:
+        if box_distance(nb, p0, scale) > reach_max + 1e-9 + BOX_MARGIN:
             continue  # culled below on every interval: its whole control box is out of reach
         t_hi = max(t_hor, nb.t_end)
         ks = np.concatenate((own_knots, nb.knots, [t_hi]))
