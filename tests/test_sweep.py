@@ -1,6 +1,7 @@
-"""tuning.reproduce --sweep at tiny scale, two speeds, on real missions: interrupted with Ctrl-C
-and resumed; a rerun flies nothing and rewrites the same report; the report's tables recomputed
-here from the databases; bad input refused with one line before anything flies."""
+"""tuning.reproduce --sweep at the smoke scale (the initial design only), two speeds, on real
+missions: interrupted with Ctrl-C and resumed; a rerun flies nothing and rewrites the same report;
+the report's tables recomputed here from the databases; bad input refused with one line before
+anything flies."""
 
 from __future__ import annotations
 
@@ -26,15 +27,15 @@ from tuning.paper import sweep as sw
 
 REPO = Path(__file__).resolve().parent.parent
 SPEEDS = (0.5, 3.0)
-TINY = plans.SCALES["tiny"]
-LARGE = (4,)  # the larger half of the tiny evaluation's sizes (2, 4)
+SMOKE = plans.SCALES["smoke"]
+LARGE = (4,)  # the larger half of the smoke evaluation's sizes (2, 4)
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
 
 
 def command(out: Path, *extra: str) -> list[str]:
     return [sys.executable, "-m", "tuning.reproduce", "--sweep", "--out", str(out), "--scale",
-            "tiny", "--speeds", ",".join(map(sw.label, SPEEDS)), "--workers", "2", "--quiet",
+            "smoke", "--speeds", ",".join(map(sw.label, SPEEDS)), "--workers", "2", "--quiet",
             "--confirm", "0", *extra]  # fmt: skip (confirmation: tested in test_reproduce)
 
 
@@ -49,7 +50,7 @@ def snapshot(out: Path) -> dict[float, tuple]:
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
-    """A tiny sweep interrupted by Ctrl-C in the first speed's first campaign, then resumed."""
+    """A smoke sweep interrupted by Ctrl-C in the first speed's first campaign, then resumed."""
     out = tmp_path_factory.mktemp("sweep") / "sweep"
     first = plans.study_path(sw.speed_dir(out, SPEEDS[0]), "average")
     proc = subprocess.Popen(command(out), cwd=REPO, start_new_session=True, text=True,
@@ -90,7 +91,7 @@ def test_every_speed_is_a_complete_reproduction_with_its_own_profile(sweep):
     for speed in SPEEDS:
         profile = load_profile(sw.profile_path(out, speed))
         assert (profile.name, profile.speedup) == (f"speed-{sw.label(speed)}", speed)
-        repro = sw.open_speed(out, speed, "tiny", 0)
+        repro = sw.open_speed(out, speed, "smoke", 0)
         assert sw.is_complete(repro)
         assert repro.evaluation.missions()
         for m in repro.evaluation.missions():  # flown on this speed's profile
@@ -171,14 +172,14 @@ def test_comparisons_table_equals_values_recomputed_from_the_databases(sweep):
     for speed, row in zip(SPEEDS, rows, strict=True):
         _, missions = _stored(sw.speed_dir(out, speed))
         assert row[1:3] == _paired_cells(missions, "single", "average", LARGE)
-        assert row[4:6] == _paired_cells(missions, "average", "independent", TINY.sizes)
+        assert row[4:6] == _paired_cells(missions, "average", "independent", SMOKE.sizes)
         pairs += int(row[5].split("/")[1])
         for name, cell in zip(("paper_average", "paper_single", "hand_tuned"), row[7:10],
                               strict=True):  # fmt: skip
             mine = [st for (n, *_), (st, _) in missions.items() if n == name]
             ok = sum(st == "ok" for st in mine)
             assert cell == f"{100 * ok / len(mine):.1f} % ({ok}/{len(mine)})"
-    assert pairs == len(SPEEDS) * len(TINY.sizes) * TINY.scenarios * TINY.trials
+    assert pairs == len(SPEEDS) * len(SMOKE.sizes) * SMOKE.scenarios * SMOKE.trials
 
 
 def test_theta_tables_equal_the_stored_sets(sweep):
@@ -221,12 +222,18 @@ def test_a_reproduction_beside_the_sweep_embeds_its_figure_and_tables(sweep, tmp
     assert sweep_report.section(tmp_path / "results") == []  # no sweep beside: no section
 
 
+def test_every_scale_has_its_own_evaluation_grid():
+    """The sweep's report tells a stored sweep's scale by its evaluation grid alone."""
+    grids = [(s.sizes, s.scenarios, s.trials) for s in plans.SCALES.values()]
+    assert len(set(grids)) == len(grids)
+
+
 # -- bad input: one line, exit 2, nothing written or flown -----------------------------------
 def _refused(capsys, tmp_path: Path, *argv: str, needle: str) -> None:
     """In this process (fast): ``main`` refuses ``argv`` with one line, writes nothing."""
     out = tmp_path / "s"
     try:
-        status = reproduce_command.main(["--quiet", "--out", str(out), "--scale", "tiny", *argv])
+        status = reproduce_command.main(["--quiet", "--out", str(out), "--scale", "smoke", *argv])
     except SystemExit as stop:  # argparse's own refusals
         status = stop.code
     assert status == 2

@@ -38,7 +38,7 @@ def parser() -> argparse.ArgumentParser:
         "(default: docs/results; with --sweep docs/sweep)",
     )
     p.add_argument("--scale", choices=SCALES,
-                   help="paper, reduced (~1/10), tiny (default: paper; with --sweep reduced)")
+                   help="paper, reduced (~1/10), tiny, smoke (default: paper; --sweep: reduced)")
     p.add_argument("--sweep", action="store_true",
                    help="the compute sweep: the reproduction at several onboard speeds "
                    "(tuning.sweep), in <out>/speed-<s>/, and its report <out>.md")

@@ -33,6 +33,9 @@ SCALES: dict[str, Scale] = {
     "paper": Scale("paper", 18, 350, ev.DEFAULT_SIZES, 3, 5),
     "reduced": Scale("reduced", 3, 35, ev.DEFAULT_SIZES, 3, 1),  # ~1/10 of the campaigns' cost
     "tiny": Scale("tiny", 1, 1, (2, 4), 1, 2, 2),  # the whole pipeline in a few minutes (tests)
+    # The pipeline's mechanics in about a minute: the initial design only (no model-proposed
+    # round), two circles per size. The sweep's tests run it at two speeds.
+    "smoke": Scale("smoke", 1, 0, (2, 4), 2, 1, 2),
 }
 
 
