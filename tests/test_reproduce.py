@@ -1,5 +1,6 @@
-"""tuning.reproduce: the whole pipeline at tiny scale on real missions, killed twice with SIGKILL
-and resumed; the report's tables recomputed here from results.csv and the databases; bad input."""
+"""tuning.reproduce: the whole pipeline at the smoke scale on real missions, killed twice with
+SIGKILL and resumed; the report's tables recomputed here from results.csv and the databases; bad
+input. (Model-proposed rounds, their kill and resume: test_tuning_campaign, test_tuning_e2e.)"""
 
 from __future__ import annotations
 
@@ -25,11 +26,11 @@ from tuning.paper import reproduce as rr
 from tuning.paper.evalstore import EvaluationStore, StoredMission, check_evaluation_storage
 
 REPO = Path(__file__).resolve().parent.parent
-TINY = plans.SCALES["tiny"]
+SCALE = plans.SCALES["smoke"]  # the initial design only: the pipeline, not the tuner (tested apart)
 
 
 def command(out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "tuning.reproduce", "--out", str(out), "--scale", "tiny",
+    return [sys.executable, "-m", "tuning.reproduce", "--out", str(out), "--scale", SCALE.name,
             "--workers", "2", "--quiet", *extra]  # fmt: skip
 
 
@@ -98,8 +99,8 @@ def kill_when(out: Path, ready, timeout: float = 900.0) -> None:
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    """A tiny reproduction killed in the evaluation and in the single-task campaign, resumed."""
+def pipeline(tmp_path_factory):
+    """A smoke reproduction killed in the evaluation and in the single-task campaign, resumed."""
     out = tmp_path_factory.mktemp("repro") / "results"
     evaluation, single = plans.evaluation_path(out), plans.study_path(out, "single")
     kill_when(out, lambda: count(evaluation, "SELECT COUNT(*) FROM missions") >= 3)
@@ -112,21 +113,21 @@ def tiny(tmp_path_factory):
     return {"out": out, "kills": [first, second]}
 
 
-def test_killed_twice_loses_and_repeats_nothing(tiny):
-    out = tiny["out"]
+def test_killed_twice_loses_and_repeats_nothing(pipeline):
+    out = pipeline["out"]
     final_campaign, final_missions = finished_rows(out), mission_rows(out)
-    first, second = tiny["kills"]
-    per_set = len(TINY.sizes) * TINY.scenarios * TINY.trials
+    first, second = pipeline["kills"]
+    per_set = len(SCALE.sizes) * SCALE.scenarios * SCALE.trials
     # The first kill hit the evaluation after the average campaign, the second the single-task one.
     assert 0 < len(first["missions"]) < per_set * (len(plans.FIXED_SETS) + 1)
     assert 0 < sum(k[0] == "single" for k in second["campaign"]) < rr.Reproduction(
-        out, TINY).campaign_total(plans.CAMPAIGNS[1])  # fmt: skip
+        out, SCALE).campaign_total(plans.CAMPAIGNS[1])  # fmt: skip
     for kill in (first, second):  # what was stored before a kill is kept as it was, not re-flown
         for key, row in kill["campaign"].items():
             assert final_campaign[key] == row
         for key, row in kill["missions"].items():
             assert final_missions[key] == row
-    repro = rr.Reproduction(out, TINY)
+    repro = rr.Reproduction(out, SCALE)
     for plan in plans.CAMPAIGNS:
         indices = sorted(i for name, i in final_campaign if name == plan.name)
         assert indices == list(range(repro.campaign_total(plan)))
@@ -140,16 +141,16 @@ def test_killed_twice_loses_and_repeats_nothing(tiny):
     assert len(expected) == per_set * (len(plans.FIXED_SETS) + len(plans.CAMPAIGNS))
 
 
-def test_missions_were_flown_in_mujoco_and_are_reported(tiny):
-    rows = list(csv.DictReader((tiny["out"] / "results.csv").open()))
-    assert len(rows) == len(mission_rows(tiny["out"]))
+def test_missions_were_flown_in_mujoco_and_are_reported(pipeline):
+    rows = list(csv.DictReader((pipeline["out"] / "results.csv").open()))
+    assert len(rows) == len(mission_rows(pipeline["out"]))
     ok = [r for r in rows if r["success"] == "true"]
     assert ok, "some evaluation mission succeeds"
     for r in ok:  # d_min is 0.4 m; the soak's target for the worst separation is 0.35 m
         assert float(r["mission_time"]) > 0.0
         assert float(r["min_separation"]) >= 0.35
     for png in ("mission_time.png", "convergence.png", "paired.png", "convergence_single.png"):
-        assert (tiny["out"] / png).stat().st_size > 1000
+        assert (pipeline["out"] / png).stat().st_size > 1000
 
 
 def _table(text: str, heading: str) -> tuple[list[str], list[list[str]]]:
@@ -176,12 +177,12 @@ def _expected_cell(times: list[float], flown: int) -> str:
     return f"{mean:.2f} ± {half:.2f} ({len(times)}/{flown})"
 
 
-def test_table2_equals_values_recomputed_from_the_csv(tiny):
-    text = plans.report_path(tiny["out"]).read_text()
+def test_table2_equals_values_recomputed_from_the_csv(pipeline):
+    text = plans.report_path(pipeline["out"]).read_text()
     header, rows = _table(text, "## Mission time by swarm size")
     labels = {v: k for k, v in rp.set_labels(campaigns.load_campaigns(rr.Reproduction(
-        tiny["out"], TINY))).items()}  # fmt: skip
-    csv_rows = list(csv.DictReader((tiny["out"] / "results.csv").open()))
+        pipeline["out"], SCALE))).items()}  # fmt: skip
+    csv_rows = list(csv.DictReader((pipeline["out"] / "results.csv").open()))
     paper = compare.paper_table2()
     checked = 0
     for row in rows:
@@ -194,14 +195,14 @@ def test_table2_equals_values_recomputed_from_the_csv(tiny):
             times = [float(r["mission_time"]) for r in mine if r["success"] == "true"]
             assert cell == _expected_cell(times, len(mine))
             checked += 1
-    assert checked == len(TINY.sizes) * (len(plans.FIXED_SETS) + len(plans.CAMPAIGNS))
+    assert checked == len(SCALE.sizes) * (len(plans.FIXED_SETS) + len(plans.CAMPAIGNS))
 
 
-def test_paired_differences_equal_values_recomputed_from_the_csv(tiny):
-    text = plans.report_path(tiny["out"]).read_text()
+def test_paired_differences_equal_values_recomputed_from_the_csv(pipeline):
+    text = plans.report_path(pipeline["out"]).read_text()
     _, rows = _table(text, "## Single-task − average, paired")
     by = {(r["set"], r["size"], r["scenario"], r["trial"]): r
-          for r in csv.DictReader((tiny["out"] / "results.csv").open())}  # fmt: skip
+          for r in csv.DictReader((pipeline["out"] / "results.csv").open())}  # fmt: skip
     for row in rows:
         size = row[0]
         diffs, flown = [], 0
@@ -220,8 +221,8 @@ def test_paired_differences_equal_values_recomputed_from_the_csv(tiny):
             assert row[2] == f"{mean:+.2f} ± {half:.2f}"
 
 
-def test_table1_and_cost_table_equal_the_databases(tiny):
-    out = tiny["out"]
+def test_table1_and_cost_table_equal_the_databases(pipeline):
+    out = pipeline["out"]
     text = plans.report_path(out).read_text()
     _, rows = _table(text, "## Parameters found")
     db = sqlite3.connect(plans.evaluation_path(out))
@@ -250,13 +251,13 @@ def test_table1_and_cost_table_equal_the_databases(tiny):
         distinct = count(path, "SELECT COUNT(*) FROM (SELECT DISTINCT task, m, T, delta_opt "
                                f"FROM evaluations WHERE {mine})")  # fmt: skip
         assert row[0] == plan.label
-        assert row[1] == f"{n}/{rr.Reproduction(out, TINY).campaign_total(plan)}"
+        assert row[1] == f"{n}/{rr.Reproduction(out, SCALE).campaign_total(plan)}"
         assert int(row[3]) == n - distinct
         assert abs(float(row[4]) - cpu) <= 1
 
 
-def test_rerun_of_a_finished_pipeline_flies_nothing_and_rewrites_the_report(tiny):
-    out = tiny["out"]
+def test_rerun_of_a_finished_pipeline_flies_nothing_and_rewrites_the_report(pipeline):
+    out = pipeline["out"]
     report = plans.report_path(out)
     report.unlink()
     before = finished_rows(out), mission_rows(out)
@@ -266,8 +267,8 @@ def test_rerun_of_a_finished_pipeline_flies_nothing_and_rewrites_the_report(tiny
     assert "**Status: complete.**" in report.read_text()
 
 
-def test_verify_reflies_stored_missions_identically_on_the_cpu_that_stored_them(tiny):
-    out = tiny["out"]
+def test_verify_reflies_stored_missions_identically_on_the_cpu_that_stored_them(pipeline):
+    out = pipeline["out"]
     before = finished_rows(out), mission_rows(out)
     done = subprocess.run(command(out, "--verify", "5"), cwd=REPO, capture_output=True,
                           text=True, timeout=900)  # fmt: skip
@@ -282,14 +283,14 @@ def test_verify_reflies_stored_missions_identically_on_the_cpu_that_stored_them(
     assert (finished_rows(out), mission_rows(out)) == before  # nothing stored changed
 
 
-def test_every_stored_mission_names_the_cpu_that_flew_it(tiny):
+def test_every_stored_mission_names_the_cpu_that_flew_it(pipeline):
     from mjswarm.host import cpu_description
 
-    hosts = {json.loads(r[1])["host"] for r in mission_rows(tiny["out"]).values() if r[1]}
-    hosts |= {json.loads(r[1])["host"] for r in finished_rows(tiny["out"]).values() if r[1]}
+    hosts = {json.loads(r[1])["host"] for r in mission_rows(pipeline["out"]).values() if r[1]}
+    hosts |= {json.loads(r[1])["host"] for r in finished_rows(pipeline["out"]).values() if r[1]}
     assert hosts == {cpu_description()}
-    runs = EvaluationStore(plans.evaluation_path(tiny["out"]), plans.evaluation_meta(
-        TINY, "modelled", None)).runs()  # fmt: skip
+    runs = EvaluationStore(plans.evaluation_path(pipeline["out"]), plans.evaluation_meta(
+        SCALE, "modelled", None)).runs()  # fmt: skip
     assert all(cpu_description() in r["host"] for r in runs)
 
 
@@ -319,14 +320,14 @@ def test_unknown_scale_is_refused(tmp_path):
 def test_output_folder_that_cannot_be_written_is_refused(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    _one_line_exit_2(_bad(["--out", str(blocker / "r"), "--scale", "tiny"]), "--out")
+    _one_line_exit_2(_bad(["--out", str(blocker / "r"), "--scale", SCALE.name]), "--out")
 
 
 def test_study_from_other_settings_is_refused_before_anything_flies(tmp_path):
     out = tmp_path / "r"
     other = plans.settings_of(plans.CAMPAIGNS[1], plans.SCALES["reduced"], "modelled", None)
     Study(plans.study_path(out, "single"), "single", "single", other.identity()).close()
-    res = _bad(["--out", str(out), "--scale", "tiny"])
+    res = _bad(["--out", str(out), "--scale", SCALE.name])
     _one_line_exit_2(res, "different settings")
     assert "init_per_task" in res.stderr
     assert count(plans.study_path(out, "average"), "SELECT COUNT(*) FROM evaluations") == 0
@@ -337,7 +338,7 @@ def test_evaluation_from_other_settings_is_refused(tmp_path):
     out = tmp_path / "r"
     meta = plans.evaluation_meta(plans.SCALES["reduced"], "modelled", None)
     EvaluationStore(plans.evaluation_path(out), meta).close()
-    _one_line_exit_2(_bad(["--out", str(out), "--scale", "tiny"]), "other settings")
+    _one_line_exit_2(_bad(["--out", str(out), "--scale", SCALE.name]), "other settings")
     for plan in plans.CAMPAIGNS:
         assert count(plans.study_path(out, plan.name), "SELECT COUNT(*) FROM evaluations") == 0
 
@@ -346,7 +347,7 @@ def test_a_study_file_of_another_kind_is_refused(tmp_path):
     out = tmp_path / "r"
     out.mkdir()
     (out / "random.db").write_text("hello")
-    _one_line_exit_2(_bad(["--out", str(out), "--scale", "tiny"]), "not an SQLite database")
+    _one_line_exit_2(_bad(["--out", str(out), "--scale", SCALE.name]), "not an SQLite database")
 
 
 def test_bad_workers_and_address_are_refused(tmp_path):
@@ -420,16 +421,17 @@ def test_a_second_pipeline_on_the_same_folder_is_refused(tmp_path):
     out.mkdir()
     lock = rr.hold_lock(out)
     try:
-        _one_line_exit_2(_bad(["--out", str(out), "--scale", "tiny"]), "another tuning.reproduce")
+        res = _bad(["--out", str(out), "--scale", SCALE.name])
+        _one_line_exit_2(res, "another tuning.reproduce")
     finally:
         lock.close()
     rr.hold_lock(out).close()  # released: free again
 
 
-def test_every_recommendation_is_its_confirmation_s_best_flown_candidate(tiny):
+def test_every_recommendation_is_its_confirmation_s_best_flown_candidate(pipeline):
     """The evaluated sets are the confirmed ones; the report's table is the stored flights."""
-    out = tiny["out"]
-    repro = rr.Reproduction(out, TINY)
+    out = pipeline["out"]
+    repro = rr.Reproduction(out, SCALE)
     sets = repro.evaluation.sets()
     _, table = _table(plans.report_path(out).read_text(), "## Recommendations flown")
     shown = {(r[0], r[1], r[3]): (r[4], r[5]) for r in table}
