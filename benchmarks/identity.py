@@ -10,6 +10,8 @@ makes the host faster must leave every outcome identical, bit for bit.
 Run: PYTHONPATH=<old tree> python -P benchmarks/identity.py --write before.json
      PYTHONPATH=<new tree> python -P benchmarks/identity.py --check before.json
      [--only task0,circle12] restricts the missions (scenario names as in the file).
+     [--workers N] flies them with N planning processes (``simulation.workers``): compared
+     with a file written with one, the parallel loop against the serial one.
 Last line: {"benchmark": "identity", "identical": k, "total": n, "different": [...]}.
 """
 
@@ -72,6 +74,7 @@ def main(
     mode.add_argument("--write", type=Path, help="write the outcomes to this JSON file")
     mode.add_argument("--check", type=Path, help="compare the outcomes with this JSON file")
     parser.add_argument("--only", default="", help="comma-separated scenario names to fly")
+    parser.add_argument("--workers", type=int, default=1, help="planning processes per mission")
     args = parser.parse_args()
     only = {s for s in args.only.split(",") if s}
     ref = json.loads(args.check.read_text()) if args.check else {}
@@ -82,6 +85,8 @@ def main(
             continue
         t0 = time.monotonic()
         # JSON round trip: the comparison sees exactly what the file holds (floats by repr).
+        if args.workers != 1:
+            sc = sc.with_options(workers=args.workers)
         out = json.loads(json.dumps(run_mission(sc).outcome()))
         outcomes[name] = out
         verdict = ""

@@ -4,6 +4,7 @@ Circles: seed 7, radius 10 m, widened to 0.4 m per drone past 25 drones so that 
 (48 drones: 19.2 m).
 
 Run: python -P benchmarks/mission.py [--baseline TREE] [--sizes 12,24,48] [--record]
+         [--workers 1,2] [--repeat 3]
 
 Each mission is flown in a child process (one at a time) with two host measurements added around
 it: physics (``Swarm.step``: controller and one ``mj_step``) and solver calls (every CasADi
@@ -13,6 +14,12 @@ solver time): what the mission loop, the planner's glue and the monitors cost on
 parts that cannot be avoided. With --baseline TREE (a checkout of the old code, e.g. a git
 worktree), the same missions are flown on it too in the same run, and both rows are printed side by
 side. The last line is one JSON object.
+
+With --workers 1,2 (``simulation.workers``: processes planning the replans due at one instant),
+each mission of the new code is flown once per worker count; the rows with more than one worker
+give wall/sim, the speed-up over one worker and whether the outcome is bit-identical to it (the
+solver calls of worker processes are not timed, so they have no host cost). --repeat R flies every
+row R times in interleaved rounds and shows the median (the machine's speed drifts).
 
 With --record, the recording's cost is measured on a pair of identical missions (deterministic
 planner mode): one with a Rerun recording and one without; the extra wall time is reported.
@@ -54,7 +61,7 @@ def _timed(owner: object, name: str, acc: list[float]) -> None:
     setattr(owner, name, wrapper)
 
 
-def child(names: list[str], record: bool) -> None:
+def child(names: list[str], record: bool, workers: int) -> None:
     """Fly the missions in this process; one JSON line per mission on stdout."""
     import casadi  # noqa: PLC0415 - only the child measures
 
@@ -63,13 +70,16 @@ def child(names: list[str], record: bool) -> None:
     from mjswarm.params import DEFAULT_PARAMS  # noqa: PLC0415
     from mjswarm.scenario import base_task, circle_scenario  # noqa: PLC0415
 
+    def options(sc):  # the workers option, where the code has it (a baseline may not)
+        return sc if workers == 1 else sc.with_options(workers=workers)
+
     physics, solver = [0.0], [0.0]
     _timed(sim.Swarm, "step", physics)
     _timed(casadi.Function, "__call__", solver)
-    run_mission(base_task(2), DEFAULT_PARAMS)  # warm-up: numba caches, solver shapes
+    run_mission(options(base_task(2)), DEFAULT_PARAMS)  # warm-up: numba, solver shapes, pool
     for name in names:
         n = 0 if name == "task5" else int(name.removeprefix("circle"))
-        sc = base_task(5) if n == 0 else circle_scenario(n, circle_radius(n), CIRCLE_SEED)
+        sc = options(base_task(5) if n == 0 else circle_scenario(n, circle_radius(n), CIRCLE_SEED))
         physics[0] = solver[0] = 0.0
         cpu0 = time.process_time()
         res = run_mission(sc, DEFAULT_PARAMS)
@@ -86,6 +96,8 @@ def child(names: list[str], record: bool) -> None:
             "solver_s": solver[0],
             "replans": res.replans,
             "ccp_iterations": res.ccp_iterations,
+            "workers": workers,
+            "outcome": res.outcome(),
         }
         row["wall_per_sim"] = row["wall_s"] / row["sim_s"]
         row["host_cost"] = row["wall_s"] / (row["physics_s"] + row["solver_s"])
@@ -98,16 +110,25 @@ def child(names: list[str], record: bool) -> None:
         print(json.dumps(row), flush=True)
 
 
-def fly(tree: Path, names: list[str], record: bool) -> dict[str, dict]:
+def fly(tree: Path, names: list[str], record: bool, workers: int = 1) -> dict[str, dict]:
     """Run the child with ``tree`` first on the import path; rows by scenario name."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     cmd = [sys.executable, "-P", __file__, "--child", "--sizes", ",".join(names)]
     cmd += ["--record"] if record else []
+    cmd += ["--workers", str(workers)]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise SystemExit(f"child on {tree} failed: {proc.stderr.strip().splitlines()[-1:]}")
     rows = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
     return {r["scenario"]: r for r in rows}
+
+
+def median_rows(flights: list[dict[str, dict]]) -> dict[str, dict]:
+    """Per scenario, the row of median wall time over repeated flights (the upper median)."""
+    return {
+        name: sorted((f[name] for f in flights), key=lambda r: r["wall_s"])[len(flights) // 2]
+        for name in flights[0]
+    }
 
 
 def main() -> None:
@@ -116,34 +137,58 @@ def main() -> None:
     parser.add_argument("--sizes", default="12,24,48", help="circle sizes (drones)")
     parser.add_argument("--no-task5", action="store_true", help="skip base task 5")
     parser.add_argument("--record", action="store_true", help="also measure recording overhead")
+    parser.add_argument("--workers", default="1", help="planning workers to fly the new code with")
+    parser.add_argument("--repeat", type=int, default=1, help="interleaved rounds (median shown)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    workers = [int(w) for w in args.workers.split(",") if w]
     if args.child:
-        child([s for s in args.sizes.split(",") if s], args.record)
+        child([s for s in args.sizes.split(",") if s], args.record, workers[0])
         return
     names = ([] if args.no_task5 else ["task5"]) + [
         f"circle{int(s)}" for s in args.sizes.split(",") if s
     ]
     here = Path(__file__).resolve().parents[1]
-    trees = (
-        {"after": here}
-        if args.baseline is None
-        else {"before": args.baseline.resolve(), "after": here}
-    )
-    runs = {label: fly(tree, names, args.record) for label, tree in trees.items()}
+    # (label, tree, planning workers); every round flies each once, so drift of the machine's
+    # speed (a shared VM) falls on all of them alike.
+    flights = [] if args.baseline is None else [("before", args.baseline.resolve(), 1)]
+    flights += [("after", here, 1)] + [(f"{w} wkrs", here, w) for w in workers if w > 1]
+    rounds: dict[str, list[dict[str, dict]]] = {label: [] for label, _, _ in flights}
+    for k in range(max(1, args.repeat)):
+        for label, tree, w in flights:
+            rounds[label].append(fly(tree, names, args.record and k == 0 and w == 1, w))
+    runs = {label: median_rows(r) for label, r in rounds.items()}
+    if args.record:  # measured in the first round only
+        for label in runs:
+            for name in names:
+                runs[label][name]["record_overhead"] = rounds[label][0][name].get("record_overhead")
     print(f"{'scenario':<10} {'code':<7} {'N':>3} {'ok':>5} {'T_m[s]':>7} {'sim[s]':>7} "
           f"{'wall[s]':>8} {'phys[s]':>8} {'solv[s]':>8} {'wall/sim':>9} {'host cost':>10}"
           + ("  rec. overhead" if args.record else ""))  # fmt: skip
+    one = runs["after"]
     for name in names:
         for label, rows in runs.items():
             r = rows[name]
             tm = "—" if r["mission_time"] is None else f"{r['mission_time']:.2f}"
-            rec = f"  {100 * r['record_overhead']:12.1f} %" if args.record else ""
+            rec = ""
+            if args.record and r.get("record_overhead") is not None:
+                rec = f"  {100 * r['record_overhead']:12.1f} %"
+            if r["workers"] == 1:
+                last = f"{r['physics_s']:>8.2f} {r['solver_s']:>8.2f} {r['wall_per_sim']:>9.2f} "
+                last += f"{r['host_cost']:>9.2f}x"
+            else:  # solver calls of the worker processes are not timed: no host cost
+                last = f"{'—':>8} {'—':>8} {r['wall_per_sim']:>9.2f} {'—':>10}"
+                last += f"  {one[name]['wall_s'] / r['wall_s']:.2f}x faster than 1 worker, "
+                last += "outcome " + ("identical" if r["outcome"] == one[name]["outcome"]
+                                      else "DIFFERENT")  # fmt: skip
             print(f"{name:<10} {label:<7} {r['drones']:>3} {str(r['success']):>5} {tm:>7} "
-                  f"{r['sim_s']:>7.2f} {r['wall_s']:>8.2f} {r['physics_s']:>8.2f} "
-                  f"{r['solver_s']:>8.2f} {r['wall_per_sim']:>9.2f} {r['host_cost']:>9.2f}x"
-                  + rec)  # fmt: skip
-    print(json.dumps({"benchmark": "mission", "circle_seed": CIRCLE_SEED, "runs": runs}))
+                  f"{r['sim_s']:>7.2f} {r['wall_s']:>8.2f} {last}" + rec)  # fmt: skip
+    reference = {name: r["outcome"] for name, r in one.items()}
+    for rows in runs.values():
+        for r in rows.values():  # the outcome against the new code's, flown by one worker
+            r["same_outcome_as_new_1_worker"] = r.pop("outcome") == reference[r["scenario"]]
+    print(json.dumps({"benchmark": "mission", "circle_seed": CIRCLE_SEED,
+                      "repeat": max(1, args.repeat), "runs": runs}))  # fmt: skip
 
 
 if __name__ == "__main__":

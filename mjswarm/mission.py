@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm import atomica, monitor, separation
+from mjswarm import atomica, monitor, planpool, separation
 from mjswarm.compute import resolve_profile
 from mjswarm.control import Reference
 from mjswarm.environment import environment_for
@@ -167,6 +167,15 @@ class _Mission:
         self.arrived = np.zeros(self.n, dtype=bool)  # (N,) drones that reached their goal
         self.alarm = np.zeros(self.n, dtype=bool)  # (N,) tracking error above TRACKING_ALARM
         self.profile = resolve_profile(scenario.sim.compute_profile)
+        self.plan_options = {
+            "compute_scale": scenario.sim.compute_scale,
+            "max_iterations": scenario.sim.deterministic_iterations,
+            "backend": scenario.sim.planner,
+            "compute": scenario.sim.compute,
+            "profile": self.profile,
+        }
+        parallel = scenario.sim.protocol == Protocol.DECENTRALIZED
+        self.pool = planpool.pool(scenario.sim.workers) if parallel else None
         self.commit_log = [[d.commit] for d in self.drones]  # [j][v]: version v of j's commit
         self.timeout = scenario.timeout(drone_params)
         self.wall_limit = scenario.sim.wall_limit if wall_limit is None else float(wall_limit)
@@ -268,21 +277,37 @@ class _Mission:
 
     # ------------------------------------------------------------------ planning
     def _events(self) -> None:
-        """Publish due plans (in drone order), then start due replans (in drone order)."""
+        """Publish due plans (in drone order), then start due replans (in drone order).
+
+        With a plan pool (``simulation.workers`` > 1, decentralized protocol) the replans due
+        now are planned in parallel: they read only commits published before now, so each has
+        the result it has in the serial loop.
+        """
         eps = 0.5 * self.dt
         if self.due.min() > self.t + eps:
             return
         for i, d in enumerate(self.drones):
             if d.pending is not None and d.pending.publish <= self.t + eps:
                 self._publish(i)
-        for i, d in enumerate(self.drones):
-            if d.pending is None and d.arrival is None and d.next_plan <= self.t + eps:
-                self._replan(i)
-                if self._wall_exceeded():
-                    return
+        due = [
+            i
+            for i, d in enumerate(self.drones)
+            if d.pending is None and d.arrival is None and d.next_plan <= self.t + eps
+        ]
+        if self.pool is not None and len(due) > 1:
+            requests = [self._request(i) for i in due]
+            results = self.pool.plan([r for r, _ in requests])
+            for i, (request, snapshot), res in zip(due, requests, results, strict=True):
+                self._planned(i, request.t_s, snapshot, res)
+            return
+        for i in due:
+            request, snapshot = self._request(i)
+            self._planned(i, request.t_s, snapshot, planpool.solve(request))
+            if self._wall_exceeded():
+                return
 
-    def _replan(self, i: int) -> None:
-        """Plan drone i from its commit at its next knot ≥ t + δ_opt; publish after δ_opt."""
+    def _request(self, i: int) -> tuple[planpool.PlanRequest, np.ndarray]:
+        """Drone i's replan from its commit at its next knot ≥ t + δ_opt, and its snapshot."""
         d = self.drones[i]
         p = d.params
         t_s = math.ceil((self.t + p.delta_opt) / p.h - 1e-9) * p.h
@@ -296,19 +321,20 @@ class _Mission:
         if self.link is not None:  # what this drone has received of the others' commits
             snapshot = self.link.view(i, self.t)
             neighbours = [self.commit_log[j][v] for j, v in enumerate(snapshot) if j != i]
-        res = atomica.plan(
+        request = planpool.PlanRequest(
             d.commit,
             t_s,
             d.goal if d.detour is None else d.detour,
             neighbours,
             p,
             self.limits,
-            compute_scale=self.sc.sim.compute_scale,
-            max_iterations=self.sc.sim.deterministic_iterations,
-            backend=self.sc.sim.planner,
-            compute=self.sc.sim.compute,
-            profile=self.profile,
+            self.plan_options,
         )
+        return request, snapshot
+
+    def _planned(self, i: int, t_s: float, snapshot: np.ndarray, res: atomica.PlanResult) -> None:
+        """Drone i planned ``res`` (from t_s, seeing ``snapshot``): publish it after δ_opt."""
+        d = self.drones[i]
         d.replans += 1
         d.iterations += res.iterations_run
         d.accepted += res.iterations_accepted
@@ -318,7 +344,7 @@ class _Mission:
         if not changed:
             d.starvation += 1
         commit = d.commit.splice(res.trajectory, t_s) if changed else d.commit
-        d.pending = _Pending(self.t + p.delta_opt, t_s, commit, changed, snapshot, res)
+        d.pending = _Pending(self.t + d.params.delta_opt, t_s, commit, changed, snapshot, res)
         self.due[i] = d.pending.publish
 
     def _publish(self, i: int) -> None:

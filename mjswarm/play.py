@@ -76,6 +76,13 @@ def build_parser() -> OneLineParser:
     )
     p.add_argument("--wall-limit", type=float, metavar="S", help="wall-clock limit, s")
     p.add_argument("--planner", choices=PLANNER_BACKENDS, help="ATOMICA subproblem solver")
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="processes planning the replans due at one instant (default 1; the same outcome "
+        "for any N)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object, nothing else")
     p.add_argument(
         "--environment",
@@ -137,6 +144,10 @@ def _options(sc: Scenario, args) -> Scenario:
         except ConfigError as err:
             raise ConfigError(f"--compute-profile: {err}") from None
         changes["compute_profile"] = args.compute_profile
+    if args.workers is not None:
+        if args.workers < 1:
+            raise ConfigError(f"--workers: expected an integer >= 1, got {args.workers}")
+        changes["workers"] = args.workers
     if args.wall_limit is not None:
         if not (math.isfinite(args.wall_limit) and args.wall_limit > 0):
             raise ConfigError(f"--wall-limit: expected seconds > 0, got {args.wall_limit}")

@@ -92,6 +92,13 @@ class Trajectory:
     def __repr__(self) -> str:
         return f"Trajectory(m={self.n_segments}, t=[{self.t_start:.4f}, {self.t_end:.4f}] s)"
 
+    def __reduce__(self) -> tuple[type[Trajectory], tuple[np.ndarray, np.ndarray]]:
+        """Pickled as its knots and control points (caches are rebuilt on use, the same values).
+
+        A plan request sent to another process (:mod:`mjswarm.planpool`) stays small.
+        """
+        return (Trajectory, (self.knots, self.ctrl))
+
     # ----------------------------------------------------------------- evaluation
     def _constant(self) -> np.ndarray:
         """(m,) bool: segments whose control points are all equal (a hover), computed once."""

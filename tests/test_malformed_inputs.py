@@ -58,6 +58,8 @@ TEXT_INPUTS = {
     "per_task7_params.yaml": f"per_task:\n  7: {THETA}\n",
     "params_file_binary.yaml": GOOD + "params_file: binary.yaml\n",
     "bad_sim.yaml": GOOD + "simulation: {seed: -3}\n",
+    "zero_workers.yaml": GOOD + "simulation: {workers: 0}\n",
+    "word_workers.yaml": GOOD + "simulation: {workers: two}\n",
     "profile_bomb.yaml": GOOD + "simulation: {compute_profile: bomb.yaml}\n",
     "text.db": "this is not a database\n",
 }
@@ -175,6 +177,9 @@ CASES = [
     ),  # fmt: skip
     ("per_task key 7", EVAL, f"--params a=IN/per_task7_params.yaml {EVALUATE}", "0..5"),
     ("negative scenario seed", PLAY, f"IN/bad_sim.yaml {RUN}", "seed"),
+    ("no planning workers", PLAY, f"IN/zero_workers.yaml {RUN}", "simulation.workers"),
+    ("word as planning workers", SCEN, "check IN/word_workers.yaml", "simulation.workers"),
+    ("play --workers 0", PLAY, f"IN/good.yaml --workers 0 {RUN}", "--workers"),
     # -- compute profiles (flag and scenario field)
     (
         "binary compute profile",

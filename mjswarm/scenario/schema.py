@@ -72,6 +72,7 @@ class SimOptions:
     planner: str = DEFAULT_BACKEND  # ATOMICA subproblem solver, one of PLANNER_BACKENDS
     compute: ComputeMode = ComputeMode.MODELLED  # how CCP iterations are charged (DESIGN §6.1)
     compute_profile: str | None = None  # profile name or file (None: the shipped default)
+    workers: int = 1  # processes planning the replans of one instant (the same outcome for any)
 
     def __post_init__(self) -> None:
         d = self.deterministic_iterations
@@ -93,6 +94,7 @@ class SimOptions:
             ("compute_profile", self.compute_profile is None
              or (isinstance(self.compute_profile, str) and bool(self.compute_profile.strip())),
              "null, a profile name or a file path"),
+            ("workers", int_at_least(self.workers, 1), "an integer ≥ 1"),
         )  # fmt: skip
         for name, ok, expected in checks:
             require(ok, f"simulation.{name}", expected, getattr(self, name))
