@@ -25,8 +25,10 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+import torch
+from threadpoolctl import threadpool_limits
 
-from tuning.campaign.loop import Data, Settings, build_model
+from tuning.campaign.loop import DECISION_THREADS, Data, Settings, build_model
 from tuning.campaign.objective import penalty_from
 from tuning.space import M_ENCODED, encode, initial_design, random_params
 
@@ -178,7 +180,22 @@ def tune_final(
 
     ``noise``: standard deviation (s) of Gaussian noise added to every observed success, drawn
     from the evaluation's index and the settings' seed (0: the noise-free function).
+
+    Decided on DECISION_THREADS torch and BLAS threads, as a campaign decides (thread counts
+    move a decided θ in its last digits): the same decisions on a machine of any core count.
     """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(DECISION_THREADS)
+    try:
+        with threadpool_limits(limits=DECISION_THREADS, user_api="blas"):
+            return _tune_final(fn, approach, settings, iterations, noise)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _tune_final(
+    fn: TestFunction, approach: object, settings: Settings, iterations: int, noise: float
+) -> Tuned:
     design = initial_design(list(range(N_TASKS)), settings.init_per_task, settings.seed)
     xs = [encode(p) for p, _ in design]
     tasks = [t for _, t in design]
