@@ -6,7 +6,7 @@ Circles: seed 7, radius 10 m, widened to 0.4 m per drone past 25 drones so that 
 Run: python -P benchmarks/mission.py [--baseline TREE] [--sizes 12,24,48] [--record]
          [--workers 1,2] [--repeat 3]
 
-Each mission is flown in a child process (one at a time) with two host measurements added around
+Missions are flown in a child process (one at a time) with two host measurements added around
 it: physics (``Swarm.step``: controller and one ``mj_step``) and solver calls (every CasADi
 ``Function`` call: DAQP, Ipopt). Per mission it prints wall/sim (wall seconds per simulated
 second; < 1 is faster than real time) and the host-cost ratio = mission wall time / (physics +
@@ -18,8 +18,9 @@ side. The last line is one JSON object.
 With --workers 1,2 (``simulation.workers``: processes planning the replans due at one instant),
 each mission of the new code is flown once per worker count; the rows with more than one worker
 give wall/sim, the speed-up over one worker and whether the outcome is bit-identical to it (the
-solver calls of worker processes are not timed, so they have no host cost). --repeat R flies every
-row R times in interleaved rounds and shows the median (the machine's speed drifts).
+solver calls of worker processes are not timed, so they have no host cost). --repeat R flies each
+mission R times per worker count, alternating (1, 2, 1, 2, ...) in one process, and shows the
+median: the machine's speed drifts by up to 2x over minutes here.
 
 With --record, the recording's cost is measured on a pair of identical missions (deterministic
 planner mode): one with a Rerun recording and one without; the extra wall time is reported.
@@ -61,8 +62,12 @@ def _timed(owner: object, name: str, acc: list[float]) -> None:
     setattr(owner, name, wrapper)
 
 
-def child(names: list[str], record: bool, workers: int) -> None:
-    """Fly the missions in this process; one JSON line per mission on stdout."""
+def child(names: list[str], record: bool, workers: list[int], repeat: int) -> None:
+    """Fly the missions in this process; one JSON line per flight on stdout.
+
+    Each mission is flown ``repeat`` times with every worker count in turn (1, 2, 1, 2, ...), so
+    that a drift of the machine's speed falls on every worker count alike.
+    """
     import casadi  # noqa: PLC0415 - only the child measures
 
     from mjswarm import sim  # noqa: PLC0415
@@ -70,64 +75,72 @@ def child(names: list[str], record: bool, workers: int) -> None:
     from mjswarm.params import DEFAULT_PARAMS  # noqa: PLC0415
     from mjswarm.scenario import base_task, circle_scenario  # noqa: PLC0415
 
-    def options(sc):  # the workers option, where the code has it (a baseline may not)
-        return sc if workers == 1 else sc.with_options(workers=workers)
+    def options(sc, w: int):  # the workers option, where the code has it (a baseline may not)
+        return sc if w == 1 else sc.with_options(workers=w)
 
     physics, solver = [0.0], [0.0]
     _timed(sim.Swarm, "step", physics)
     _timed(casadi.Function, "__call__", solver)
-    run_mission(options(base_task(2)), DEFAULT_PARAMS)  # warm-up: numba, solver shapes, pool
+    for w in workers:  # warm-up: numba, solver shapes, the pool's processes
+        run_mission(options(base_task(2), w), DEFAULT_PARAMS)
     for name in names:
         n = 0 if name == "task5" else int(name.removeprefix("circle"))
-        sc = options(base_task(5) if n == 0 else circle_scenario(n, circle_radius(n), CIRCLE_SEED))
-        physics[0] = solver[0] = 0.0
-        cpu0 = time.process_time()
-        res = run_mission(sc, DEFAULT_PARAMS)
-        row = {
-            "scenario": name,
-            "drones": sc.n_drones,
-            "success": res.success,
-            "reason": res.reason,
-            "mission_time": res.mission_time,
-            "sim_s": res.sim_time,
-            "wall_s": res.wall_time,
-            "cpu_s": time.process_time() - cpu0,
-            "physics_s": physics[0],
-            "solver_s": solver[0],
-            "replans": res.replans,
-            "ccp_iterations": res.ccp_iterations,
-            "workers": workers,
-            "outcome": res.outcome(),
-        }
-        row["wall_per_sim"] = row["wall_s"] / row["sim_s"]
-        row["host_cost"] = row["wall_s"] / (row["physics_s"] + row["solver_s"])
-        if record:
-            det = sc.with_options(deterministic_iterations=DETERMINISTIC)
-            with tempfile.TemporaryDirectory() as tmp:
-                plain = run_mission(det, DEFAULT_PARAMS).wall_time
-                rec = run_mission(det, DEFAULT_PARAMS, record_path=Path(tmp) / "b.rrd").wall_time
-            row["record_overhead"] = rec / plain - 1.0
-        print(json.dumps(row), flush=True)
+        base = base_task(5) if n == 0 else circle_scenario(n, circle_radius(n), CIRCLE_SEED)
+        for k in range(repeat):
+            for w in workers:
+                sc = options(base, w)
+                physics[0] = solver[0] = 0.0
+                cpu0 = time.process_time()
+                res = run_mission(sc, DEFAULT_PARAMS)
+                row = {
+                    "scenario": name,
+                    "drones": sc.n_drones,
+                    "success": res.success,
+                    "reason": res.reason,
+                    "mission_time": res.mission_time,
+                    "sim_s": res.sim_time,
+                    "wall_s": res.wall_time,
+                    "cpu_s": time.process_time() - cpu0,
+                    "physics_s": physics[0],
+                    "solver_s": solver[0],
+                    "replans": res.replans,
+                    "ccp_iterations": res.ccp_iterations,
+                    "workers": w,
+                    "round": k,
+                    "outcome": res.outcome(),
+                }
+                row["wall_per_sim"] = row["wall_s"] / row["sim_s"]
+                row["host_cost"] = row["wall_s"] / (row["physics_s"] + row["solver_s"])
+                if record and k == 0 and w == 1:
+                    det = sc.with_options(deterministic_iterations=DETERMINISTIC)
+                    with tempfile.TemporaryDirectory() as tmp:
+                        plain = run_mission(det, DEFAULT_PARAMS).wall_time
+                        path = Path(tmp) / "b.rrd"
+                        rec = run_mission(det, DEFAULT_PARAMS, record_path=path).wall_time
+                    row["record_overhead"] = rec / plain - 1.0
+                print(json.dumps(row), flush=True)
 
 
-def fly(tree: Path, names: list[str], record: bool, workers: int = 1) -> dict[str, dict]:
-    """Run the child with ``tree`` first on the import path; rows by scenario name."""
+def fly(tree: Path, names: list[str], record: bool, workers: list[int], repeat: int) -> list[dict]:
+    """Run the child with ``tree`` first on the import path; its rows (one per flight)."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     cmd = [sys.executable, "-P", __file__, "--child", "--sizes", ",".join(names)]
     cmd += ["--record"] if record else []
-    cmd += ["--workers", str(workers)]
+    cmd += ["--workers", ",".join(map(str, workers)), "--repeat", str(repeat)]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise SystemExit(f"child on {tree} failed: {proc.stderr.strip().splitlines()[-1:]}")
-    rows = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
-    return {r["scenario"]: r for r in rows}
+    return [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
 
 
-def median_rows(flights: list[dict[str, dict]]) -> dict[str, dict]:
-    """Per scenario, the row of median wall time over repeated flights (the upper median)."""
+def median_rows(rows: list[dict]) -> dict[str, dict]:
+    """Per scenario, the row of median wall time over its flights (the upper median)."""
+    by_name: dict[str, list[dict]] = {}
+    for r in rows:
+        by_name.setdefault(r["scenario"], []).append(r)
     return {
-        name: sorted((f[name] for f in flights), key=lambda r: r["wall_s"])[len(flights) // 2]
-        for name in flights[0]
+        name: sorted(flights, key=lambda r: r["wall_s"])[len(flights) // 2]
+        for name, flights in by_name.items()
     }
 
 
@@ -138,30 +151,30 @@ def main() -> None:
     parser.add_argument("--no-task5", action="store_true", help="skip base task 5")
     parser.add_argument("--record", action="store_true", help="also measure recording overhead")
     parser.add_argument("--workers", default="1", help="planning workers to fly the new code with")
-    parser.add_argument("--repeat", type=int, default=1, help="interleaved rounds (median shown)")
+    parser.add_argument("--repeat", type=int, default=1, help="flights per mission, worker count")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     workers = [int(w) for w in args.workers.split(",") if w]
+    repeat = max(1, args.repeat)
     if args.child:
-        child([s for s in args.sizes.split(",") if s], args.record, workers[0])
+        child([s for s in args.sizes.split(",") if s], args.record, workers, repeat)
         return
     names = ([] if args.no_task5 else ["task5"]) + [
         f"circle{int(s)}" for s in args.sizes.split(",") if s
     ]
     here = Path(__file__).resolve().parents[1]
-    # (label, tree, planning workers); every round flies each once, so drift of the machine's
-    # speed (a shared VM) falls on all of them alike.
-    flights = [] if args.baseline is None else [("before", args.baseline.resolve(), 1)]
-    flights += [("after", here, 1)] + [(f"{w} wkrs", here, w) for w in workers if w > 1]
-    rounds: dict[str, list[dict[str, dict]]] = {label: [] for label, _, _ in flights}
-    for k in range(max(1, args.repeat)):
-        for label, tree, w in flights:
-            rounds[label].append(fly(tree, names, args.record and k == 0 and w == 1, w))
-    runs = {label: median_rows(r) for label, r in rounds.items()}
-    if args.record:  # measured in the first round only
-        for label in runs:
-            for name in names:
-                runs[label][name]["record_overhead"] = rounds[label][0][name].get("record_overhead")
+    flights: dict[str, list[dict]] = {}
+    if args.baseline is not None:
+        flights["before"] = fly(args.baseline.resolve(), names, args.record, [1], repeat)
+    counts = [1] + [w for w in workers if w > 1]
+    new = fly(here, names, args.record, counts, repeat)
+    for w in counts:
+        flights["after" if w == 1 else f"{w} wkrs"] = [r for r in new if r["workers"] == w]
+    runs = {label: median_rows(rows) for label, rows in flights.items()}
+    for label, rows in flights.items():  # the recording's cost: measured once, one worker
+        for r in rows:
+            if "record_overhead" in r:
+                runs[label][r["scenario"]]["record_overhead"] = r["record_overhead"]
     print(f"{'scenario':<10} {'code':<7} {'N':>3} {'ok':>5} {'T_m[s]':>7} {'sim[s]':>7} "
           f"{'wall[s]':>8} {'phys[s]':>8} {'solv[s]':>8} {'wall/sim':>9} {'host cost':>10}"
           + ("  rec. overhead" if args.record else ""))  # fmt: skip
@@ -187,8 +200,8 @@ def main() -> None:
     for rows in runs.values():
         for r in rows.values():  # the outcome against the new code's, flown by one worker
             r["same_outcome_as_new_1_worker"] = r.pop("outcome") == reference[r["scenario"]]
-    print(json.dumps({"benchmark": "mission", "circle_seed": CIRCLE_SEED,
-                      "repeat": max(1, args.repeat), "runs": runs}))  # fmt: skip
+    print(json.dumps({"benchmark": "mission", "circle_seed": CIRCLE_SEED, "repeat": repeat,
+                      "runs": runs}))  # fmt: skip
 
 
 if __name__ == "__main__":
