@@ -87,7 +87,7 @@ class PlanPool:
     def plan(self, requests: Sequence[PlanRequest]) -> list[atomica.PlanResult]:
         """The results of ``requests``, in their order; as :func:`solve` one after another would."""
         if len(requests) < 2 or self.broken:
-            return [solve(r) for r in requests]
+            return solve_all(requests)
         # Contiguous shares of ⌈n / workers⌉, one message each (pickled once, the commits that
         # its requests share are sent once); this process plans the first.
         size = -(-len(requests) // self.workers)
@@ -100,7 +100,7 @@ class PlanPool:
             return results
         except BrokenProcessPool as err:  # the same results, planned here
             self._lost(err)
-            return [solve(r) for r in requests]
+            return solve_all(requests)
 
     def _lost(self, err: BaseException) -> None:
         """A worker died (killed, out of memory, or a script without a ``__main__`` guard)."""
