@@ -2,19 +2,20 @@
 
 Scenes: the own drone mid-flight (one earlier plan spliced onto its hover commit) among moving
 neighbours on their own random knot grids, all within interaction range. For every m in {2, 4, 7}
-and neighbours in {0, 1, 5, 11} and both backends ("ipopt", "qp"): SCENES scenes x 2 replans in
-deterministic mode (up to 10 CCP iterations, i.e. to convergence); each backend replans from its
-own earlier plan (a QP replan starts from a QP plan, as in a mission); same seeds, so nearly the
-same neighbours (they are placed and planned around the own commit). The baseline solves the
-first CCP subproblem of the first backend's replan (same linearised constraints, same cost) with
-a `casadi.Opti` built from scratch per call, in raw physical units with control points and
-explicit equality constraints (Ipopt defaults, max_iter 200); "ratio" is baseline / iteration.
+and neighbours in {0, 1, 5, 11} and every backend ("ipopt", "qp", "socp"): SCENES scenes x 2
+replans in deterministic mode (up to 10 CCP iterations, i.e. to convergence); each backend replans
+from its own earlier plan (a QP replan starts from a QP plan, as in a mission); same seeds, so
+nearly the same neighbours (they are placed and planned around the own commit). The baseline
+solves the first CCP subproblem of the first backend's replan (same linearised constraints, same
+cost) with a `casadi.Opti` built from scratch per call, in raw physical units with control points
+and explicit equality constraints (Ipopt defaults, max_iter 200); "ratio" is baseline / iteration.
 
-With both backends, a line per (m, neighbours) gives the Ipopt/QP ratio of the per-iteration
-medians (the exact backend's cost relative to the default, measured in the same run).
+With the QP among the backends, a line per (m, neighbours) and other backend gives its ratio to
+the QP of the per-iteration medians (the exact backends' cost relative to the default, measured
+in the same run).
 
-Run: python benchmarks/planner.py [--scenes 6] [--backends ipopt,qp]
-Last line: {"benchmark": "planner", "rows": [...], "ipopt_qp": [...]}. Times are thread CPU time.
+Run: python benchmarks/planner.py [--scenes 6] [--backends ipopt,qp,socp]
+Last line: {"benchmark": "planner", "rows": [...], "to_qp": [...]}. Times are thread CPU time.
 """
 
 from __future__ import annotations
@@ -117,7 +118,7 @@ def naive_opti(commit, t_s, goal, nbs, params) -> tuple[float, str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=6, help="scenes per configuration")
-    parser.add_argument("--backends", default="ipopt,qp", help="comma-separated plan() backends")
+    parser.add_argument("--backends", default="ipopt,qp,socp", help="plan() backends, a,b,...")
     args = parser.parse_args()
     backends = [b for b in args.backends.split(",") if b]
     rows = []
@@ -177,11 +178,12 @@ def main() -> None:
                     flush=True,
                 )
             med = {r["backend"]: r["iter_ms_median"] for r in rows[-len(backends) :]}
-            if "ipopt" in med and "qp" in med:
-                ratio = {"m": m, "neighbours": n_nb, "ratio": round(med["ipopt"] / med["qp"], 2)}
+            for other in (b for b in med if b != "qp" and "qp" in med):
+                ratio = {"backend": other, "m": m, "neighbours": n_nb,
+                         "ratio": round(med[other] / med["qp"], 2)}  # fmt: skip
                 ratios.append(ratio)
-                print(f"{'ipopt/qp':>7} {m:>2} {n_nb:>3} {ratio['ratio']:>11.2f}", flush=True)
-    print(json.dumps({"benchmark": "planner", "rows": rows, "ipopt_qp": ratios}))
+                print(f"{other + '/qp':>9} {m:>2} {n_nb:>3} {ratio['ratio']:>9.2f}", flush=True)
+    print(json.dumps({"benchmark": "planner", "rows": rows, "to_qp": ratios}))
 
 
 if __name__ == "__main__":

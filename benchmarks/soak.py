@@ -1,12 +1,14 @@
 """Soak: hundreds of missions from hard scenario families the tests do not use, at default θ.
 
 Run: python benchmarks/soak.py [--missions N] [--limit ipopt=N] [--workers W] [--measured N]
-                               [--profile NAME|FILE]
+                               [--profile NAME|FILE] [--backends qp,socp] [--cases antipodal24]
      python benchmarks/soak.py --summarise soak.jsonl   (the table of a partial or finished run)
 
 Families (mjswarm/encounters.py): random circles (2–24 drones, r 3–15 m), antipodal circles
 (every path through the centre), random 3-D boxes (altitudes 0.5–3 m), swaps, rotations and
-vertical encounters. Every mission flies with both backends in modelled compute mode on the
+vertical encounters; and named single encounters (``encounters.CASES``: the 24-drone antipodal
+swap on which Ipopt crashed), once per backend. Every mission flies with every backend (or those
+of ``--backends``) in modelled compute mode on the
 compute profile ``--profile`` (default: the shipped default onboard computer), plus a subset in
 measured mode (this machine's CPU time), on the tuning executors. Prints per family,
 backend and compute mode: missions, success, deadlocks, collisions, worst min separation and
@@ -33,7 +35,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
 from mjswarm.atomica import BACKENDS
 from mjswarm.compute import DEFAULT_PROFILE, resolve_profile
-from mjswarm.encounters import FAMILIES
+from mjswarm.encounters import CASES, FAMILIES
 from mjswarm.params import PlannerLimits
 from tuning.campaign.executor import make_executor
 from tuning.campaign.objective import EvalSpec
@@ -53,13 +55,15 @@ def jobs(
         for k in range(min(measured, count)):
             for fam in families:
                 out.append({"family": fam, "seed": SEED0 + k, "backend": backend,
-                            "compute": "measured", "wall_limit": 1800.0})  # fmt: skip
+                            "compute": "measured", "wall_limit": 1800.0,
+                            "compute_profile": profile})  # fmt: skip
     for k in range(max(per_family.values())):
         for backend, count in per_family.items():
             if k < count:
                 for fam in families:
                     out.append({"family": fam, "seed": SEED0 + k, "backend": backend,
-                                "compute": "modelled", "wall_limit": 1800.0})  # fmt: skip
+                                "compute": "modelled", "wall_limit": 1800.0,
+                                "compute_profile": profile})  # fmt: skip
     return out
 
 
@@ -127,6 +131,9 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--executor", default="local", choices=("inprocess", "local", "ray"))
     p.add_argument("--families", default=",".join(FAMILIES))
+    p.add_argument("--backends", default=",".join(BACKENDS), help="planner backends, a,b,...")
+    p.add_argument("--cases", default=",".join(CASES),
+                   help="named encounters flown once per backend (seed 0), a,b,...")  # fmt: skip
     p.add_argument("--profile", default=DEFAULT_PROFILE, help="compute profile (modelled missions)")
     p.add_argument("--out", default="soak.jsonl", help="mission rows, appended as they finish")
     p.add_argument("--summarise", metavar="JSONL", help="only print the table of a rows file")
@@ -137,12 +144,22 @@ def main() -> None:
         print(json.dumps({"benchmark": "soak", "rows": rows}))
         return
     families = args.families.split(",")
-    per = {b: max(1, math.ceil(args.missions / len(families))) for b in BACKENDS}
+    backends = [b for b in args.backends.split(",") if b]
+    unknown = sorted(set(backends) - set(BACKENDS)) + sorted(
+        {c for c in args.cases.split(",") if c} - set(CASES)
+    )
+    if unknown:
+        p.error(f"unknown backend(s) or case(s) {unknown}")
+    per = {b: max(1, math.ceil(args.missions / len(families))) for b in backends}
     for item in args.limit:
         name, _, count = item.partition("=")
         per[name] = max(1, math.ceil(int(count) / len(families)))
     resolve_profile(args.profile)  # a bad name or file stops here, before anything flies
     todo = jobs(families, per, args.measured, args.profile)
+    cases = [c for c in args.cases.split(",") if c]
+    todo += [{"family": case, "seed": 0, "backend": b, "compute": "modelled",
+              "wall_limit": 1800.0, "compute_profile": args.profile}
+             for case in cases for b in per]  # fmt: skip
     specs = [
         EvalSpec(i, {"m": 4, "T": 1.5, "delta_opt": 0.1}, 0, j["seed"],
                  objective="mjswarm.encounters:fly", payload=j)

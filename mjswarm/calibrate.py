@@ -12,6 +12,7 @@ robust centre).
 Examples::
 
     python -m mjswarm.calibrate --out models/compute/mine.yaml
+    python -m mjswarm.calibrate --extend models/compute/mine.yaml --out mine-socp.yaml
     python -m mjswarm.play scenarios/task4.yaml --compute-profile models/compute/mine.yaml
 
 Exit status: 0 on success, 2 on bad input, 3 if the profile could not be written (it is printed).
@@ -25,7 +26,7 @@ import platform
 import sys
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +35,13 @@ from scipy.optimize import least_squares, nnls
 
 from mjswarm import atomica
 from mjswarm.cli import OneLineParser, bad_input, check_outputs, write_failed
-from mjswarm.compute import FEATURES, ComputeProfile, work_features, write_profile
+from mjswarm.compute import (
+    FEATURES,
+    ComputeProfile,
+    resolve_profile,
+    work_features,
+    write_profile,
+)
 from mjswarm.errors import ConfigError
 from mjswarm.params import M_RANGE, PlannerLimits, PlannerParams
 from mjswarm.trajectory import Trajectory
@@ -103,7 +110,7 @@ def samples(
                 for backend in backends:
                     # Compile outside the measurement (the onboard computer has it precompiled).
                     atomica.plan(commit, 0.0, goal, nbs, params, LIMITS, max_iterations=1,
-                                 backend=backend)  # fmt: skip
+                                 backend=backend, compute="measured")  # fmt: skip
                     res = atomica.plan(
                         commit,
                         0.0,
@@ -174,6 +181,33 @@ def calibrate(
     return ComputeProfile(name, machine.strip(), today, fit(data), speedup), data
 
 
+def extend(
+    base: ComputeProfile, measured: ComputeProfile, data: Sequence[Sample]
+) -> ComputeProfile:
+    """``base`` with the backends it lacks added from ``measured``, in ``base``'s time units.
+
+    The machine's speed on the day of ``base``'s calibration is not today's (and a shared
+    machine drifts), so the added coefficients are scaled by the median ratio of ``base``'s
+    charges to ``measured``'s over the iterations of the backends both have, measured in the
+    same run: the added backend then costs, relative to the others, what it costs here today.
+    """
+    shared = [s for s in data if s.backend in base.coefficients]
+    if not shared:
+        raise ConfigError("calibration: no iteration of a backend the base has was measured")
+    ratio = float(  # in calibration-machine units: the speedups are not part of it
+        np.median([
+            base.charge_of(s.backend, s.features) * base.speedup
+            / (measured.charge_of(s.backend, s.features) * measured.speedup)
+            for s in shared
+        ])  # fmt: skip
+    )
+    coefficients = dict(base.coefficients)
+    for backend, coef in measured.coefficients.items():
+        if backend not in coefficients:
+            coefficients[backend] = {k: v * ratio for k, v in coef.items()}
+    return replace(base, coefficients=coefficients)
+
+
 def build_parser() -> OneLineParser:
     """The calibrate command's flags."""
     p = OneLineParser(prog=PROG, description="Measure this computer; write a compute profile.")
@@ -187,6 +221,11 @@ def build_parser() -> OneLineParser:
         help="the onboard computer is this many times faster than this one",
     )
     p.add_argument("--quick", action="store_true", help="m = 2, 3 and 0, 2 neighbours only")
+    p.add_argument(
+        "--extend",
+        metavar="PROFILE",
+        help="keep this profile's coefficients; add the backends it lacks, in its time units",
+    )
     return p
 
 
@@ -199,7 +238,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return bad_input(PROG, f"--speedup: expected a number > 0, got {args.speedup}")
     out: Path = args.out
     try:
-        check_outputs(files=[("--out", out)])
+        base = None if args.extend is None else resolve_profile(args.extend)
+        check_outputs(files=[("--out", out)], inputs=[args.extend])
     except ConfigError as err:
         return bad_input(PROG, str(err))
     ms = (2, 3) if args.quick else tuple(range(M_RANGE[0], M_RANGE[1] + 1))
@@ -208,8 +248,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     profile, data = calibrate(ms, counts, args.repeats, args.seed, out.stem, args.speedup)
     comment = (
         f"Compute profile written by {PROG} on {profile.calibrated} from {len(data)} CCP\n"
-        f"iterations (m = {ms[0]}..{ms[-1]}, {counts[0]}..{counts[-1]} neighbours, both backends)."
+        f"iterations (m = {ms[0]}..{ms[-1]}, {counts[0]}..{counts[-1]} neighbours, every backend)."
     )
+    if base is not None:
+        added = sorted(set(profile.coefficients) - set(base.coefficients))
+        profile = extend(base, profile, data)
+        comment += (
+            f"\n{args.extend} with {', '.join(added) or 'no backend'} added on "
+            f"{datetime.date.today().isoformat()}, in its time units."
+        )
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         write_profile(out, profile, comment)

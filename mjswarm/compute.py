@@ -66,6 +66,24 @@ FEATURES: dict[str, dict[str, tuple[str | None, str]]] = {
         "row_work": ("qp_row_work", "s per row × variable² of a DAQP call"),
         "var_work": ("qp_var_work", "s per variable³ of a DAQP call"),
     },
+    "socp": {
+        "iteration": (None, "s per CCP iteration"),
+        "interval": ("intervals", "s per neighbour interval"),
+        "solve": ("solves", "s per Clarabel call"),
+        "inner": ("inner_iterations", "s per Clarabel iteration"),
+        "inner_row": ("inner_row_iterations", "s per Clarabel iteration and constraint row"),
+        "inner_var": ("inner_var_iterations", "s per Clarabel iteration and variable"),
+    },
+}
+# Sections every profile has; the others are optional (a profile calibrated before a backend
+# existed lacks it, and plans with that backend refuse to fly on it: ComputeProfile.check).
+REQUIRED_SECTIONS: tuple[str, ...] = ("ipopt", "qp")
+# The sections a plan with each backend can be charged from (a QP plan has Ipopt iterations
+# for iterates off its polytope).
+CHARGED: dict[str, tuple[str, ...]] = {
+    "ipopt": ("ipopt",),
+    "qp": ("ipopt", "qp"),
+    "socp": ("socp",),
 }
 
 
@@ -101,34 +119,53 @@ class ComputeProfile:
 
     def charge(self, work: SolverWork) -> float:
         """S of compute charged for one CCP iteration that did ``work``."""
-        coef = self.coefficients[work.backend]
-        return sum(coef[k] * v for k, v in work_features(work).items()) / self.speedup
+        return self.charge_of(work.backend, work_features(work))
+
+    def charge_of(self, backend: str, features: dict[str, float]) -> float:
+        """S charged for an iteration of ``backend`` with these work features (FEATURES)."""
+        coef = self.coefficients[backend]
+        return sum(coef[k] * v for k, v in features.items()) / self.speedup
 
     def minimum(self, backend: str, intervals: int) -> float:
         """s, a lower bound of any CCP iteration's charge (one solver call of no work).
 
         For the QP backend the bound covers its Ipopt iterations too (iterates off the polytope).
         """
-        names = ("ipopt", "qp") if backend == "qp" else (backend,)
         least = min(
             self.coefficients[b]["iteration"]
             + self.coefficients[b]["interval"] * intervals
             + self.coefficients[b]["solve"]
-            for b in names
+            for b in CHARGED[backend]
         )
         return least / self.speedup
 
-    def to_dict(self) -> dict[str, Any]:
+    def charges(self, backend: str) -> bool:
+        """True if this profile has the coefficients of every iteration of ``backend``."""
+        return all(b in self.coefficients for b in CHARGED[backend])
+
+    def check(self, backend: str) -> None:
+        """Raise ConfigError if plans with ``backend`` cannot be charged on this profile."""
+        missing = [b for b in CHARGED[backend] if b not in self.coefficients]
+        if missing:
+            raise ConfigError(
+                f"compute profile {self.name!r} has no {'/'.join(missing)} coefficients (it "
+                f"was calibrated before that backend existed); run python -m mjswarm.calibrate"
+            )
+
+    def to_dict(self, planner: str | None = None) -> dict[str, Any]:
         """What the profile is by content (stored with studies and evaluations, compared on resume).
 
+        With ``planner``, only the coefficients its plans can be charged from (CHARGED): a
+        section added for another backend changes no charge of a stored study, so it resumes.
         The description (``stands_for``, ``source``) is left out: rewording it changes no charge.
         """
+        keep = CHARGED[planner] if planner is not None else tuple(self.coefficients)
         return {
             "name": self.name,
             "machine": self.machine,
             "calibrated": self.calibrated,
             "speedup": self.speedup,
-            **{b: dict(c) for b, c in self.coefficients.items()},
+            **{b: dict(c) for b, c in self.coefficients.items() if b in keep},
         }
 
 
@@ -177,6 +214,8 @@ def parse_profile(raw: Any, where: str, name: str) -> ComputeProfile:
     coefficients: dict[str, dict[str, float]] = {}
     for backend, feats in FEATURES.items():
         section = raw.get(backend)
+        if section is None and backend not in REQUIRED_SECTIONS:
+            continue
         if not isinstance(section, dict):
             raise ConfigError(f"{where}: {backend}: expected a mapping of coefficients")
         extra = sorted(map(str, set(section) - set(feats)))
@@ -258,6 +297,8 @@ def write_profile(path: str | Path, profile: ComputeProfile, comment: str = "") 
     lines += [f"{k}: {v!r}" for k, v in (("stands_for", profile.stands_for),
                                           ("source", profile.source)) if v]  # fmt: skip
     for backend, feats in FEATURES.items():
+        if backend not in profile.coefficients:
+            continue
         lines.append(f"{backend}:")
         for key, (_, unit) in feats.items():
             lines.append(f"  {key}: {profile.coefficients[backend][key]:.6e}  # {unit}")

@@ -172,8 +172,17 @@ FAMILIES: dict[str, Callable[[np.random.Generator, int], Scenario]] = {
 }
 
 
+# Single encounters the soak flies besides its families, by name (seed: the scenario's seed).
+CASES: dict[str, Callable[[int], Scenario]] = {
+    # The 24-drone antipodal swap on which Ipopt ended in `crash` (issue 10's soak notes).
+    "antipodal24": lambda seed: antipodal(24, 4.0, seed),
+}
+
+
 def draw(family: str, seed: int) -> Scenario:
-    """The scenario of ``family`` drawn from ``seed`` (reproducible)."""
+    """The scenario of ``family`` (or of a named case, CASES) drawn from ``seed`` (reproducible)."""
+    if family in CASES:
+        return CASES[family](seed)
     if family not in FAMILIES:
         raise ValueError(f"family: expected one of {sorted(FAMILIES)}, got {family!r}")
     rng = np.random.default_rng([seed, sorted(FAMILIES).index(family)])

@@ -32,7 +32,7 @@ DELTA_RANGE: tuple[float, float] = (0.01, 0.2)  # s, compute budget per replan
 N_BASE_TASKS: int = 6  # base tasks 0..5 (DESIGN §7)
 # ATOMICA subproblem solvers: "ipopt" (the exact v/a balls: the reference) or "qp" (DAQP on a
 # 92-facet inscribed polytope of the balls: ~10× cheaper per CCP iteration, ≤ 2.8 % conservative).
-PLANNER_BACKENDS: tuple[str, ...] = ("ipopt", "qp")
+PLANNER_BACKENDS: tuple[str, ...] = ("ipopt", "qp", "socp")
 # The default, chosen by benchmarks/soak.py (success rate first, then mission time; README).
 DEFAULT_BACKEND: str = "qp"
 

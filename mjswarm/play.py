@@ -152,7 +152,10 @@ def _options(sc: Scenario, args) -> Scenario:
         if not (math.isfinite(args.wall_limit) and args.wall_limit > 0):
             raise ConfigError(f"--wall-limit: expected seconds > 0, got {args.wall_limit}")
         changes["wall_limit"] = args.wall_limit
-    return sc.with_options(**changes) if changes else sc
+    sc = sc.with_options(**changes) if changes else sc
+    if sc.sim.compute == ComputeMode.MODELLED:  # modelled charges need the backend's coefficients
+        resolve_profile(sc.sim.compute_profile).check(sc.sim.planner)
+    return sc
 
 
 def _record_path(sc: Scenario, args) -> Path | None:

@@ -122,10 +122,16 @@ class Budget:
             return run < self.max_iterations
         return self.spent + floor <= self.limit
 
+    def floor(self, backend: str, intervals: int) -> float:
+        """s, a lower bound of any iteration's charge: the profile's (0 if it cannot charge)."""
+        if not self.profile.charges(backend):  # measured mode on a profile without it
+            return 0.0
+        return self.profile.minimum(backend, intervals)
+
     def charge(self, step: Step, measured: float) -> float:
         """Charge one iteration (s); returns the charge."""
-        modelled = self.profile.charge(step.work)
-        cost = measured if self.mode == ComputeMode.MEASURED else modelled
+        measuring = self.mode == ComputeMode.MEASURED
+        cost = measured if measuring else self.profile.charge(step.work)
         self.spent += cost
         return cost
 
@@ -179,13 +185,11 @@ def plan(
         raise ValueError(f"backend: expected one of {tuple(BACKENDS)}, got {backend!r}")
     if compute not in tuple(ComputeMode):
         raise ValueError(f"compute: expected one of {[c.value for c in ComputeMode]}")
+    profile = profile if profile is not None else resolve_profile(None)
+    if compute == ComputeMode.MODELLED:
+        profile.check(backend)  # its coefficients, or a ConfigError naming the profile
     sub = subproblem(commit, float(t_s), goal_v, neighbours, params, limits)
-    budget = Budget(
-        ComputeMode(compute),
-        profile if profile is not None else resolve_profile(None),
-        params.delta_opt * compute_scale,
-        max_iterations,
-    )
+    budget = Budget(ComputeMode(compute), profile, params.delta_opt * compute_scale, max_iterations)
     knots = float(t_s) + sub.h * np.arange(params.m + 1)
     log = _Log(sub.cost(sub.guess))
     if log.costs[0] <= ABS_TOL:
@@ -247,7 +251,7 @@ def _iterate(
 ) -> tuple[np.ndarray, str]:
     """The CCP loop from the guess; returns the last accepted iterate and the status."""
     current, cost_cur = sub.guess, log.costs[0]
-    floor = budget.profile.minimum(backend.name, sub.n_intervals)
+    floor = budget.floor(backend.name, sub.n_intervals)
     while budget.may_start(log.run, floor):
         t_iter = time.thread_time()
         a_dir, rhs = linearise(current, sub.iv, sub.limits.d_min, sub.scale)

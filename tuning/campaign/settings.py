@@ -13,7 +13,7 @@ from typing import Any
 
 from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError
-from mjswarm.params import N_BASE_TASKS
+from mjswarm.params import DEFAULT_BACKEND, N_BASE_TASKS
 from mjswarm.scenario.environment import parse_environment
 from tuning.campaign.objective import is_mission, resolve
 
@@ -119,8 +119,9 @@ class Settings:
         if self.environment is None:
             out.pop("environment")  # studies from before the option resume unchanged
         out.pop("confirm")  # flown after the budget, stored apart (confirm.py): no decision
-        # The profile by content: a study refuses to resume under other coefficients.
-        out["compute_profile"] = resolve_profile(self.compute_profile).to_dict()
+        # The profile by content: a study refuses to resume under other coefficients of the
+        # backend its missions fly (every campaign flies the default planner).
+        out["compute_profile"] = resolve_profile(self.compute_profile).to_dict(DEFAULT_BACKEND)
         return out
 
 

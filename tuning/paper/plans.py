@@ -115,6 +115,6 @@ def evaluation_meta(scale: Scale, compute: str, profile: str | None) -> dict[str
         "start_jitter": ev.START_JITTER,
         "planner": DEFAULT_BACKEND,
         "compute": compute,
-        "compute_profile": resolve_profile(profile).to_dict(),
+        "compute_profile": resolve_profile(profile).to_dict(DEFAULT_BACKEND),
         "wall_limit": MISSION_WALL_LIMIT,
     }

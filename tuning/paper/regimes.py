@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from mjswarm.compute import resolve_profile, shipped_profiles
+from mjswarm.params import DEFAULT_BACKEND
 from tuning.paper import compare
 from tuning.paper import sweep_report as sr
 from tuning.paper.evalstore import read_meta
@@ -31,7 +32,7 @@ POINTS = (  # (a, b, sizes): the paper's comparisons, paired T_m(a) − T_m(b) o
 def profile_named(stored: dict[str, Any]) -> str | None:
     """The shipped profile whose content is ``stored`` (None if none is)."""
     for name in shipped_profiles():
-        if resolve_profile(name).to_dict() == stored:
+        if resolve_profile(name).to_dict(DEFAULT_BACKEND) == stored:
             return name
     return None
 

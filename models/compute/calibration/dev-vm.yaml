@@ -18,3 +18,14 @@ qp:
   solve: 5.543286e-04  # s per DAQP call (working-set round)
   row_work: 1.385706e-09  # s per row × variable² of a DAQP call
   var_work: 1.758192e-09  # s per variable³ of a DAQP call
+# socp: added on 2026-12-17 by `python -m mjswarm.calibrate --extend` on this file (1,387 CCP
+# iterations, every backend), in this file's time units: scaled by the median ratio of the ipopt
+# and qp charges above to those fitted in the same run (so socp costs, relative to them, what it
+# costs on the machine today).
+socp:
+  iteration: 3.235804e-04  # s per CCP iteration
+  interval: 7.304058e-06  # s per neighbour interval
+  solve: 1.585586e-20  # s per Clarabel call
+  inner: 3.989608e-21  # s per Clarabel iteration
+  inner_row: 8.012715e-07  # s per Clarabel iteration and constraint row
+  inner_var: 1.206000e-07  # s per Clarabel iteration and variable

@@ -1,0 +1,181 @@
+"""SOCP backend: the exact convex subproblem as a second-order cone program, solved by Clarabel.
+
+The same problem as the Ipopt backend's, not an approximation of it:
+- the snap energy is the quadratic objective (½ wᵀPw + qᵀw);
+- the terminal cost ρ(√(‖e‖² + ε²) − ε) is ρ·t with the cone ‖(e, ε)‖ <= t (t its epigraph);
+- each velocity / acceleration ball ‖D_r z + E_r x_init‖ <= r is a 4-dimensional cone;
+- the linearised separation rows are the non-negative cone.
+Clarabel (an interior-point conic solver) needs no starting point and no working set, so any
+iterate can be solved from (unlike the QP backend's polytope), and no Ipopt fallback is needed.
+
+Variables are w = vec(z) (column-major: axis blocks of nz, the Ipopt problem's scaled free
+variables) and t, in the length unit L about p0. The constant rows (the cones of the terminal
+error and of the balls) are built once per m; the separation rows change every iteration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from functools import cache
+
+import clarabel
+import numpy as np
+from scipy import sparse
+
+from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
+from mjswarm.atomica.problem import NP, SEP_MARGIN, Subproblem
+from mjswarm.atomica.qp import KEEP_SLACK, WS_ROUNDS, WS_TOL, QPShape
+
+SOLVED = {clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved}
+MAX_ITER = 60  # interior-point iterations per solve (Ipopt's cap, ipopt.py)
+
+
+@cache
+def _settings() -> clarabel.DefaultSettings:
+    """Clarabel's settings: silent, single-threaded, its default tolerances (1e-8)."""
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    s.max_iter = MAX_ITER
+    s.max_threads = 1
+    return s
+
+
+class SOCPShape:
+    """Constant cone rows of one problem shape (m, interval pattern).
+
+    Row order of the constraint matrix: the separation rows of the working set (non-negative
+    cone), then the terminal cone (t, e, ε) and one cone (r, v) per velocity/acceleration row.
+    """
+
+    def __init__(self, m: int, pattern: Pattern) -> None:
+        self.qp = QPShape(m, pattern)  # the same constant maps (snap Hessian, D, E, A_s, F_s)
+        qs = self.qp
+        nz, n_va = qs.nz, qs.n_va
+        self.n_x = 3 * nz + 1  # w and t
+        self.n_sep = NP * qs.n_int
+        eye3 = np.eye(3)
+        soc = np.zeros((5 + 4 * n_va, self.n_x))
+        soc[0, -1] = -1.0  # t
+        soc[1:4, : 3 * nz] = -np.kron(eye3, qs.a_last[None, :])  # e = a_last·z_d + g_goal_d
+        blocks = -np.einsum("de,ri->rdei", eye3, qs.d_va).reshape(n_va, 3, 3 * nz)
+        soc[5:].reshape(n_va, 4, self.n_x)[:, 1:, : 3 * nz] = blocks  # v = D_r z_d + E_r x_d
+        self.a_soc = sparse.csc_matrix(soc)
+        self.cones = [clarabel.SecondOrderConeT(5), *[clarabel.SecondOrderConeT(4)] * n_va]
+        self.p_snap = np.kron(eye3, qs.q_snap)  # (3 nz, 3 nz) per unit of 2·scale·c_snap
+
+
+class SOCPSession:
+    """Clarabel on one replan's subproblem: one cone program per CCP iteration."""
+
+    def __init__(self, sub: Subproblem, shape: SOCPShape) -> None:
+        self.sub, self.shape = sub, shape
+        qs, fixed = shape.qp, sub.fixed
+        radius = np.concatenate(
+            (
+                np.full(qs.n_v, 1.0 / np.sqrt(fixed[6])),
+                np.full(qs.n_va - qs.n_v, 1.0 / np.sqrt(fixed[7])),
+            )
+        )
+        b_soc = np.zeros(5 + 4 * qs.n_va)
+        b_soc[1:4] = sub.x_init.T @ qs.f_last - fixed[0:3]  # terminal error offset
+        b_soc[4] = fixed[4]  # ε / L
+        va = b_soc[5:].reshape(qs.n_va, 4)
+        va[:, 0] = radius
+        va[:, 1:] = qs.e_va @ sub.x_init
+        self.b_soc = b_soc
+        iv = sub.iv
+        self.q_lin = np.einsum("qij,qjn->qin", iv.rmat, qs.a_seg)  # (Q, 8, nz)
+        self.q_off = np.einsum("qij,qjp,pd->qid", iv.rmat, qs.f_seg, sub.x_init)  # (Q, 8, 3)
+        self.nb_rel = (iv.nb_ctrl - sub.p0) / sub.length  # (Q, 8, 3)
+
+    def step(self, x0: np.ndarray, a_dir: np.ndarray, rhs: np.ndarray) -> Step:
+        """The cone program linearised at x0 by (a_dir, rhs) (x0 picks the first working set)."""
+        step = Step(iter(()), SolverWork("socp", self.sub.n_intervals))
+        self.x0 = x0
+        step.candidates = self._solve(a_dir, rhs, step.work)
+        return step
+
+    def accepted(self, step: Step) -> None:
+        """Nothing to keep: an interior-point solve starts from its own point."""
+
+    def _solve(self, a_dir: np.ndarray, rhs: np.ndarray, work: SolverWork) -> Iterator[np.ndarray]:
+        """One cone program, its separation rows by constraint generation (as the QP's).
+
+        Only the rows nearly tight at the current iterate are in the first solve; every row a
+        solution violates is added and the program solved again, until a solution satisfies
+        every row (then it is the optimum of the full program: it solved a relaxation). After
+        WS_ROUNDS rounds the full program is solved.
+        """
+        shape, sub = self.shape, self.sub
+        qs, fixed = shape.qp, sub.fixed
+        nz, scale = qs.nz, fixed[8]
+        weight = 2.0 * scale * fixed[5]  # 2 · objective scale · c_snap
+        p_mat = sparse.csc_matrix(np.triu(np.pad(weight * shape.p_snap, ((0, 1), (0, 1)))))
+        q = np.empty(shape.n_x)
+        q[:-1] = (weight * (qs.g_snap @ sub.x_init)).ravel(order="F")
+        q[-1] = scale * fixed[3]  # ρ / L
+        if not shape.n_sep:
+            w = self._cone_program(p_mat, q, np.zeros((0, shape.n_x)), np.zeros(0), work)
+            if w is not None:
+                yield w
+            return
+        a_sep = np.einsum("qkn,qd->qkdn", self.q_lin, a_dir).reshape(-1, 3 * nz)  # a_sep w >= lba
+        lba = (
+            ((rhs + SEP_MARGIN) / sub.length)[:, None]
+            + np.einsum("qkd,qd->qk", self.nb_rel, a_dir)
+            - np.einsum("qkd,qd->qk", self.q_off, a_dir)
+        ).ravel()
+        row_scale = sub.limits.d_min / sub.length
+        keep = a_sep @ self.x0 - lba <= KEEP_SLACK * row_scale
+        for rnd in range(WS_ROUNDS + 1):
+            idx = np.flatnonzero(keep) if rnd < WS_ROUNDS else np.arange(lba.size)
+            rows = np.zeros((idx.size, shape.n_x))
+            rows[:, :-1] = -a_sep[idx]
+            w = self._cone_program(p_mat, q, rows, -lba[idx], work)
+            if w is None or idx.size == lba.size:
+                break
+            viol = lba - a_sep @ w > WS_TOL * row_scale
+            if not np.any(viol & ~keep):
+                break
+            keep |= viol
+        if w is not None:
+            yield w
+
+    def _cone_program(
+        self,
+        p_mat: sparse.csc_matrix,
+        q: np.ndarray,
+        a_sep: np.ndarray,
+        b_sep: np.ndarray,
+        work: SolverWork,
+    ) -> np.ndarray | None:
+        """Solve with separation rows ``a_sep x + s = b_sep, s >= 0``: w, or None if unsolved."""
+        shape = self.shape
+        a_mat = sparse.vstack((sparse.csc_matrix(a_sep), shape.a_soc), format="csc")
+        b = np.concatenate((b_sep, self.b_soc))
+        cones = [clarabel.NonnegativeConeT(b_sep.size), *shape.cones] if b_sep.size else shape.cones
+        sol = clarabel.DefaultSolver(p_mat, q, a_mat, b, cones, _settings()).solve()
+        iters = int(sol.iterations)
+        work.solves += 1
+        work.inner_iterations += iters
+        work.inner_row_iterations += iters * a_mat.shape[0]
+        work.inner_var_iterations += iters * shape.n_x
+        return np.asarray(sol.x)[:-1] if sol.status in SOLVED else None
+
+
+class SOCPBackend:
+    """The exact subproblem (v/a balls) as a cone program, solved by Clarabel."""
+
+    name = "socp"
+
+    def __init__(self) -> None:
+        self._cache = ShapeCache(SOCPShape)
+
+    def open(self, sub: Subproblem) -> tuple[SOCPSession, float]:
+        """A session on ``sub``; s spent building its shape."""
+        shape, build = self._cache.get(sub.m, sub.iv.pattern)
+        return SOCPSession(sub, shape), build
+
+    def clear(self) -> None:
+        """Forget every shape."""
+        self._cache.clear()
