@@ -152,14 +152,14 @@ class ComputeProfile:
                 f"was calibrated before that backend existed); run python -m mjswarm.calibrate"
             )
 
-    def to_dict(self, planner: str | None = None) -> dict[str, Any]:
+    def to_dict(self, *planners: str) -> dict[str, Any]:
         """What the profile is by content (stored with studies and evaluations, compared on resume).
 
-        With ``planner``, only the coefficients its plans can be charged from (CHARGED): a
+        With ``planners``, only the coefficients their plans can be charged from (CHARGED): a
         section added for another backend changes no charge of a stored study, so it resumes.
         The description (``stands_for``, ``source``) is left out: rewording it changes no charge.
         """
-        keep = CHARGED[planner] if planner is not None else tuple(self.coefficients)
+        keep = {b for p in planners for b in CHARGED[p]} if planners else set(self.coefficients)
         return {
             "name": self.name,
             "machine": self.machine,

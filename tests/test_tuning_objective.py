@@ -1,7 +1,16 @@
 import pytest
 
 from mjswarm.params import DEFAULT_BACKEND
-from tuning.campaign.objective import EvalSpec, is_mission, penalty_from, resolve, reward, run_spec
+from tuning.campaign.objective import (
+    EvalSpec,
+    is_mission,
+    penalty_from,
+    planner_of,
+    resolve,
+    reward,
+    run_spec,
+)
+from tuning.campaign.settings import Settings
 from tuning.synthetic import true_time
 
 THETA = {"m": 3, "T": 1.0, "delta_opt": 0.1}
@@ -42,13 +51,25 @@ def test_unknown_objective_names_the_argument():
 
 @pytest.mark.parametrize(
     ("objective", "planner"),
-    [("mission", DEFAULT_BACKEND), ("mission-qp", "qp"), ("mission-ipopt", "ipopt")],
+    [("mission", DEFAULT_BACKEND), ("mission-qp", "qp"), ("mission-ipopt", "ipopt"),
+     ("mission-socp", "socp")],  # fmt: skip
 )
 def test_mission_objectives_fly_the_base_task_with_their_planner(objective, planner):
     rec = run_spec(spec(objective, task=0))
     assert rec.status == "ok", rec.reason
     assert rec.result["planner"] == planner and rec.result["scenario"] == "task0"
     assert rec.mission_time > 0 and rec.cpu_s > 0
+    assert planner_of(objective) == planner
+
+
+def test_a_study_of_the_socp_objective_is_fixed_by_its_coefficients_too():
+    """Its identity holds the socp section; every other study's is what it was (ipopt, qp)."""
+    socp = Settings(approach="average", objective="mission-socp").identity()
+    default = Settings(approach="average").identity()
+    assert set(socp["compute_profile"]) - set(default["compute_profile"]) == {"socp"}
+    assert {"ipopt", "qp"} <= set(default["compute_profile"]) and "socp" not in default[
+        "compute_profile"
+    ]
 
 
 @pytest.mark.parametrize(

@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mjswarm.params import PlannerParams
+from mjswarm.params import DEFAULT_BACKEND, PlannerParams
 
 STATUSES = ("ok", "failed", "crashed", "hung")  # final statuses of an evaluation
 
@@ -30,6 +30,7 @@ OBJECTIVES: dict[str, str] = {
     "mission": "tuning.campaign.objective:evaluate_mission",  # base-task missions, default backend
     "mission-qp": "tuning.campaign.objective:evaluate_mission_qp",  # the same with the QP backend
     "mission-ipopt": "tuning.campaign.objective:evaluate_mission_ipopt",  # ... the Ipopt backend
+    "mission-socp": "tuning.campaign.objective:evaluate_mission_socp",  # ... the SOCP backend
     "synthetic": "tuning.synthetic:evaluate",
     "synthetic-noisy": "tuning.synthetic:evaluate_noisy",
     "synthetic-fail": "tuning.synthetic:evaluate_with_failures",
@@ -43,7 +44,9 @@ MOVED_MODULES: dict[str, str] = {
 }
 
 # Objectives that take a wall-clock limit.
-_MISSION_TARGETS = {OBJECTIVES[k] for k in ("mission", "mission-qp", "mission-ipopt")}
+_MISSION_TARGETS = {
+    OBJECTIVES[k] for k in ("mission", "mission-qp", "mission-ipopt", "mission-socp")
+}
 
 
 @dataclass(frozen=True)
@@ -174,6 +177,17 @@ def _with_planner(planner: str) -> Callable[..., dict[str, Any]]:
 
 evaluate_mission_qp = _with_planner("qp")
 evaluate_mission_ipopt = _with_planner("ipopt")
+evaluate_mission_socp = _with_planner("socp")
+
+
+def planner_of(objective: str) -> str | None:
+    """The planner backend a mission objective flies (None: not a mission objective)."""
+    target = target_of(objective)
+    for name, backend in (("mission-qp", "qp"), ("mission-ipopt", "ipopt"),
+                          ("mission-socp", "socp"), ("mission", DEFAULT_BACKEND)):  # fmt: skip
+        if target == OBJECTIVES[name]:
+            return backend
+    return None
 
 
 def is_mission(objective: str) -> bool:

@@ -15,7 +15,7 @@ from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import DEFAULT_BACKEND, N_BASE_TASKS
 from mjswarm.scenario.environment import parse_environment
-from tuning.campaign.objective import is_mission, resolve
+from tuning.campaign.objective import is_mission, planner_of, resolve
 
 STUDIES_DIR = Path("studies")  # default storage folder, relative to where the command runs
 APPROACHES = ("average", "single", "random")
@@ -120,8 +120,11 @@ class Settings:
             out.pop("environment")  # studies from before the option resume unchanged
         out.pop("confirm")  # flown after the budget, stored apart (confirm.py): no decision
         # The profile by content: a study refuses to resume under other coefficients of the
-        # backend its missions fly (every campaign flies the default planner).
-        out["compute_profile"] = resolve_profile(self.compute_profile).to_dict(DEFAULT_BACKEND)
+        # backends its missions can be charged from (those of the default planner always: the
+        # identity of every study stored before the profiles had a third backend).
+        planners = {DEFAULT_BACKEND, planner_of(self.objective) or DEFAULT_BACKEND}
+        profile = resolve_profile(self.compute_profile)
+        out["compute_profile"] = profile.to_dict(*sorted(planners))
         return out
 
 
