@@ -145,3 +145,15 @@ def test_extending_a_calibration_adds_the_backend_in_its_time_units() -> None:
     assert out.coefficients["qp"] == base.coefficients["qp"]
     for key, value in resolve_profile(None).coefficients["socp"].items():
         assert out.coefficients["socp"][key] == pytest.approx(value)  # halved back: base's units
+
+
+def test_a_drone_starting_at_d_min_from_a_neighbour_still_gets_a_plan() -> None:
+    """Rows of the fixed initial points sit at d_min, short of the solve's margin: the program
+    is kept feasible at its current iterate (as the QP's), so the drone plans away, not stalls."""
+    params = PlannerParams(4, 1.5, 0.1)
+    own = Trajectory.hover(np.array([0.0, 0.0, 1.5]), 0.0, 1.0)
+    neighbour = Trajectory.hover(np.array([LIM.d_min, 0.0, 1.5]), 0.0, 1.0)  # touching
+    goal = np.array([-3.0, 1.0, 1.5])
+    res = plan(own, 0.0, goal, [neighbour], params, max_iterations=3, backend="socp")
+    assert res.iterations_accepted >= 1 and res.status != "rejected", res.status
+    assert_valid_plan(res, own, 0.0, [neighbour])

@@ -5,8 +5,11 @@ The same problem as the Ipopt backend's, not an approximation of it:
 - the terminal cost ρ(√(‖e‖² + ε²) − ε) is ρ·t with the cone ‖(e, ε)‖ <= t (t its epigraph);
 - each velocity / acceleration ball ‖D_r z + E_r x_init‖ <= r is a 4-dimensional cone;
 - the linearised separation rows are the non-negative cone.
-Clarabel (an interior-point conic solver) needs no starting point and no working set, so any
-iterate can be solved from (unlike the QP backend's polytope), and no Ipopt fallback is needed.
+Clarabel (an interior-point conic solver) needs no starting point, so any iterate can be solved
+from (unlike the QP backend's polytope), and no Ipopt fallback is needed. As the QP's polytope
+rows, every cone and row is loosened to the current iterate's value where that violates it (the
+fixed initial points of a drone that starts at d_min cannot gain the solve's 1e-6 m margin): the
+program is always feasible at its iterate, and the CCP loop verifies the candidate exactly.
 
 Variables are w = vec(z) (column-major: axis blocks of nz, the Ipopt problem's scaled free
 variables) and t, in the length unit L about p0. The constant rows (the cones of the terminal
@@ -79,9 +82,9 @@ class SOCPSession:
         b_soc = np.zeros(5 + 4 * qs.n_va)
         b_soc[1:4] = sub.x_init.T @ qs.f_last - fixed[0:3]  # terminal error offset
         b_soc[4] = fixed[4]  # ε / L
-        va = b_soc[5:].reshape(qs.n_va, 4)
-        va[:, 0] = radius
-        va[:, 1:] = qs.e_va @ sub.x_init
+        self.radius = radius  # scaled ball radii (tightened by BOUND_MARGIN)
+        self.va_off = qs.e_va @ sub.x_init  # (R, 3) the fixed initial points' part of each row
+        b_soc[5:].reshape(qs.n_va, 4)[:, 1:] = self.va_off
         self.b_soc = b_soc
         iv = sub.iv
         self.q_lin = np.einsum("qij,qjn->qin", iv.rmat, qs.a_seg)  # (Q, 8, nz)
@@ -92,6 +95,12 @@ class SOCPSession:
         """The cone program linearised at x0 by (a_dir, rhs) (x0 picks the first working set)."""
         step = Step(iter(()), SolverWork("socp", self.sub.n_intervals))
         self.x0 = x0
+        qs = self.shape.qp
+        cur = qs.d_va @ x0.reshape(qs.nz, 3, order="F") + self.va_off  # (R, 3) v/a at x0
+        # Each ball contains x0 (an iterate a solver tolerance outside a tightened ball).
+        self.b_soc[5:].reshape(qs.n_va, 4)[:, 0] = np.maximum(
+            self.radius, np.sqrt(np.einsum("rd,rd->r", cur, cur))
+        )
         step.candidates = self._solve(a_dir, rhs, step.work)
         return step
 
@@ -125,8 +134,13 @@ class SOCPSession:
             + np.einsum("qkd,qd->qk", self.nb_rel, a_dir)
             - np.einsum("qkd,qd->qk", self.q_off, a_dir)
         ).ravel()
+        # Feasible at the current iterate, as the QP's polytope rows are: a row the iterate
+        # violates (rows of the fixed initial points, iterates a solver tolerance short of the
+        # margin) is bounded by its value there instead; the loop still verifies every row.
+        val0 = a_sep @ self.x0
+        lba = np.minimum(lba, val0)
         row_scale = sub.limits.d_min / sub.length
-        keep = a_sep @ self.x0 - lba <= KEEP_SLACK * row_scale
+        keep = val0 - lba <= KEEP_SLACK * row_scale
         for rnd in range(WS_ROUNDS + 1):
             idx = np.flatnonzero(keep) if rnd < WS_ROUNDS else np.arange(lba.size)
             rows = np.zeros((idx.size, shape.n_x))
