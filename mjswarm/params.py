@@ -35,6 +35,7 @@ N_BASE_TASKS: int = 6  # base tasks 0..5 (DESIGN §7)
 PLANNER_BACKENDS: tuple[str, ...] = ("ipopt", "qp", "socp")
 # The default, chosen by benchmarks/soak.py (success rate first, then mission time; README).
 DEFAULT_BACKEND: str = "qp"
+FLOOR_Z: float = 0.25  # m, the lowest altitude the socp backend plans (the floor is at 0)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from mjswarm.atomica import plan, socp
 from mjswarm.calibrate import Sample, extend
 from mjswarm.compute import ComputeProfile, load_profile, resolve_profile
 from mjswarm.errors import ConfigError
-from mjswarm.params import DEFAULT_BACKEND, PlannerLimits, PlannerParams
+from mjswarm.params import DEFAULT_BACKEND, FLOOR_Z, PlannerLimits, PlannerParams
 from mjswarm.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -49,11 +49,12 @@ def test_one_iteration_reaches_the_exact_optimum_ipopt_reaches(m: int, n_nb: int
 
 def test_the_working_set_gives_the_full_programs_solution(monkeypatch) -> None:
     commit, goal, nbs, params = _scene(5, 4, 6)
-    ws = plan(commit, 0.0, goal, nbs, params, max_iterations=4, backend="socp")
-    monkeypatch.setattr(socp, "WS_ROUNDS", 0)  # every separation row in the first solve
-    full = plan(commit, 0.0, goal, nbs, params, max_iterations=4, backend="socp")
-    assert ws.iterations_accepted == full.iterations_accepted >= 1
-    np.testing.assert_allclose(ws.costs, full.costs, rtol=1e-6)
+    ws = plan(commit, 0.0, goal, nbs, params, max_iterations=1, backend="socp")
+    monkeypatch.setattr(socp, "WS_ROUNDS", 0)  # every separation and floor row in one solve
+    full = plan(commit, 0.0, goal, nbs, params, max_iterations=1, backend="socp")
+    assert ws.iterations_accepted == full.iterations_accepted == 1
+    np.testing.assert_allclose(ws.costs, full.costs, rtol=1e-6)  # optima, to the solver's tol
+    np.testing.assert_allclose(ws.trajectory.ctrl, full.trajectory.ctrl, atol=1e-4)
     rows = lambda res: sum(w.inner_row_iterations for w in res.work)  # noqa: E731
     assert rows(ws) < rows(full)  # the working set is smaller, not the same program
 
@@ -157,3 +158,16 @@ def test_a_drone_starting_at_d_min_from_a_neighbour_still_gets_a_plan() -> None:
     res = plan(own, 0.0, goal, [neighbour], params, max_iterations=3, backend="socp")
     assert res.iterations_accepted >= 1 and res.status != "rejected", res.status
     assert_valid_plan(res, own, 0.0, [neighbour])
+
+
+def test_plans_keep_above_the_floor_where_the_way_down_is_shorter() -> None:
+    """A goal below the floor: the plan ends at FLOOR_Z, every control point above it."""
+    params = PlannerParams(4, 1.5, 0.1)
+    own = Trajectory.hover(np.array([0.0, 0.0, 0.6]), 0.0, 1.0)
+    res = plan(own, 0.0, np.array([1.0, 0.0, -2.0]), [], params, max_iterations=10,
+               backend="socp")  # fmt: skip
+    assert res.iterations_accepted >= 1
+    assert res.trajectory.ctrl[..., 2].min() >= FLOOR_Z - 1e-6
+    assert res.trajectory.final_position[2] == pytest.approx(FLOOR_Z, abs=1e-3)
+    qp_plan = plan(own, 0.0, np.array([1.0, 0.0, -2.0]), [], params, max_iterations=10)
+    assert qp_plan.trajectory.ctrl[..., 2].min() < 0  # the QP, without a floor, goes through it

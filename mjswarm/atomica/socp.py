@@ -4,7 +4,10 @@ The same problem as the Ipopt backend's, not an approximation of it:
 - the snap energy is the quadratic objective (½ wᵀPw + qᵀw);
 - the terminal cost ρ(√(‖e‖² + ε²) − ε) is ρ·t with the cone ‖(e, ε)‖ <= t (t its epigraph);
 - each velocity / acceleration ball ‖D_r z + E_r x_init‖ <= r is a 4-dimensional cone;
-- the linearised separation rows are the non-negative cone.
+- the linearised separation rows are the non-negative cone;
+- and one constraint the other backends lack: every control point at or above FLOOR_Z (a
+  symmetric standoff's exact optimum can sidestep downwards, through the floor: a 16-drone
+  antipodal swap of the soak crashed that way, as Ipopt's 24-drone one did).
 Clarabel (an interior-point conic solver) needs no starting point, so any iterate can be solved
 from (unlike the QP backend's polytope), and no Ipopt fallback is needed. As the QP's polytope
 rows, every cone and row is loosened to the current iterate's value where that violates it (the
@@ -28,6 +31,7 @@ from scipy import sparse
 from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
 from mjswarm.atomica.problem import NP, SEP_MARGIN, Subproblem
 from mjswarm.atomica.qp import KEEP_SLACK, WS_ROUNDS, WS_TOL, QPShape
+from mjswarm.params import FLOOR_Z
 
 SOLVED = {clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved}
 MAX_ITER = 60  # interior-point iterations per solve (Ipopt's cap, ipopt.py)
@@ -46,8 +50,9 @@ def _settings() -> clarabel.DefaultSettings:
 class SOCPShape:
     """Constant cone rows of one problem shape (m, interval pattern).
 
-    Row order of the constraint matrix: the separation rows of the working set (non-negative
-    cone), then the terminal cone (t, e, ε) and one cone (r, v) per velocity/acceleration row.
+    Row order of the constraint matrix: the separation and floor rows of the working set
+    (non-negative cone), then the terminal cone (t, e, ε) and one cone (r, v) per velocity or
+    acceleration row.
     """
 
     def __init__(self, m: int, pattern: Pattern) -> None:
@@ -55,7 +60,6 @@ class SOCPShape:
         qs = self.qp
         nz, n_va = qs.nz, qs.n_va
         self.n_x = 3 * nz + 1  # w and t
-        self.n_sep = NP * qs.n_int
         eye3 = np.eye(3)
         soc = np.zeros((5 + 4 * n_va, self.n_x))
         soc[0, -1] = -1.0  # t
@@ -65,6 +69,9 @@ class SOCPShape:
         self.a_soc = sparse.csc_matrix(soc)
         self.cones = [clarabel.SecondOrderConeT(5), *[clarabel.SecondOrderConeT(4)] * n_va]
         self.p_snap = np.kron(eye3, qs.q_snap)  # (3 nz, 3 nz) per unit of 2·scale·c_snap
+        # The floor: the altitude of every control point (the curve by its hull) >= FLOOR_Z.
+        self.a_floor = np.zeros((NP * m, 3 * nz))
+        self.a_floor[:, 2 * nz :] = qs.layout.A
 
 
 class SOCPSession:
@@ -90,6 +97,7 @@ class SOCPSession:
         self.q_lin = np.einsum("qij,qjn->qin", iv.rmat, qs.a_seg)  # (Q, 8, nz)
         self.q_off = np.einsum("qij,qjp,pd->qid", iv.rmat, qs.f_seg, sub.x_init)  # (Q, 8, 3)
         self.nb_rel = (iv.nb_ctrl - sub.p0) / sub.length  # (Q, 8, 3)
+        self.lb_floor = (FLOOR_Z - sub.p0[2]) / sub.length - qs.layout.F @ sub.x_init[:, 2]
 
     def step(self, x0: np.ndarray, a_dir: np.ndarray, rhs: np.ndarray) -> Step:
         """The cone program linearised at x0 by (a_dir, rhs) (x0 picks the first working set)."""
@@ -123,32 +131,34 @@ class SOCPSession:
         q = np.empty(shape.n_x)
         q[:-1] = (weight * (qs.g_snap @ sub.x_init)).ravel(order="F")
         q[-1] = scale * fixed[3]  # ρ / L
-        if not shape.n_sep:
-            w = self._cone_program(p_mat, q, np.zeros((0, shape.n_x)), np.zeros(0), work)
-            if w is not None:
-                yield w
-            return
-        a_sep = np.einsum("qkn,qd->qkdn", self.q_lin, a_dir).reshape(-1, 3 * nz)  # a_sep w >= lba
-        lba = (
-            ((rhs + SEP_MARGIN) / sub.length)[:, None]
-            + np.einsum("qkd,qd->qk", self.nb_rel, a_dir)
-            - np.einsum("qkd,qd->qk", self.q_off, a_dir)
-        ).ravel()
+        a_rows = np.concatenate(  # a_rows w >= lba: separation rows, then the floor's
+            (np.einsum("qkn,qd->qkdn", self.q_lin, a_dir).reshape(-1, 3 * nz), shape.a_floor)
+        )
+        lba = np.concatenate(
+            (
+                (
+                    ((rhs + SEP_MARGIN) / sub.length)[:, None]
+                    + np.einsum("qkd,qd->qk", self.nb_rel, a_dir)
+                    - np.einsum("qkd,qd->qk", self.q_off, a_dir)
+                ).ravel(),
+                self.lb_floor,
+            )
+        )
         # Feasible at the current iterate, as the QP's polytope rows are: a row the iterate
         # violates (rows of the fixed initial points, iterates a solver tolerance short of the
         # margin) is bounded by its value there instead; the loop still verifies every row.
-        val0 = a_sep @ self.x0
+        val0 = a_rows @ self.x0
         lba = np.minimum(lba, val0)
         row_scale = sub.limits.d_min / sub.length
         keep = val0 - lba <= KEEP_SLACK * row_scale
         for rnd in range(WS_ROUNDS + 1):
             idx = np.flatnonzero(keep) if rnd < WS_ROUNDS else np.arange(lba.size)
             rows = np.zeros((idx.size, shape.n_x))
-            rows[:, :-1] = -a_sep[idx]
+            rows[:, :-1] = -a_rows[idx]
             w = self._cone_program(p_mat, q, rows, -lba[idx], work)
             if w is None or idx.size == lba.size:
                 break
-            viol = lba - a_sep @ w > WS_TOL * row_scale
+            viol = lba - a_rows @ w > WS_TOL * row_scale
             if not np.any(viol & ~keep):
                 break
             keep |= viol
@@ -163,7 +173,7 @@ class SOCPSession:
         b_sep: np.ndarray,
         work: SolverWork,
     ) -> np.ndarray | None:
-        """Solve with separation rows ``a_sep x + s = b_sep, s >= 0``: w, or None if unsolved."""
+        """Solve with linear rows ``a_sep x + s = b_sep, s >= 0``: w, or None if unsolved."""
         shape = self.shape
         a_mat = sparse.vstack((sparse.csc_matrix(a_sep), shape.a_soc), format="csc")
         b = np.concatenate((b_sep, self.b_soc))
