@@ -7,7 +7,7 @@ The same problem as the Ipopt backend's, not an approximation of it:
 - the linearised separation rows are the non-negative cone;
 - and one constraint the other backends lack: every control point at or above FLOOR_Z (a
   symmetric standoff's exact optimum can sidestep downwards, through the floor: a 16-drone
-  antipodal swap of the soak crashed that way, as Ipopt's 24-drone one did).
+  antipodal swap of the soak crashed that way; Ipopt, without it, crashed on a 24-drone one).
 Clarabel (an interior-point conic solver) needs no starting point, so any iterate can be solved
 from (unlike the QP backend's polytope), and no Ipopt fallback is needed. As the QP's polytope
 rows, every cone and row is loosened to the current iterate's value where that violates it (the
