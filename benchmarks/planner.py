@@ -32,6 +32,7 @@ from mjswarm.params import PlannerLimits, PlannerParams
 from mjswarm.trajectory import DEGREE, Trajectory
 
 LIM = PlannerLimits()
+ALTITUDE = 1.5  # m, of the scenes (above the socp backend's floor, params.FLOOR_Z)
 NP = DEGREE + 1
 
 
@@ -41,8 +42,9 @@ def scene(rng: np.random.Generator, n_nb: int, params: PlannerParams, backend: s
     The own commit is planned with ``backend`` (a QP-backend replan starts from a QP plan);
     the neighbours with Ipopt, so both backends see the same neighbours.
     """
-    start = np.zeros(3)
-    goal = np.array([4.0, 0.0, 0.0])
+    up = np.array([0.0, 0.0, ALTITUDE])
+    start = up.copy()
+    goal = np.array([4.0, 0.0, 0.0]) + up
     own = Trajectory.hover(start, 0.0, 1.0)
     first = atomica.plan(own, 0.0, goal, [], params, LIM, max_iterations=3, backend=backend)
     own = own.splice(first.trajectory, 0.0)
@@ -50,7 +52,7 @@ def scene(rng: np.random.Generator, n_nb: int, params: PlannerParams, backend: s
     nbs = []
     box = 2.0 + 0.15 * n_nb
     while len(nbs) < n_nb:
-        p0 = rng.uniform(-box, box, 3) * [1, 1, 0.3] + [1.5, 0, 0]
+        p0 = rng.uniform(-box, box, 3) * [1, 1, 0.3] + [1.5, 0, 0] + up
         if (
             min(
                 np.linalg.norm(o.sample(np.linspace(0, 3, 30), 0)[0] - p0, axis=1).min()
@@ -62,7 +64,8 @@ def scene(rng: np.random.Generator, n_nb: int, params: PlannerParams, backend: s
         pj = PlannerParams(int(rng.integers(2, 8)), float(rng.uniform(0.6, 2.0)), 0.1)
         t0 = float(rng.uniform(-0.2, 0.2))
         c = Trajectory.hover(p0, t0, 1.0)
-        res = atomica.plan(c, t0, np.array([3.0, 0, 0]) - p0, obstacles, pj, LIM, max_iterations=3)
+        nb_goal = np.array([3.0, 0, 0]) - (p0 - up) + up
+        res = atomica.plan(c, t0, nb_goal, obstacles, pj, LIM, max_iterations=3)
         tr = c.splice(res.trajectory, t0)
         obstacles.append(tr)
         nbs.append(tr)
