@@ -4,7 +4,7 @@ Run: python benchmarks/compute.py [--profile FILE] [--repeats N]
 
 Calibrates a profile on this machine (seed 0, as ``python -m mjswarm.calibrate`` does) unless
 ``--profile`` is given, then plans held-out encounters (seed 1: other neighbours, other courses)
-with both backends and compares every CCP iteration's modelled charge with its measured thread
+with every backend the profile has and compares every CCP iteration's modelled charge with its measured thread
 CPU time. Prints the median ratio per backend, m and neighbour count; ends with one JSON line.
 Target (DESIGN §6.1): every median within ±25 % on the calibration machine.
 """
@@ -15,7 +15,7 @@ import argparse
 import dataclasses
 import json
 
-from mjswarm import calibrate
+from mjswarm import atomica, calibrate
 from mjswarm.compute import load_profile
 
 
@@ -30,8 +30,9 @@ def main() -> None:
         profile, _ = calibrate.calibrate(repeats=args.repeats, seed=0)
     # The profile's speedup scales charges to the onboard computer; compare on this machine.
     profile = dataclasses.replace(profile, speedup=1.0)
+    backends = tuple(b for b in atomica.BACKENDS if profile.charges(b))  # all it can charge
     held_out = list(
-        calibrate.samples(("ipopt", "qp"), range(2, 8), calibrate.NEIGHBOURS, args.repeats, 1)
+        calibrate.samples(backends, range(2, 8), calibrate.NEIGHBOURS, args.repeats, 1)
     )
     table = calibrate.ratios(profile, held_out)
     print(f"{'backend':<7} {'m':>2} {'nbrs':>5} {'median modelled/measured':>26}")
