@@ -4,8 +4,9 @@ Run: python benchmarks/compute.py [--profile FILE] [--repeats N]
 
 Calibrates a profile on this machine (seed 0, as ``python -m mjswarm.calibrate`` does) unless
 ``--profile`` is given, then plans held-out encounters (seed 1: other neighbours, other courses)
-with every backend the profile has and compares every CCP iteration's modelled charge with its measured thread
-CPU time. Prints the median ratio per backend, m and neighbour count; ends with one JSON line.
+with every backend the profile has and compares every CCP iteration's modelled charge with its
+measured thread CPU time. Prints the median ratio per backend, m and neighbour count; ends with
+one JSON line.
 Target (DESIGN §6.1): every median within ±25 % on the calibration machine.
 """
 
