@@ -4,16 +4,16 @@ Circles: seed 7, radius 10 m, widened to 0.4 m per drone past 25 drones so that 
 (48 drones: 19.2 m).
 
 Run: python -P benchmarks/mission.py [--baseline TREE] [--sizes 12,24,48] [--record]
-         [--workers 1,2] [--repeat 3]
+         [--workers 1,2] [--repeat 3] [--planner socp]
 
 Missions are flown in a child process (one at a time) with two host measurements added around
 it: physics (``Swarm.step``: controller and one ``mj_step``) and solver calls (every CasADi
-``Function`` call: DAQP, Ipopt). Per mission it prints wall/sim (wall seconds per simulated
-second; < 1 is faster than real time) and the host-cost ratio = mission wall time / (physics +
-solver time): what the mission loop, the planner's glue and the monitors cost on top of the two
-parts that cannot be avoided. With --baseline TREE (a checkout of the old code, e.g. a git
-worktree), the same missions are flown on it too in the same run, and both rows are printed side by
-side. The last line is one JSON object.
+``Function`` call: DAQP, Ipopt; and Clarabel's set-up and solve). Per mission it prints
+wall/sim (wall seconds per simulated second; < 1 is faster than real time) and the host-cost
+ratio = mission wall time / (physics + solver time): what the mission loop, the planner's glue
+and the monitors cost on top of the two parts that cannot be avoided. With --baseline TREE (a
+checkout of the old code, e.g. a git worktree), the same missions are flown on it too in the
+same run, and both rows are printed side by side. The last line is one JSON object.
 
 With --workers 1,2 (``simulation.workers``: processes planning the replans due at one instant),
 each mission of the new code is flown once per worker count; the rows with more than one worker
@@ -21,6 +21,8 @@ give wall/sim, the speed-up over one worker and whether the outcome is bit-ident
 solver calls of worker processes are not timed, so they have no host cost). --repeat R flies each
 mission R times per worker count, alternating (1, 2, 1, 2, ...) in one process, and shows the
 median: the machine's speed drifts by up to 2x over minutes here.
+
+With --planner NAME the new code flies that planner backend (the baseline flies its default).
 
 With --record, the recording's cost is measured on a pair of identical missions (deterministic
 planner mode): one with a Rerun recording and one without; the extra wall time is reported.
@@ -35,6 +37,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import types
 from pathlib import Path
 
 CIRCLE_SEED = 7  # seed of the circle scenarios
@@ -62,7 +65,37 @@ def _timed(owner: object, name: str, acc: list[float]) -> None:
     setattr(owner, name, wrapper)
 
 
-def child(names: list[str], record: bool, workers: list[int], repeat: int) -> None:
+def _time_clarabel(acc: list[float]) -> None:
+    """Time Clarabel's set-up and solve inside the socp backend (where the code has it)."""
+    try:
+        import clarabel  # noqa: PLC0415
+
+        from mjswarm.atomica import socp  # noqa: PLC0415
+    except ImportError:
+        return
+    real = clarabel.DefaultSolver
+
+    class Timed:
+        def __init__(self, *args: object) -> None:
+            t0 = time.perf_counter()
+            self._solver = real(*args)
+            acc[0] += time.perf_counter() - t0
+
+        def solve(self) -> object:
+            t0 = time.perf_counter()
+            try:
+                return self._solver.solve()
+            finally:
+                acc[0] += time.perf_counter() - t0
+
+    shim = types.SimpleNamespace(**{k: getattr(clarabel, k) for k in dir(clarabel)})
+    shim.DefaultSolver = Timed
+    socp.clarabel = shim
+
+
+def child(
+    names: list[str], record: bool, workers: list[int], repeat: int, planner: str | None
+) -> None:
     """Fly the missions in this process; one JSON line per flight on stdout.
 
     Each mission is flown ``repeat`` times with every worker count in turn (1, 2, 1, 2, ...), so
@@ -76,11 +109,13 @@ def child(names: list[str], record: bool, workers: list[int], repeat: int) -> No
     from mjswarm.scenario import base_task, circle_scenario  # noqa: PLC0415
 
     def options(sc, w: int):  # the workers option, where the code has it (a baseline may not)
+        sc = sc if planner is None else sc.with_options(planner=planner)
         return sc if w == 1 else sc.with_options(workers=w)
 
     physics, solver = [0.0], [0.0]
     _timed(sim.Swarm, "step", physics)
     _timed(casadi.Function, "__call__", solver)
+    _time_clarabel(solver)
     for w in workers:  # warm-up: numba, solver shapes, the pool's processes
         run_mission(options(base_task(2), w), DEFAULT_PARAMS)
     for name in names:
@@ -121,12 +156,20 @@ def child(names: list[str], record: bool, workers: list[int], repeat: int) -> No
                 print(json.dumps(row), flush=True)
 
 
-def fly(tree: Path, names: list[str], record: bool, workers: list[int], repeat: int) -> list[dict]:
+def fly(
+    tree: Path,
+    names: list[str],
+    record: bool,
+    workers: list[int],
+    repeat: int,
+    planner: str | None = None,
+) -> list[dict]:
     """Run the child with ``tree`` first on the import path; its rows (one per flight)."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     cmd = [sys.executable, "-P", __file__, "--child", "--sizes", ",".join(names)]
     cmd += ["--record"] if record else []
     cmd += ["--workers", ",".join(map(str, workers)), "--repeat", str(repeat)]
+    cmd += ["--planner", planner] if planner else []
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise SystemExit(f"child on {tree} failed: {proc.stderr.strip().splitlines()[-1:]}")
@@ -152,12 +195,13 @@ def main() -> None:
     parser.add_argument("--record", action="store_true", help="also measure recording overhead")
     parser.add_argument("--workers", default="1", help="planning workers to fly the new code with")
     parser.add_argument("--repeat", type=int, default=1, help="flights per mission, worker count")
+    parser.add_argument("--planner", help="planner backend of the new code (default: its default)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     workers = [int(w) for w in args.workers.split(",") if w]
     repeat = max(1, args.repeat)
     if args.child:
-        child([s for s in args.sizes.split(",") if s], args.record, workers, repeat)
+        child([s for s in args.sizes.split(",") if s], args.record, workers, repeat, args.planner)
         return
     names = ([] if args.no_task5 else ["task5"]) + [
         f"circle{int(s)}" for s in args.sizes.split(",") if s
@@ -167,7 +211,7 @@ def main() -> None:
     if args.baseline is not None:
         flights["before"] = fly(args.baseline.resolve(), names, args.record, [1], repeat)
     counts = [1] + [w for w in workers if w > 1]
-    new = fly(here, names, args.record, counts, repeat)
+    new = fly(here, names, args.record, counts, repeat, args.planner)
     for w in counts:
         flights["after" if w == 1 else f"{w} wkrs"] = [r for r in new if r["workers"] == w]
     runs = {label: median_rows(rows) for label, rows in flights.items()}
