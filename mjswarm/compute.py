@@ -149,7 +149,8 @@ class ComputeProfile:
         if missing:
             raise ConfigError(
                 f"compute profile {self.name!r} has no {'/'.join(missing)} coefficients (it "
-                f"was calibrated before that backend existed); run python -m mjswarm.calibrate"
+                f"was calibrated before that backend existed); add them with "
+                f"python -m mjswarm.calibrate --extend PROFILE --out NEW"
             )
 
     def to_dict(self, *planners: str) -> dict[str, Any]:
