@@ -48,17 +48,23 @@ class ComputeMode(StrEnum):
     MEASURED = "measured"
 
 
+
+def _interior_point(solver: str) -> dict[str, tuple[str | None, str]]:
+    """The work features of an interior-point solver's CCP iteration (Ipopt, Clarabel)."""
+    return {
+        "iteration": (None, "s per CCP iteration"),
+        "interval": ("intervals", "s per neighbour interval"),
+        "solve": ("solves", f"s per {solver} call"),
+        "inner": ("inner_iterations", f"s per {solver} iteration"),
+        "inner_row": ("inner_row_iterations", f"s per {solver} iteration and constraint row"),
+        "inner_var": ("inner_var_iterations", f"s per {solver} iteration and variable"),
+    }
+
+
 # Work features of one CCP iteration, per backend: coefficient name -> (SolverWork attribute, unit
 # of the coefficient). "iteration" is 1 per CCP iteration (linearise, verify, bookkeeping).
 FEATURES: dict[str, dict[str, tuple[str | None, str]]] = {
-    "ipopt": {
-        "iteration": (None, "s per CCP iteration"),
-        "interval": ("intervals", "s per neighbour interval"),
-        "solve": ("solves", "s per Ipopt call"),
-        "inner": ("inner_iterations", "s per Ipopt iteration"),
-        "inner_row": ("inner_row_iterations", "s per Ipopt iteration and constraint row"),
-        "inner_var": ("inner_var_iterations", "s per Ipopt iteration and variable"),
-    },
+    "ipopt": _interior_point("Ipopt"),
     "qp": {
         "iteration": (None, "s per CCP iteration"),
         "interval": ("intervals", "s per neighbour interval"),
@@ -66,14 +72,7 @@ FEATURES: dict[str, dict[str, tuple[str | None, str]]] = {
         "row_work": ("qp_row_work", "s per row × variable² of a DAQP call"),
         "var_work": ("qp_var_work", "s per variable³ of a DAQP call"),
     },
-    "socp": {
-        "iteration": (None, "s per CCP iteration"),
-        "interval": ("intervals", "s per neighbour interval"),
-        "solve": ("solves", "s per Clarabel call"),
-        "inner": ("inner_iterations", "s per Clarabel iteration"),
-        "inner_row": ("inner_row_iterations", "s per Clarabel iteration and constraint row"),
-        "inner_var": ("inner_var_iterations", "s per Clarabel iteration and variable"),
-    },
+    "socp": _interior_point("Clarabel"),
 }
 # Sections every profile has; the others are optional (a profile calibrated before a backend
 # existed lacks it, and plans with that backend refuse to fly on it: ComputeProfile.check).
@@ -143,10 +142,13 @@ class ComputeProfile:
         """True if this profile has the coefficients of every iteration of ``backend``."""
         return all(b in self.coefficients for b in CHARGED[backend])
 
-    def check(self, backend: str) -> None:
-        """Raise ConfigError if plans with ``backend`` cannot be charged on this profile."""
+    def check(self, backend: str, compute: str = ComputeMode.MODELLED) -> None:
+        """Raise ConfigError if plans with ``backend`` cannot be charged on this profile.
+
+        Only modelled charges need the coefficients: measured mode charges CPU time.
+        """
         missing = [b for b in CHARGED[backend] if b not in self.coefficients]
-        if missing:
+        if missing and compute == ComputeMode.MODELLED:
             raise ConfigError(
                 f"compute profile {self.name!r} has no {'/'.join(missing)} coefficients (it "
                 f"was calibrated before that backend existed); add them with "

@@ -186,8 +186,7 @@ def plan(
     if compute not in tuple(ComputeMode):
         raise ValueError(f"compute: expected one of {[c.value for c in ComputeMode]}")
     profile = profile if profile is not None else resolve_profile(None)
-    if compute == ComputeMode.MODELLED:
-        profile.check(backend)  # its coefficients, or a ConfigError naming the profile
+    profile.check(backend, compute)  # modelled: its coefficients, or a ConfigError naming it
     sub = subproblem(commit, float(t_s), goal_v, neighbours, params, limits)
     budget = Budget(ComputeMode(compute), profile, params.delta_opt * compute_scale, max_iterations)
     knots = float(t_s) + sub.h * np.arange(params.m + 1)

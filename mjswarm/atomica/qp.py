@@ -147,6 +147,35 @@ class QPShape:
         return np.einsum("ri,id,fd->rf", self.e_va, x_init, POLY_N)
 
 
+class SeparationRows:
+    """The linearised separation rows of one replan in the free variables w (QP and SOCP).
+
+    Row (q, k) is a_q·(R_q A_s z)[k] >= its bound: R_q (the interval's restriction) varies, A_s
+    (the segment's map) is constant, so R_q A_s and the fixed initial points' part are computed
+    once per replan, and each CCP iteration only weights them by its directions a_q.
+    """
+
+    def __init__(self, sub: Subproblem, qshape: QPShape) -> None:
+        iv = sub.iv
+        self.q_lin = np.einsum("qij,qjn->qin", iv.rmat, qshape.a_seg)  # (Q, 8, nz)
+        self.q_off = np.einsum("qij,qjp,pd->qid", iv.rmat, qshape.f_seg, sub.x_init)  # (Q, 8, 3)
+        self.nb_rel = (iv.nb_ctrl - sub.p0) / sub.length  # (Q, 8, 3)
+        self.length = sub.length
+
+    def matrix(self, a_dir: np.ndarray) -> np.ndarray:
+        """(8 Q, 3 nz) the rows' coefficients on w for directions a_dir (Q, 3)."""
+        return np.einsum("qkn,qd->qkdn", self.q_lin, a_dir).reshape(-1, 3 * self.q_lin.shape[2])
+
+    def bounds(self, a_dir: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """(8 Q,) the rows' lower bounds: rhs (m) plus the solve's margin, in scaled units."""
+        bound = (rhs + SEP_MARGIN) / self.length
+        return (
+            bound[:, None]
+            + np.einsum("qkd,qd->qk", self.nb_rel, a_dir)
+            - np.einsum("qkd,qd->qk", self.q_off, a_dir)
+        ).ravel()
+
+
 def qp_working_set(
     qshape: QPShape,
     hess: np.ndarray,
@@ -225,9 +254,7 @@ class QPSession:
             (POLY_R * self.radius)[:, None], (qshape.n_va, POLYTOPE_FACETS)
         )
         self.poly_off = qshape.poly_offsets(sub.x_init)
-        self.q_lin = np.einsum("qij,qjn->qin", iv.rmat, qshape.a_seg)  # (Q, 8, nz)
-        self.q_off = np.einsum("qij,qjp,pd->qid", iv.rmat, qshape.f_seg, sub.x_init)  # (Q, 8, 3)
-        self.nb_rel = (iv.nb_ctrl - sub.p0) / sub.length  # (Q, 8, 3)
+        self.sep = SeparationRows(sub, qshape)
         self.a_sep = np.empty((NP * iv.seg.size, 3 * nz))
         self.lba = np.full(qshape.n_rows, -np.inf)
         self.uba = np.full(qshape.n_rows, np.inf)
@@ -269,7 +296,7 @@ class QPSession:
         poly = ((self.qshape.d_va @ zz) @ POLY_N.T).ravel()
         if not self.sub.iv.seg.size:
             return poly
-        own = np.einsum("qkn,nd->qkd", self.q_lin, zz)
+        own = np.einsum("qkn,nd->qkd", self.sep.q_lin, zz)
         return np.concatenate((poly, np.einsum("qkd,qd->qk", own, self.a_dir).ravel()))
 
     def _solve(
@@ -299,13 +326,8 @@ class QPSession:
         self.a_dir = a_dir
         iv = sub.iv
         if iv.rmat.shape[0]:
-            self.a_sep[:] = np.einsum("qkn,qd->qkdn", self.q_lin, a_dir).reshape(-1, 3 * nz)
-            bound = (rhs + SEP_MARGIN) / sub.length
-            self.lba[qs.n_poly :] = (
-                bound[:, None]
-                + np.einsum("qkd,qd->qk", self.nb_rel, a_dir)
-                - np.einsum("qkd,qd->qk", self.q_off, a_dir)
-            ).ravel()
+            self.a_sep[:] = self.sep.matrix(a_dir)
+            self.lba[qs.n_poly :] = self.sep.bounds(a_dir, rhs)
         blocks = (qs.a_poly, self.a_sep)
         sol = qp_working_set(
             qs,

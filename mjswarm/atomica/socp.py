@@ -29,8 +29,8 @@ import numpy as np
 from scipy import sparse
 
 from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
-from mjswarm.atomica.problem import NP, SEP_MARGIN, Subproblem
-from mjswarm.atomica.qp import KEEP_SLACK, WS_ROUNDS, WS_TOL, QPShape
+from mjswarm.atomica.problem import NP, Subproblem
+from mjswarm.atomica.qp import KEEP_SLACK, WS_ROUNDS, WS_TOL, QPShape, SeparationRows
 from mjswarm.params import FLOOR_Z
 
 SOLVED = {clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved}
@@ -93,29 +93,27 @@ class SOCPSession:
         self.va_off = qs.e_va @ sub.x_init  # (R, 3) the fixed initial points' part of each row
         b_soc[5:].reshape(qs.n_va, 4)[:, 1:] = self.va_off
         self.b_soc = b_soc
-        iv = sub.iv
-        self.q_lin = np.einsum("qij,qjn->qin", iv.rmat, qs.a_seg)  # (Q, 8, nz)
-        self.q_off = np.einsum("qij,qjp,pd->qid", iv.rmat, qs.f_seg, sub.x_init)  # (Q, 8, 3)
-        self.nb_rel = (iv.nb_ctrl - sub.p0) / sub.length  # (Q, 8, 3)
+        self.sep = SeparationRows(sub, qs)
         self.lb_floor = (FLOOR_Z - sub.p0[2]) / sub.length - qs.layout.F @ sub.x_init[:, 2]
 
     def step(self, x0: np.ndarray, a_dir: np.ndarray, rhs: np.ndarray) -> Step:
         """The cone program linearised at x0 by (a_dir, rhs) (x0 picks the first working set)."""
         step = Step(iter(()), SolverWork("socp", self.sub.n_intervals))
-        self.x0 = x0
         qs = self.shape.qp
         cur = qs.d_va @ x0.reshape(qs.nz, 3, order="F") + self.va_off  # (R, 3) v/a at x0
         # Each ball contains x0 (an iterate a solver tolerance outside a tightened ball).
         self.b_soc[5:].reshape(qs.n_va, 4)[:, 0] = np.maximum(
             self.radius, np.sqrt(np.einsum("rd,rd->r", cur, cur))
         )
-        step.candidates = self._solve(a_dir, rhs, step.work)
+        step.candidates = self._solve(x0, a_dir, rhs, step.work)
         return step
 
     def accepted(self, step: Step) -> None:
         """Nothing to keep: an interior-point solve starts from its own point."""
 
-    def _solve(self, a_dir: np.ndarray, rhs: np.ndarray, work: SolverWork) -> Iterator[np.ndarray]:
+    def _solve(
+        self, x0: np.ndarray, a_dir: np.ndarray, rhs: np.ndarray, work: SolverWork
+    ) -> Iterator[np.ndarray]:
         """One cone program, its separation rows by constraint generation (as the QP's).
 
         Only the rows nearly tight at the current iterate are in the first solve; every row a
@@ -125,29 +123,19 @@ class SOCPSession:
         """
         shape, sub = self.shape, self.sub
         qs, fixed = shape.qp, sub.fixed
-        nz, scale = qs.nz, fixed[8]
+        scale = fixed[8]
         weight = 2.0 * scale * fixed[5]  # 2 · objective scale · c_snap
         p_mat = sparse.csc_matrix(np.triu(np.pad(weight * shape.p_snap, ((0, 1), (0, 1)))))
         q = np.empty(shape.n_x)
         q[:-1] = (weight * (qs.g_snap @ sub.x_init)).ravel(order="F")
         q[-1] = scale * fixed[3]  # ρ / L
-        a_rows = np.concatenate(  # a_rows w >= lba: separation rows, then the floor's
-            (np.einsum("qkn,qd->qkdn", self.q_lin, a_dir).reshape(-1, 3 * nz), shape.a_floor)
-        )
-        lba = np.concatenate(
-            (
-                (
-                    ((rhs + SEP_MARGIN) / sub.length)[:, None]
-                    + np.einsum("qkd,qd->qk", self.nb_rel, a_dir)
-                    - np.einsum("qkd,qd->qk", self.q_off, a_dir)
-                ).ravel(),
-                self.lb_floor,
-            )
-        )
+        # a_rows w >= lba: the separation rows, then the floor's.
+        a_rows = np.concatenate((self.sep.matrix(a_dir), shape.a_floor))
+        lba = np.concatenate((self.sep.bounds(a_dir, rhs), self.lb_floor))
         # Feasible at the current iterate, as the QP's polytope rows are: a row the iterate
         # violates (rows of the fixed initial points, iterates a solver tolerance short of the
         # margin) is bounded by its value there instead; the loop still verifies every row.
-        val0 = a_rows @ self.x0
+        val0 = a_rows @ x0
         lba = np.minimum(lba, val0)
         row_scale = sub.limits.d_min / sub.length
         keep = val0 - lba <= KEEP_SLACK * row_scale
