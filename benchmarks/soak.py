@@ -145,9 +145,8 @@ def main() -> None:
         return
     families = args.families.split(",")
     backends = [b for b in args.backends.split(",") if b]
-    unknown = sorted(set(backends) - set(BACKENDS)) + sorted(
-        {c for c in args.cases.split(",") if c} - set(CASES)
-    )
+    cases = [c for c in args.cases.split(",") if c]
+    unknown = sorted(set(backends) - set(BACKENDS)) + sorted(set(cases) - set(CASES))
     if unknown:
         p.error(f"unknown backend(s) or case(s) {unknown}")
     per = {b: max(1, math.ceil(args.missions / len(families))) for b in backends}
@@ -156,7 +155,6 @@ def main() -> None:
         per[name] = max(1, math.ceil(int(count) / len(families)))
     resolve_profile(args.profile)  # a bad name or file stops here, before anything flies
     todo = jobs(families, per, args.measured, args.profile)
-    cases = [c for c in args.cases.split(",") if c]
     todo += [{"family": case, "seed": 0, "backend": b, "compute": "modelled",
               "wall_limit": 1800.0, "compute_profile": args.profile}
              for case in cases for b in per]  # fmt: skip

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from mjswarm import atomica, monitor, planpool, separation
-from mjswarm.compute import ComputeMode, resolve_profile
+from mjswarm.compute import resolve_profile
 from mjswarm.control import Reference
 from mjswarm.environment import environment_for
 from mjswarm.host import cpu_description
@@ -167,8 +167,7 @@ class _Mission:
         self.arrived = np.zeros(self.n, dtype=bool)  # (N,) drones that reached their goal
         self.alarm = np.zeros(self.n, dtype=bool)  # (N,) tracking error above TRACKING_ALARM
         self.profile = resolve_profile(scenario.sim.compute_profile)
-        if scenario.sim.compute == ComputeMode.MODELLED:
-            self.profile.check(scenario.sim.planner)  # a ConfigError before anything flies
+        self.profile.check(scenario.sim.planner, scenario.sim.compute)  # before anything flies
         self.plan_options = {
             "compute_scale": scenario.sim.compute_scale,
             "max_iterations": scenario.sim.deterministic_iterations,

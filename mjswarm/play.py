@@ -153,8 +153,7 @@ def _options(sc: Scenario, args) -> Scenario:
             raise ConfigError(f"--wall-limit: expected seconds > 0, got {args.wall_limit}")
         changes["wall_limit"] = args.wall_limit
     sc = sc.with_options(**changes) if changes else sc
-    if sc.sim.compute == ComputeMode.MODELLED:  # modelled charges need the backend's coefficients
-        resolve_profile(sc.sim.compute_profile).check(sc.sim.planner)
+    resolve_profile(sc.sim.compute_profile).check(sc.sim.planner, sc.sim.compute)
     return sc
 
 

@@ -43,9 +43,12 @@ MOVED_MODULES: dict[str, str] = {
     "tuning.evaluate": "tuning.paper.evaluate",
 }
 
-# Objectives that take a wall-clock limit.
-_MISSION_TARGETS = {
-    OBJECTIVES[k] for k in ("mission", "mission-qp", "mission-ipopt", "mission-socp")
+# The mission objectives (they take a wall-clock limit) and the planner backend each flies.
+_MISSION_PLANNERS = {
+    OBJECTIVES["mission"]: DEFAULT_BACKEND,
+    OBJECTIVES["mission-qp"]: "qp",
+    OBJECTIVES["mission-ipopt"]: "ipopt",
+    OBJECTIVES["mission-socp"]: "socp",
 }
 
 
@@ -182,17 +185,12 @@ evaluate_mission_socp = _with_planner("socp")
 
 def planner_of(objective: str) -> str | None:
     """The planner backend a mission objective flies (None: not a mission objective)."""
-    target = target_of(objective)
-    for name, backend in (("mission-qp", "qp"), ("mission-ipopt", "ipopt"),
-                          ("mission-socp", "socp"), ("mission", DEFAULT_BACKEND)):  # fmt: skip
-        if target == OBJECTIVES[name]:
-            return backend
-    return None
+    return _MISSION_PLANNERS.get(target_of(objective))
 
 
 def is_mission(objective: str) -> bool:
     """True for the objectives that fly a real mission (they take a wall limit, an environment)."""
-    return target_of(objective) in _MISSION_TARGETS
+    return target_of(objective) in _MISSION_PLANNERS
 
 
 def run_spec(spec: EvalSpec) -> EvalRecord:

@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from mjswarm.cli import OneLineParser, bad_input, check_outputs, publish_folder, write_failed
-from mjswarm.compute import ComputeMode, resolve_profile
+from mjswarm.compute import resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import DEFAULT_BACKEND, PLANNER_BACKENDS, load_param_file
 from mjswarm.scenario.environment import load_environment
@@ -106,8 +106,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.address and args.executor != "ray":
             raise ValueError("--address: only with --executor ray")
         environment = None if args.environment is None else load_environment(args.environment)
-        if args.compute == ComputeMode.MODELLED:  # the planner's coefficients, before any flight
-            resolve_profile(compute_profile_spec(args.compute_profile)).check(args.planner)
+        profile = resolve_profile(compute_profile_spec(args.compute_profile))
+        profile.check(args.planner, args.compute)  # the planner's coefficients, before any flight
         jobs = ev.plan_jobs(
             sets,
             args.sizes,
