@@ -5,7 +5,8 @@ Usage: python benchmarks/campaign.py [--evaluations N] [--workers W] [--sizes 10
 
 1. Decision cost (synthetic six-task data, the same GP as campaigns): one decision of each approach
    at each size, warm-started from a fit on the data minus the last round, as a campaign makes it:
-   "conditioned" (the refit test passes) and "refit" (forced warm-started refit, capped).
+   "conditioned" (the refit test passes) and "refit" (forced warm-started refit), with the default
+   dense fit and with the autograd fit of older studies (``--fit-method``), in the same run.
 2. Real campaigns (``--objective``, default real missions) of N evaluations on W workers per
    approach: optimiser CPU share of campaign CPU (optimiser / (optimiser + evaluations)), campaign
    evaluations per hour of the command's wall time and of its loop alone (first evaluation's start
@@ -76,12 +77,24 @@ def _evals(d: Data) -> list[StoredEval]:
     return out
 
 
+DECISIONS = (  # label, refit_z (1e-9: a forced refit), fit method
+    ("conditioned", 1e9, "dense"),
+    ("refit", 1e-9, "dense"),
+    ("refit_autograd", 1e-9, "autograd"),  # the fit of studies stored before --fit-method
+)
+
+
 def decision_seconds(name: str, n: int) -> dict[str, float]:
-    """Wall seconds of one decision at n observations: conditioned, and with a forced refit."""
+    """Wall seconds of one decision at n observations: conditioned, and with a forced refit.
+
+    The refit is timed with the default (dense) fit and with the autograd fit, in the same run.
+    """
     approach = APPROACH[name]()
     out = {}
-    for label, refit_z in (("conditioned", 1e9), ("refit", 1e-9)):
-        settings = Settings(approach=name, objective="synthetic", batch=2, refit_z=refit_z)
+    for label, refit_z, method in DECISIONS:
+        settings = Settings(
+            approach=name, objective="synthetic", batch=2, refit_z=refit_z, fit_method=method
+        )
         full = data(n)
         size = approach.batch_size(settings)
         evals = _evals(full)
@@ -266,7 +279,9 @@ def main() -> None:
             decision[f"{name}/{n}"] = s
             print(
                 f"decision {name:8s} n={n:5d}: {s['conditioned']:6.3f} s conditioned, "
-                f"{s['refit']:6.3f} s with refit",
+                f"{s['refit']:6.3f} s with a dense refit (fit {s['refit'] - s['conditioned']:.2f}"
+                f" s), {s['refit_autograd']:6.3f} s with an autograd refit (fit "
+                f"{s['refit_autograd'] - s['conditioned']:.2f} s)",
                 flush=True,
             )
     with tempfile.TemporaryDirectory() as tmp_name:

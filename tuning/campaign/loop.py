@@ -55,7 +55,7 @@ from tuning.campaign.executor import Executor, Feed, noting
 from tuning.campaign.objective import EvalRecord, EvalSpec, penalty_from, reward
 from tuning.campaign.plot import plot_convergence
 from tuning.campaign.settings import APPROACHES, STUDIES_DIR, Settings  # noqa: F401 (re-exported)
-from tuning.campaign.store import StoredEval, Study
+from tuning.campaign.store import StoredEval, Study, stored_settings
 from tuning.core.model import GPModel, make_model
 from tuning.space import DIM, decode, encode
 
@@ -141,20 +141,23 @@ def build_model(
         fit=False,
         max_iter=settings.fit_maxiter,
         seed=torch_seed(settings, round_index),
+        fit_method=settings.hyperfit,
     )
     refit = state is None or innovation_score(model, n_fit) > settings.refit_z
     if refit:
-        model.fit(fit_iterations(settings.fit_maxiter, len(data), warm=state is not None))
+        warm = state is not None
+        model.fit(fit_iterations(settings.fit_maxiter, len(data), warm, settings.hyperfit))
     return model, refit
 
 
-def fit_iterations(maxiter: int, n_obs: int, warm: bool) -> int:
-    """L-BFGS iterations of a fit: ``maxiter``, × (500/n)² past 500 observations when warm.
+def fit_iterations(maxiter: int, n_obs: int, warm: bool, method: str) -> int:
+    """L-BFGS iterations of a fit: ``maxiter``; an ``autograd`` warm fit past 500 × (500/n)².
 
-    One marginal-likelihood step costs ~n² to n³ (≈ 60 ms at 500, 3.5 s at 2,100 here), so a
+    A ``dense`` fit sees at most ``FIT_SUBSET`` observations, so its steps cost the same at any
+    size. An ``autograd`` step costs ~n² to n³ (≈ 60 ms at 500, 3.5 s at 2,100 here): its
     warm-started refit past 500 observations costs about as much as one at 500 (never < 5 steps).
     """
-    if not warm or n_obs <= FIT_FULL_UNTIL:
+    if method == "dense" or not warm or n_obs <= FIT_FULL_UNTIL:
         return maxiter
     return max(5, int(maxiter * (FIT_FULL_UNTIL / n_obs) ** 2))
 
@@ -333,6 +336,7 @@ class Campaign:
             raise ConfigError(f"--iterations: expected ≥ 0, got {self.iterations}")
         if self.approach.name != self.settings.approach:
             raise ValueError("approach: does not match settings.approach")
+        self.settings = self.settings.for_stored(stored_settings(self.storage, self.study))
         self.db = Study(self.storage, self.study, self.approach.name, self.settings.identity())
         if self.progress:
             from tuning.campaign.progress import ProgressLine
@@ -536,6 +540,7 @@ class Campaign:
             fit=True,
             max_iter=self.settings.fit_maxiter,
             seed=torch_seed(self.settings, last + 1),
+            fit_method=self.settings.hyperfit,
         )
         return model, data
 

@@ -6,6 +6,7 @@ machinery (torch, BoTorch) is imported, so bad input is refused at once.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -21,6 +22,9 @@ STUDIES_DIR = Path("studies")  # default storage folder, relative to where the c
 APPROACHES = ("average", "single", "random")
 CONFIRM_CANDIDATES = 4  # θ flown per recommendation group at the end (tuning.campaign.confirm)
 MODELS = ("mtgp", "independent")  # = tuning.model.MODELS, which imports torch (a test checks)
+FIT_METHODS = ("dense", "autograd")  # = tuning.model.FIT_METHODS (a test checks)
+NEW_FIT_METHOD = "dense"  # the hyperparameter fit of a new study
+STORED_FIT_METHOD = "autograd"  # that of a study stored before the setting existed
 
 
 @dataclass(frozen=True)
@@ -40,6 +44,7 @@ class Settings:
     overlap: bool = True  # decide round r+1 while round r flies (round r pending)
     refit_z: float = 3.0  # refit when the prediction errors since the last fit exceed this
     fit_maxiter: int = 50  # L-BFGS iterations per (warm-started) fit
+    fit_method: str | None = None  # FIT_METHODS; None: the stored study's (for_stored)
     polish: int = 3  # acquisition: best-per-m grid points polished by gradient
     recommend: str = "average"  # random: which parameter file (average: shared, single: per task)
     eval_timeout: float | None = None  # s, per-evaluation wall-clock limit
@@ -73,6 +78,10 @@ class Settings:
             raise ConfigError(
                 f"--rank: expected 1..{len(tasks)} (number of tasks), got {self.rank}"
             )
+        if self.fit_method is not None and self.fit_method not in FIT_METHODS:
+            raise ConfigError(
+                f"--fit-method: expected one of {', '.join(FIT_METHODS)}, got {self.fit_method!r}"
+            )
         if self.model not in MODELS:
             raise ConfigError(f"--model: expected one of {', '.join(MODELS)}, got {self.model!r}")
         if self.recommend not in ("average", "single"):
@@ -101,6 +110,22 @@ class Settings:
         except ConfigError as err:
             raise ConfigError(f"--compute-profile: {err}") from None
 
+    @property
+    def hyperfit(self) -> str:
+        """The hyperparameter fit the models use (``fit_method``, a new study's if unset)."""
+        return self.fit_method or NEW_FIT_METHOD
+
+    def for_stored(self, stored: dict[str, Any] | None) -> Settings:
+        """These settings with ``fit_method`` unset taken from the study's stored settings.
+
+        ``stored``: the settings stored for the study (None: a new study, which fits ``dense``).
+        A study stored before the setting existed fits as it was decided (``autograd``).
+        """
+        if self.fit_method is not None:
+            return self
+        method = NEW_FIT_METHOD if stored is None else stored.get("fit_method", STORED_FIT_METHOD)
+        return dataclasses.replace(self, fit_method=method)
+
     def identity(self) -> dict[str, Any]:
         """Stored settings (JSON): the fields that can change this approach's decisions."""
         out = asdict(self)
@@ -111,13 +136,17 @@ class Settings:
             "single": ("recommend", "batch"),
             "random": (
                 "beta_scale", "batch", "model", "overlap", "refit_z", "fit_maxiter", "polish",
-                "rank",
+                "rank", "fit_method",
             ),
         }[self.approach]  # fmt: skip
         for key in unused:
             out.pop(key)
         if self.environment is None:
             out.pop("environment")  # studies from before the option resume unchanged
+        if "fit_method" in out:
+            out["fit_method"] = self.hyperfit
+            if self.hyperfit == STORED_FIT_METHOD:
+                out.pop("fit_method")  # studies from before the option resume unchanged
         out.pop("confirm")  # flown after the budget, stored apart (confirm.py): no decision
         # The profile by content: a study refuses to resume under other coefficients of the
         # backends its missions can be charged from (those of the default planner always: the

@@ -125,6 +125,29 @@ def check_storage(path: str | Path) -> None:
             )
 
 
+def stored_settings(path: str | Path, name: str) -> dict[str, Any] | None:
+    """The settings stored for study ``name`` in ``path`` (read-only), or None if it has none.
+
+    Raises:
+        ConfigError: ``path`` is not a study database of this schema (:func:`check_storage`).
+    """
+    path = Path(path)
+    check_storage(path)
+    if sqlite_tables(path, f"storage {path}") is None:
+        return None
+    db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+    try:
+        row = db.execute("SELECT settings FROM studies WHERE name = ?", (name,)).fetchone()
+    except sqlite3.DatabaseError:
+        return None  # no studies table yet
+    finally:
+        db.close()
+    try:
+        return None if row is None else json.loads(row[0])
+    except (TypeError, ValueError):
+        raise ConfigError(f"storage {path}: study {name!r} has unreadable settings") from None
+
+
 @cache
 def code_version() -> str:
     """Git commit of the code (``+dirty`` if modified), or the package version."""

@@ -30,6 +30,7 @@ from tuning.campaign.executor import EXECUTORS, make_executor
 from tuning.campaign.objective import OBJECTIVES
 from tuning.campaign.settings import (
     CONFIRM_CANDIDATES,
+    FIT_METHODS,
     MODELS,
     STUDIES_DIR,
     Settings,
@@ -105,6 +106,13 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
         "--refit-z", type=float, default=3.0, help="refit when prediction errors exceed this"
     )
     p.add_argument("--fit-maxiter", type=int, default=50, help="L-BFGS iterations per fit")
+    p.add_argument(
+        "--fit-method",
+        choices=FIT_METHODS,
+        default=None,
+        help="hyperparameter fit: dense (analytic gradient on at most 500 observations; new "
+        "studies) or autograd (gpytorch's on all of them; studies stored before the option)",
+    )
     p.add_argument("--polish", type=int, default=3, help="grid maxima polished by gradient")
     p.add_argument(
         "--recommend",
@@ -158,6 +166,7 @@ def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -
             overlap=args.overlap,
             refit_z=args.refit_z,
             fit_maxiter=args.fit_maxiter,
+            fit_method=args.fit_method,
             polish=args.polish,
             recommend=args.recommend,
             eval_timeout=args.eval_timeout,

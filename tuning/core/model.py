@@ -20,6 +20,13 @@ Baseline: :class:`IndependentModel` (``--model independent``) is one BoTorch ``S
 task with the same Matérn data kernel (scaled by its own outputscale), zero mean, Gaussian noise and
 standardisation, and no covariance between tasks — what the MTGP's transfer is measured against.
 
+Fits (``fit_method``): ``dense`` maximises the same marginal likelihood with its analytic gradient
+(:mod:`tuning.core.likelihood`), on every observation up to ``FIT_SUBSET`` and past it on that many,
+spread evenly over the evaluation order (a subset-of-data estimate of the hyperparameters; the
+posterior is then conditioned on every observation). One step then costs what it costs at
+``FIT_SUBSET`` however long the campaign. ``autograd`` is gpytorch's autograd on every observation,
+kept because studies stored before ``dense`` resume with the fits they were decided with.
+
 Both models hand their fitted prior to :class:`~tuning.core.posterior.ExactPosterior`, which the
 acquisition uses for batched, exact posteriors (:meth:`GPModel.exact`).
 """
@@ -29,6 +36,7 @@ from __future__ import annotations
 import io
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,14 +49,18 @@ from gpytorch.constraints import GreaterThan
 from gpytorch.kernels import MaternKernel, ScaleKernel
 from gpytorch.means import ZeroMean
 from gpytorch.mlls import ExactMarginalLogLikelihood
+from gpytorch.models import ExactGP as GP
 from gpytorch.priors import LogNormalPrior
 from threadpoolctl import threadpool_limits
 
+from tuning.core.likelihood import dense_closure
 from tuning.core.posterior import Component, ExactPosterior
 from tuning.core.space import DIM
 
 DTYPE = torch.float64
 MODELS = ("mtgp", "independent")  # --model: multi-task GP, or one GP per task (baseline)
+FIT_METHODS = ("dense", "autograd")  # --fit-method (see the module docstring)
+FIT_SUBSET = 500  # dense: observations a hyperparameter fit sees at most
 
 
 @dataclass(frozen=True)
@@ -118,13 +130,39 @@ def _validated(
     return x, task, y
 
 
-def _fit(mll: ExactMarginalLogLikelihood, max_iter: int) -> None:
+def fit_subset(n: int, method: str) -> np.ndarray | None:
+    """Indices of the observations a fit of ``method`` sees out of n (None: all of them)."""
+    if method not in FIT_METHODS:
+        raise ValueError(f"fit_method: expected one of {', '.join(FIT_METHODS)}, got {method!r}")
+    if method == "autograd" or n <= FIT_SUBSET:
+        return None
+    return np.linspace(0, n - 1, FIT_SUBSET).round().astype(int)
+
+
+def _fit(mll: ExactMarginalLogLikelihood, max_iter: int, method: str) -> None:
     with threadpool_limits(limits=1, user_api="blas"):  # scipy's L-BFGS-B on ~30 numbers
         fit_gpytorch_mll(
             mll,
+            closure=dense_closure(mll) if method == "dense" else None,
             optimizer_kwargs={"options": {"maxiter": int(max_iter)}},
             warning_handler=_warning_handler,
         )
+
+
+def _fitted(model: GP, gp_of: Callable[[np.ndarray], GP], n: int, max_iter: int, method: str) -> GP:
+    """``model`` (of n observations) with its hyperparameters fitted by ``method``, in eval mode.
+
+    ``gp_of(rows)`` builds the same GP on the observations ``rows``: a dense fit past
+    ``FIT_SUBSET`` runs on that subset, from ``model``'s hyperparameters, and hands them back.
+    """
+    rows = fit_subset(n, method)
+    target = model if rows is None else gp_of(rows)
+    if rows is not None:
+        target.load_state_dict(model.state_dict())
+    _fit(ExactMarginalLogLikelihood(target.likelihood, target), max_iter, method)
+    if rows is not None:
+        model.load_state_dict(target.state_dict())
+    return model.eval()
 
 
 class GPModel:
@@ -226,6 +264,7 @@ class MultiTaskModel(GPModel):
         max_iter: cap on L-BFGS iterations of a fit.
         seed: torch seed for initialisation and fit restarts (determinism on resume).
         scaler: standardisation to use instead of fitting one to ``y``.
+        fit_method: how hyperparameters are fitted (``FIT_METHODS``; module docstring).
     """
 
     def __init__(
@@ -240,27 +279,16 @@ class MultiTaskModel(GPModel):
         max_iter: int = 100,
         seed: int = 0,
         scaler: TaskScaler | None = None,
+        fit_method: str = "dense",
     ) -> None:
         x, task, y = _validated(x, task, y, n_tasks)
         if not 1 <= rank <= n_tasks:
             raise ValueError(f"rank: expected 1..{n_tasks}, got {rank}")
-        self.n_tasks, self.rank = n_tasks, rank
+        self.n_tasks, self.rank, self.fit_method = n_tasks, rank, fit_method
         self.x, self.task, self.y = x, task, y
         self.scaler = scaler or TaskScaler.fit(task, y, n_tasks)
-        y_s = self.scaler.forward(task, y)
-        train_x = torch.tensor(np.column_stack([x, task]), dtype=DTYPE)
-        train_y = torch.tensor(y_s, dtype=DTYPE).unsqueeze(-1)
         torch.manual_seed(seed)
-        self.model = MultiTaskGP(
-            train_x,
-            train_y,
-            task_feature=DIM,
-            mean_module=ZeroMean(),
-            covar_module=data_kernel(),
-            rank=rank,
-            all_tasks=list(range(n_tasks)),
-            outcome_transform=None,
-        )
+        self.model = self._gp(np.arange(len(y)))
         if state is not None:
             self.model.load_state_dict(torch.load(io.BytesIO(state), weights_only=True))
         self._exact = None
@@ -268,10 +296,23 @@ class MultiTaskModel(GPModel):
             self.fit(max_iter)
         self.model.eval()
 
+    def _gp(self, rows: np.ndarray) -> MultiTaskGP:
+        """The MultiTaskGP (in training mode) of the observations ``rows``."""
+        y_s = self.scaler.forward(self.task[rows], self.y[rows])
+        return MultiTaskGP(
+            torch.tensor(np.column_stack([self.x[rows], self.task[rows]]), dtype=DTYPE),
+            torch.tensor(y_s, dtype=DTYPE).unsqueeze(-1),
+            task_feature=DIM,
+            mean_module=ZeroMean(),
+            covar_module=data_kernel(),
+            rank=self.rank,
+            all_tasks=list(range(self.n_tasks)),
+            outcome_transform=None,
+        )
+
     def fit(self, max_iter: int = 100) -> None:
         """Maximise the marginal likelihood from the current hyperparameters (≤ max_iter L-BFGS)."""
-        _fit(ExactMarginalLogLikelihood(self.model.likelihood, self.model), max_iter)
-        self.model.eval()
+        self.model = _fitted(self.model, self._gp, len(self.y), max_iter, self.fit_method)
         self._exact = None
 
     def components(self) -> tuple[list[Component], torch.Tensor]:
@@ -358,6 +399,7 @@ class IndependentModel(GPModel):
         max_iter: int = 100,
         seed: int = 0,
         scaler: TaskScaler | None = None,
+        fit_method: str = "dense",
     ) -> None:
         x, task, y = _validated(x, task, y, n_tasks)
         missing = sorted(set(range(n_tasks)) - set(task.tolist()))
@@ -365,21 +407,12 @@ class IndependentModel(GPModel):
             raise ValueError(
                 f"task: independent GPs need observations of every task, not {missing}"
             )
-        self.n_tasks, self.rank = n_tasks, rank
+        self.n_tasks, self.rank, self.fit_method = n_tasks, rank, fit_method
         self.x, self.task, self.y = x, task, y
         self.scaler = scaler or TaskScaler.fit(task, y, n_tasks)
-        y_s = self.scaler.forward(task, y)
         torch.manual_seed(seed)
-        self.models = [
-            SingleTaskGP(
-                torch.tensor(x[task == t], dtype=DTYPE),
-                torch.tensor(y_s[task == t], dtype=DTYPE).unsqueeze(-1),
-                covar_module=ScaleKernel(data_kernel()),
-                mean_module=ZeroMean(),
-                outcome_transform=None,
-            )
-            for t in range(n_tasks)
-        ]
+        self._rows = [np.flatnonzero(task == t) for t in range(n_tasks)]
+        self.models = [self._gp(rows) for rows in self._rows]
         if state is not None:
             states = torch.load(io.BytesIO(state), weights_only=True)
             for model, st in zip(self.models, states, strict=True):
@@ -390,11 +423,24 @@ class IndependentModel(GPModel):
         for model in self.models:
             model.eval()
 
+    def _gp(self, rows: np.ndarray) -> SingleTaskGP:
+        """The SingleTaskGP (in training mode) of the observations ``rows`` (of one task)."""
+        return SingleTaskGP(
+            torch.tensor(self.x[rows], dtype=DTYPE),
+            torch.tensor(self.scaler.forward(self.task[rows], self.y[rows]), dtype=DTYPE)
+            .unsqueeze(-1),
+            covar_module=ScaleKernel(data_kernel()),
+            mean_module=ZeroMean(),
+            outcome_transform=None,
+        )
+
     def fit(self, max_iter: int = 100) -> None:
         """Maximise each task's marginal likelihood from the current hyperparameters."""
-        for model in self.models:
-            _fit(ExactMarginalLogLikelihood(model.likelihood, model), max_iter)
-            model.eval()
+        self.models = [
+            _fitted(model, lambda sub, rows=rows: self._gp(rows[sub]), len(rows), max_iter,
+                    self.fit_method)  # fmt: skip
+            for model, rows in zip(self.models, self._rows, strict=True)
+        ]
         self._exact = None
 
     def components(self) -> tuple[list[Component], torch.Tensor]:

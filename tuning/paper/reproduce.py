@@ -228,11 +228,13 @@ class Reproduction:
         files += [(f"study {p.name}", study_path(self.out, p.name)) for p in CAMPAIGNS]
         files += [("evaluation", evaluation_path(self.out))]
         check_outputs(files=files, dirs=[("--out", self.out)])
-        self.settings = {
+        from tuning.campaign.store import Study, stored_settings
+
+        self.settings = {  # a stored study keeps the hyperparameter fit it was decided with
             p.name: settings_of(p, self.scale, self.compute, self.compute_profile, self.confirm)
+            .for_stored(stored_settings(study_path(self.out, p.name), p.name))
             for p in CAMPAIGNS
         }
-        from tuning.campaign.store import Study
 
         self.stored: dict[str, int] = {}  # finished evaluations per campaign when opened
         for plan in CAMPAIGNS:  # refuses a bad file or other settings (Study), before any flight
