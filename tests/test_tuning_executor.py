@@ -1,6 +1,8 @@
+import os
+
 import pytest
 
-from tuning.campaign.executor import InProcessExecutor, LocalExecutor
+from tuning.campaign.executor import WORKER_NICENESS, InProcessExecutor, LocalExecutor
 from tuning.campaign.objective import EvalSpec
 
 
@@ -31,6 +33,14 @@ def test_local_pool_gives_the_in_process_answers(pool):
     inproc = InProcessExecutor().run(specs("synthetic"))
     assert [r.result for r in local] == [r.result for r in inproc]
     assert sorted(r.index for r in seen) == [0, 1, 2, 3]
+
+
+@pytest.mark.skipif(not hasattr(os, "getpriority"), reason="POSIX scheduling priorities")
+def test_pool_workers_yield_the_cpu_to_the_campaign(pool):
+    pool.run(specs("synthetic", n=2))
+    ours = os.getpriority(os.PRIO_PROCESS, 0)
+    for worker in pool._pool:
+        assert os.getpriority(os.PRIO_PROCESS, worker.proc.pid) == min(19, ours + WORKER_NICENESS)
 
 
 @pytest.mark.parametrize("kind", ["inprocess", "local"])

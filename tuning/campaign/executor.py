@@ -14,6 +14,11 @@ every :data:`FEED_POLL` seconds. It returns the specs to queue (none yet: ``[]``
 there will be no more; with ``idle`` true nothing is flying or queued, and it must then answer
 (wait for its specs, or return None).
 
+The local pool's workers run at a lower scheduling priority (:data:`WORKER_NICENESS`) than the
+campaign's process: its decision is what the next evaluations wait for, so when the workers fill
+every core it takes the CPU it needs at once and the workers keep the rest. Records do not depend
+on it (a mission's compute is modelled, or measured in its own CPU time).
+
 A local Ray instance (no ``address``) listens on loopback only: its dashboard is off, and Ray binds
 its servers (GCS, raylet, object manager, workers, runtime-env agent) to the node address, which is
 127.0.0.1 when multi-node clustering is off (:data:`RAY_LOCAL_ONLY`, set before ``import ray``).
@@ -37,6 +42,7 @@ OnDone = Callable[[EvalRecord], None]
 Feed = Callable[[bool], Sequence[EvalSpec] | None]
 FEED_POLL = 0.01  # s between calls of a feed while a worker waits for it
 EXECUTORS = ("inprocess", "local", "ray")
+WORKER_NICENESS = 10  # local pool workers: POSIX nice increment (CFS weight 110 against 1024)
 RAY_LOCAL_ONLY = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}  # Ray: no clustering, node IP loopback
 
 
@@ -157,6 +163,8 @@ class InProcessExecutor:
 def _worker_main(conn: Connection) -> None:
     """Loop of a pool worker: receive a spec, send back its record; None stops."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    if hasattr(os, "nice"):  # POSIX; elsewhere the workers keep the campaign's priority
+        os.nice(WORKER_NICENESS)
     while True:
         try:
             spec = conn.recv()
