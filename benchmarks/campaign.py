@@ -180,8 +180,9 @@ def run_campaign(
     return json.loads(res.stdout.strip().splitlines()[-1]), wall
 
 
-def pure_throughput(storage: Path, study: str, workers: int) -> float:
-    """Evaluations per hour of the study's own evaluations flown again with no optimiser."""
+def pure_throughput(storage: Path, study: str, workers: int) -> tuple[float, float]:
+    """Evaluations per hour of the study's own evaluations flown again with no optimiser, and the
+    workers' utilisation (their evaluations' wall time / (workers × elapsed))."""
     import sqlite3
 
     from tuning.campaign.objective import EvalSpec
@@ -200,27 +201,32 @@ def pure_throughput(storage: Path, study: str, workers: int) -> float:
     try:
         ex.run(specs[:workers])  # start the workers (imports) outside the timing, as a campaign
         t0 = time.perf_counter()
-        ex.run(specs)
-        return 3600.0 * len(specs) / (time.perf_counter() - t0)
+        records = ex.run(specs)
+        elapsed = time.perf_counter() - t0
+        busy = sum(r.wall_s for r in records)
+        return 3600.0 * len(specs) / elapsed, busy / (workers * elapsed)
     finally:
         ex.close()
 
 
-def loop_throughput(storage: Path, study: str) -> float:
-    """Evaluations per hour between the first evaluation's start and the last one's end.
+def loop_throughput(storage: Path, study: str, workers: int) -> tuple[float, float]:
+    """Evaluations per hour between the first evaluation's start and the last one's end, and the
+    workers' utilisation over that span (their evaluations' wall time / (workers × span)).
 
     From the stored times (start = finished − wall): the campaign loop alone, without the process
     start, imports, the final model and the outputs, which the whole command's wall also holds.
+    Utilisation is what a worker waiting for a decision lowers; a machine that runs slower for a
+    while (this VM's speed drifts up to 2× over minutes) lowers throughput but not utilisation.
     """
     import sqlite3
 
     with sqlite3.connect(storage) as con:
-        n, first, last = con.execute(
-            "SELECT COUNT(*), MIN(finished - wall_s), MAX(finished) FROM evaluations "
+        n, first, last, busy = con.execute(
+            "SELECT COUNT(*), MIN(finished - wall_s), MAX(finished), SUM(wall_s) FROM evaluations "
             "WHERE study = ?",
             (study,),
         ).fetchone()
-    return 3600.0 * n / (last - first)
+    return 3600.0 * n / (last - first), busy / (workers * (last - first))
 
 
 def campaign_row(
@@ -229,8 +235,8 @@ def campaign_row(
     """One campaign and the pure throughput of its evaluations."""
     storage = tmp / f"{label.replace('/', '_')}.db"
     summary, wall = run_campaign(root, name, flags, storage, "bench")
-    pure = pure_throughput(storage, "bench", workers)
-    loop = loop_throughput(storage, "bench")
+    pure, pure_use = pure_throughput(storage, "bench", workers)
+    loop, loop_use = loop_throughput(storage, "bench", workers)
     opt, ev = summary["optimiser_cpu_s"], summary["eval_cpu_s"]
     row = {
         "approach": label,
@@ -239,6 +245,8 @@ def campaign_row(
         "campaign_evals_per_hour": round(3600.0 * summary["evaluations"] / wall, 1),
         "loop_evals_per_hour": round(loop, 1),
         "pure_evals_per_hour": round(pure, 1),
+        "loop_utilisation": round(loop_use, 4),
+        "pure_utilisation": round(pure_use, 4),
         "optimiser_cpu_s": round(opt, 2),
         "eval_cpu_s": round(ev, 2),
         "wall_s": round(wall, 1),
@@ -250,7 +258,9 @@ def campaign_row(
         f" pure {row['pure_evals_per_hour']:7.0f} "
         f"({100 * row['campaign_evals_per_hour'] / row['pure_evals_per_hour']:.0f} %); loop alone "
         f"{row['loop_evals_per_hour']:7.0f} evals/h "
-        f"({100 * row['loop_evals_per_hour'] / row['pure_evals_per_hour']:.0f} % of pure)",
+        f"({100 * row['loop_evals_per_hour'] / row['pure_evals_per_hour']:.0f} % of pure); "
+        f"worker utilisation loop {100 * loop_use:.1f} % vs pure {100 * pure_use:.1f} % "
+        f"({100 * loop_use / pure_use:.0f} %)",
         flush=True,
     )
     return row
