@@ -333,17 +333,35 @@ def test_ray_campaign_completes(tmp_path):
     assert set(summary["recommended"]["per_task"]) == {0, 1}
 
 
-def test_overlap_decides_each_round_while_the_previous_one_flies(tmp_path):
+@pytest.mark.parametrize("ahead", [1, 2, 3])
+def test_overlap_decides_each_round_while_the_previous_ones_fly(tmp_path, ahead):
     common = dict(tasks=(0, 1), init_per_task=3, objective="synthetic", batch=2)
-    camp, _ = run(tmp_path, AverageApproach(), 6, name="ov", **common)
+    camp, _ = run(tmp_path, AverageApproach(), 10, name="ov", overlap=ahead, **common)
     rounds = camp.db.rounds()
     evals = camp.db.evaluations()
-    before = {r["round"]: sum(e.round < r["round"] - 1 for e in evals) for r in rounds}
     assert rounds[1]["n_obs"] == 6  # round 1: the whole design, nothing flies meanwhile
-    for r in rounds[2:]:  # round r sees rounds ≤ r−2; round r−1 was pending
-        assert r["n_obs"] == before[r["round"]]
+    for r in rounds[2:]:  # round r sees rounds ≤ r−1−d (at least the design); later ones pending
+        seen = max(0, r["round"] - 1 - ahead)
+        assert r["n_obs"] == sum(e.round <= seen for e in evals)
     camp2, _ = run(tmp_path, AverageApproach(), 6, name="seq", overlap=False, **common)
     assert [r["n_obs"] for r in camp2.db.rounds()[1:]] == [6, 8, 10]
+    assert camp2.settings.rounds_ahead == 0
+
+
+def test_a_new_study_decides_two_rounds_ahead_and_a_stored_one_keeps_its_overlap(tmp_path):
+    common = dict(tasks=(0, 1), init_per_task=3, objective="synthetic", batch=2)
+    camp, _ = run(tmp_path, AverageApproach(), 2, name="new", **common)
+    assert camp.settings.rounds_ahead == 2
+    assert camp.db.settings["overlap"] == 2
+    old = Settings(approach="average", **common).for_stored({"overlap": True})
+    assert old.rounds_ahead == 1 and old.identity()["overlap"] == 1  # == the stored true
+    run(tmp_path, AverageApproach(), 2, name="one", overlap=True, **common)  # as stored before
+    resumed, _ = run(tmp_path, AverageApproach(), 4, name="one", **common)
+    assert resumed.settings.rounds_ahead == 1
+    with pytest.raises(ConfigError, match="different settings.*overlap"):
+        run(tmp_path, AverageApproach(), 4, name="one", overlap=2, **common)
+    with pytest.raises(ConfigError, match="--overlap"):
+        Settings(approach="average", overlap=-1)
 
 
 @pytest.mark.parametrize("approach", [AverageApproach(), SingleTaskApproach()])

@@ -5,10 +5,13 @@ is one *decision*: build the GP from stored evaluations, let the approach propos
 batch (as ``running``) and fly it on the executor.
 
 Inputs of a decision are fixed by round membership, never by timing. Without overlap, the
-decision of round r+1 sees every evaluation of rounds ≤ r. With overlap (the default), it is made
-while round r flies: it sees the finished rounds ≤ r−1 and takes round r's points as pending
-(kriging-believer) observations, so workers do not wait for the optimiser and the answers still do
-not depend on the executor or on which worker finishes first.
+decision of round r+1 sees every evaluation of rounds ≤ r. With an overlap of d rounds (``overlap``;
+a new study's default is 2), it is made while rounds r−d+1..r fly: it sees the finished rounds
+≤ r−d and takes the later rounds' points as pending (kriging-believer) observations, so workers do
+not wait for the optimiser and the answers still do not depend on the executor or on which worker
+finishes first. One round ahead, a worker that frees early still waits for the slowest evaluation
+of the round before the flying one (measured: 84–87 % of the pure run's worker utilisation for the
+average approach on 2 workers); two rounds ahead it waits for one two rounds back.
 
 Evaluations never wait for a round to end: the rounds are the executor's feed (:class:`_Rounds`).
 A decision starts as soon as the evaluations it sees have finished, and its points queue as soon as
@@ -253,9 +256,10 @@ class _Rounds:
     """The campaign's rounds as the executor's feed: each decided once its inputs have finished.
 
     The decision of round r+1 runs on a thread as soon as every evaluation it sees has finished
-    (with overlap: rounds ≤ r−1, round r pending; without: rounds ≤ r), and its evaluations queue
-    as soon as it is made: a worker that frees starts the next evaluation even while the rest of
-    round r flies. The inputs are those of one round after another, so the decisions are too.
+    (d rounds ahead: rounds ≤ r−d, the later ones pending; without: rounds ≤ r), and its
+    evaluations queue as soon as it is made: a worker that frees starts the next evaluation even
+    while the rest of round r flies. The inputs are those of one round after another, so the
+    decisions are too.
     """
 
     def __init__(self, campaign: Campaign) -> None:
@@ -274,11 +278,11 @@ class _Rounds:
         evals, last = c.db.evaluations(), c.db.rounds()[-1]["round"]
         remaining = c._total() - len(evals)
         self.spent = remaining <= 0
-        overlap = c.settings.overlap and last >= 1
-        seen = [e for e in evals if e.round < last] if overlap else evals
+        ahead = min(c.settings.rounds_ahead, last)  # round 1 sees the whole design
+        seen = [e for e in evals if e.round <= last - ahead]
         if self.spent or any(e.record is None for e in seen):
             return
-        pending = [e for e in evals if e.round == last] if overlap else []
+        pending = [e for e in evals if e.round > last - ahead]
         size = min(c.approach.batch_size(c.settings), remaining)
         job = functools.partial(decide, c.approach, c.settings, seen, pending, last + 1, size,
                                 c.db.model_state(last), c._n_fit())  # fmt: skip

@@ -25,6 +25,7 @@ MODELS = ("mtgp", "independent")  # = tuning.model.MODELS, which imports torch (
 FIT_METHODS = ("dense", "autograd")  # = tuning.model.FIT_METHODS (a test checks)
 NEW_FIT_METHOD = "dense"  # the hyperparameter fit of a new study
 STORED_FIT_METHOD = "autograd"  # that of a study stored before the setting existed
+NEW_OVERLAP = 2  # rounds a new study decides ahead (stored studies: their own, true = 1)
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,7 @@ class Settings:
     beta_scale: float = 0.05  # single: β_n multiplier (see tuning.single)
     batch: int = 1  # average: evaluations decided per round (= workers)
     model: str = "mtgp"  # mtgp (multi-task GP) or independent (one GP per task)
-    overlap: bool = True  # decide round r+1 while round r flies (round r pending)
+    overlap: int | None = None  # rounds ahead: r+1 decided while rounds r−d+1..r fly; None: stored
     refit_z: float = 3.0  # refit when the prediction errors since the last fit exceed this
     fit_maxiter: int = 50  # L-BFGS iterations per (warm-started) fit
     fit_method: str | None = None  # FIT_METHODS; None: the stored study's (for_stored)
@@ -78,6 +79,11 @@ class Settings:
             raise ConfigError(
                 f"--rank: expected 1..{len(tasks)} (number of tasks), got {self.rank}"
             )
+        if self.overlap is not None:
+            if isinstance(self.overlap, bool):  # studies stored before the depth: true = 1 round
+                object.__setattr__(self, "overlap", int(self.overlap))
+            if not (isinstance(self.overlap, int) and self.overlap >= 0):
+                raise ConfigError(f"--overlap: expected an integer ≥ 0, got {self.overlap!r}")
         if self.fit_method is not None and self.fit_method not in FIT_METHODS:
             raise ConfigError(
                 f"--fit-method: expected one of {', '.join(FIT_METHODS)}, got {self.fit_method!r}"
@@ -115,16 +121,27 @@ class Settings:
         """The hyperparameter fit the models use (``fit_method``, a new study's if unset)."""
         return self.fit_method or NEW_FIT_METHOD
 
-    def for_stored(self, stored: dict[str, Any] | None) -> Settings:
-        """These settings with ``fit_method`` unset taken from the study's stored settings.
+    @property
+    def rounds_ahead(self) -> int:
+        """Rounds decided ahead of the finished ones (``overlap``, a new study's if unset)."""
+        return NEW_OVERLAP if self.overlap is None else self.overlap
 
-        ``stored``: the settings stored for the study (None: a new study, which fits ``dense``).
-        A study stored before the setting existed fits as it was decided (``autograd``).
+    def for_stored(self, stored: dict[str, Any] | None) -> Settings:
+        """These settings with ``fit_method`` and ``overlap`` unset taken from the stored study's.
+
+        ``stored``: the settings stored for the study (None: a new study, which fits ``dense``
+        and decides ``NEW_OVERLAP`` rounds ahead). A study stored before a setting existed keeps
+        what it was decided with: the ``autograd`` fit, its overlap (true: one round ahead).
         """
-        if self.fit_method is not None:
-            return self
-        method = NEW_FIT_METHOD if stored is None else stored.get("fit_method", STORED_FIT_METHOD)
-        return dataclasses.replace(self, fit_method=method)
+        new = stored is None
+        changes: dict[str, Any] = {}
+        if self.fit_method is None:
+            changes["fit_method"] = (
+                NEW_FIT_METHOD if new else stored.get("fit_method", STORED_FIT_METHOD)
+            )
+        if self.overlap is None:
+            changes["overlap"] = NEW_OVERLAP if new else int(stored.get("overlap", 1))
+        return dataclasses.replace(self, **changes) if changes else self
 
     def identity(self) -> dict[str, Any]:
         """Stored settings (JSON): the fields that can change this approach's decisions."""
@@ -143,6 +160,8 @@ class Settings:
             out.pop(key)
         if self.environment is None:
             out.pop("environment")  # studies from before the option resume unchanged
+        if "overlap" in out:
+            out["overlap"] = self.rounds_ahead  # stored true equals 1 on comparison (resume)
         if "fit_method" in out:
             out["fit_method"] = self.hyperfit
             if self.hyperfit == STORED_FIT_METHOD:

@@ -97,10 +97,19 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
         "--model", choices=MODELS, default="mtgp", help="mtgp, or independent: one GP per task"
     )
     p.add_argument(
+        "--overlap",
+        type=int,
+        default=None,
+        metavar="D",
+        help="rounds decided ahead: round r+1 while rounds r−D+1..r fly, their points pending "
+        "(default: a new study 2, a stored study its own)",
+    )
+    p.add_argument(
         "--no-overlap",
         dest="overlap",
-        action="store_false",
-        help="decide only when no evaluation flies (default: decide the next round meanwhile)",
+        action="store_const",
+        const=0,
+        help="decide only when no evaluation flies (--overlap 0)",
     )
     p.add_argument(
         "--refit-z", type=float, default=3.0, help="refit when prediction errors exceed this"

@@ -254,7 +254,9 @@ def setup_differences(repro: Reproduction) -> list[str]:
         f"choice; `--planner ipopt` is the exact reference). The compute budget δ_opt is charged "
         f"{charged}.",
         f"Average approach: {avg.batch} points per round (kriging believer), each round "
-        + ("decided while the previous one flies" if avg.overlap else "decided after it")
+        + {0: "decided after it", 1: "decided while the previous one flies"}.get(
+            avg.rounds_ahead, f"decided while the previous {avg.rounds_ahead} fly"
+        )
         + "; the paper evaluates one point per iteration. At the chosen θ it passes over tasks "
         "already flown there (a deterministic mission flown again adds nothing).",
         f"Single-task approach: GP-UCB with β scaled by {single.beta_scale:g} (see "
