@@ -15,6 +15,7 @@ from mjswarm.compute import resolve_profile, write_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import load_param_file
 from tuning.approaches.average import AverageApproach
+from tuning.approaches.random import RandomApproach
 from tuning.approaches.single import SingleTaskApproach, beta
 from tuning.campaign.executor import InProcessExecutor, LocalExecutor
 from tuning.campaign.loop import Campaign, Settings
@@ -346,6 +347,15 @@ def test_overlap_decides_each_round_while_the_previous_ones_fly(tmp_path, ahead)
     camp2, _ = run(tmp_path, AverageApproach(), 6, name="seq", overlap=False, **common)
     assert [r["n_obs"] for r in camp2.db.rounds()[1:]] == [6, 8, 10]
     assert camp2.settings.rounds_ahead == 0
+
+
+def test_random_search_decides_every_round_without_waiting_and_flies_the_same_points(tmp_path):
+    common = dict(tasks=(0, 1), init_per_task=2, objective="synthetic")
+    camp, _ = run(tmp_path, RandomApproach(), 8, name="ahead", **common)
+    assert [r["n_obs"] for r in camp.db.rounds()[1:]] == [0, 0, 0, 0]  # waited for nothing
+    run(tmp_path, RandomApproach(), 8, name="after", overlap=0, **common)
+    strip = [row[1:] for row in rows(tmp_path / "db.sqlite", "ahead")]
+    assert strip == [row[1:] for row in rows(tmp_path / "db.sqlite", "after")]
 
 
 def test_a_new_study_decides_two_rounds_ahead_and_a_stored_one_keeps_its_overlap(tmp_path):

@@ -278,7 +278,8 @@ class _Rounds:
         evals, last = c.db.evaluations(), c.db.rounds()[-1]["round"]
         remaining = c._total() - len(evals)
         self.spent = remaining <= 0
-        ahead = min(c.settings.rounds_ahead, last)  # round 1 sees the whole design
+        # Round 1 sees the whole design. Random search decides from no data: all its rounds at once.
+        ahead = min(c.settings.rounds_ahead, last) if c.approach.uses_model else last + 1
         seen = [e for e in evals if e.round <= last - ahead]
         if self.spent or any(e.record is None for e in seen):
             return
