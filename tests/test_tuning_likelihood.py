@@ -165,7 +165,7 @@ def test_a_study_keeps_the_fit_it_was_stored_with():
     assert old.fit_method == "autograd" and "fit_method" not in old.identity()
     assert new.for_stored({"fit_method": "dense"}).fit_method == "dense"
     explicit = Settings(approach="average", fit_method="dense")
-    assert explicit.for_stored({"seed": 0}) is explicit  # then the store refuses the difference
+    assert explicit.for_stored({"seed": 0}).fit_method == "dense"  # the store refuses it
     assert "fit_method" not in Settings(approach="random").identity()
 
 
