@@ -358,18 +358,17 @@ def test_random_search_decides_every_round_without_waiting_and_flies_the_same_po
     assert strip == [row[1:] for row in rows(tmp_path / "db.sqlite", "after")]
 
 
-def test_a_new_study_decides_two_rounds_ahead_and_a_stored_one_keeps_its_overlap(tmp_path):
+def test_a_study_resumes_with_its_stored_overlap(tmp_path):
     common = dict(tasks=(0, 1), init_per_task=3, objective="synthetic", batch=2)
     camp, _ = run(tmp_path, AverageApproach(), 2, name="new", **common)
-    assert camp.settings.rounds_ahead == 2
-    assert camp.db.settings["overlap"] == 2
+    assert camp.settings.rounds_ahead == 1 and camp.db.settings["overlap"] == 1
     old = Settings(approach="average", **common).for_stored({"overlap": True})
     assert old.rounds_ahead == 1 and old.identity()["overlap"] == 1  # == the stored true
-    run(tmp_path, AverageApproach(), 2, name="one", overlap=True, **common)  # as stored before
-    resumed, _ = run(tmp_path, AverageApproach(), 4, name="one", **common)
-    assert resumed.settings.rounds_ahead == 1
+    run(tmp_path, AverageApproach(), 2, name="deep", overlap=3, **common)
+    resumed, _ = run(tmp_path, AverageApproach(), 4, name="deep", **common)
+    assert resumed.settings.rounds_ahead == 3
     with pytest.raises(ConfigError, match="different settings.*overlap"):
-        run(tmp_path, AverageApproach(), 4, name="one", overlap=2, **common)
+        run(tmp_path, AverageApproach(), 4, name="deep", overlap=1, **common)
     with pytest.raises(ConfigError, match="--overlap"):
         Settings(approach="average", overlap=-1)
 

@@ -5,13 +5,15 @@ is one *decision*: build the GP from stored evaluations, let the approach propos
 batch (as ``running``) and fly it on the executor.
 
 Inputs of a decision are fixed by round membership, never by timing. Without overlap, the
-decision of round r+1 sees every evaluation of rounds ≤ r. With an overlap of d rounds (``overlap``;
-a new study's default is 2), it is made while rounds r−d+1..r fly: it sees the finished rounds
-≤ r−d and takes the later rounds' points as pending (kriging-believer) observations, so workers do
-not wait for the optimiser and the answers still do not depend on the executor or on which worker
-finishes first. One round ahead, a worker that frees early still waits for the slowest evaluation
-of the round before the flying one (measured: 84–87 % of the pure run's worker utilisation for the
-average approach on 2 workers); two rounds ahead it waits for one two rounds back.
+decision of round r+1 sees every evaluation of rounds ≤ r. With an overlap of d rounds (``overlap``,
+default 1), it is made while rounds r−d+1..r fly: it sees the finished rounds ≤ r−d and takes the
+later rounds' points as pending (kriging-believer) observations, so workers do not wait for the
+optimiser and the answers still do not depend on the executor or on which worker finishes first.
+A worker that frees early still waits when one evaluation of round r−d+1 outlasts the d rounds
+after it: real missions of a bad θ fly up to ~10× longer than most. Measured, the average approach
+on 2 workers (72 missions): 83 % worker utilisation one round ahead, 96 % six rounds ahead, which
+decides from 12 fewer observations; the default keeps the decisions as sequential as the workers
+allow. Random search draws from no data and decides every round at once.
 
 Evaluations never wait for a round to end: the rounds are the executor's feed (:class:`_Rounds`).
 A decision starts as soon as the evaluations it sees have finished, and its points queue as soon as

@@ -25,7 +25,7 @@ MODELS = ("mtgp", "independent")  # = tuning.model.MODELS, which imports torch (
 FIT_METHODS = ("dense", "autograd")  # = tuning.model.FIT_METHODS (a test checks)
 NEW_FIT_METHOD = "dense"  # the hyperparameter fit of a new study
 STORED_FIT_METHOD = "autograd"  # that of a study stored before the setting existed
-NEW_OVERLAP = 2  # rounds a new study decides ahead (stored studies: their own, true = 1)
+NEW_OVERLAP = 1  # rounds a new study decides ahead (stored studies: their own, true = 1)
 
 
 @dataclass(frozen=True)

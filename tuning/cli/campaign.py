@@ -102,7 +102,7 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
         default=None,
         metavar="D",
         help="rounds decided ahead: round r+1 while rounds r−D+1..r fly, their points pending "
-        "(default: a new study 2, a stored study its own)",
+        "(default: a new study 1, a stored study its own)",
     )
     p.add_argument(
         "--no-overlap",
