@@ -58,8 +58,11 @@ class _MaternTaskNLL(torch.autograd.Function):
         noise: torch.Tensor,
         y: torch.Tensor,
     ) -> torch.Tensor:
-        r = sum(sq / ls**2 for sq, ls in zip(sq_diff, lengthscale, strict=True)).sqrt_()
-        decay = torch.exp(-SQRT3 * r)
+        inv_sq = lengthscale.square().reciprocal().tolist()
+        r = sq_diff[0] * inv_sq[0]
+        for sq, scale in zip(sq_diff[1:], inv_sq[1:], strict=True):
+            r.add_(sq, alpha=scale)
+        decay = torch.exp(r.sqrt_() * -SQRT3)
         kx = r.mul_(SQRT3).add_(1.0).mul_(decay)
         task_block = task_cov.reshape(-1)[pair]
         cov = kx * task_block
@@ -75,9 +78,9 @@ class _MaternTaskNLL(torch.autograd.Function):
     @staticmethod
     def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> tuple:
         sq_diff, one_hot, lengthscale, decay, kx, task_block, chol, alpha = ctx.saved_tensors
-        w = torch.cholesky_inverse(chol).sub_(torch.outer(alpha, alpha)).mul_(0.5 * grad)
+        w = torch.cholesky_inverse(chol).addr_(alpha, alpha, alpha=-1.0).mul_(0.5 * grad)
         grad_noise = one_hot.T @ torch.diagonal(w)
-        grad_task_cov = one_hot.T @ (w * kx) @ one_hot
+        grad_task_cov = one_hot.T @ kx.mul_(w) @ one_hot  # kx is not needed any more
         weight = w.mul_(task_block).mul_(decay).reshape(-1)
         grad_ls = 3.0 * (sq_diff.flatten(1) @ weight) / lengthscale.pow(3)
         return None, None, None, grad_ls, grad_task_cov, grad_noise, None
