@@ -35,7 +35,6 @@ _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 REPO = _HERE.parent
 
-import numpy as np
 import torch
 
 from tuning.approaches.average import AverageApproach
@@ -44,8 +43,7 @@ from tuning.approaches.single import SingleTaskApproach
 from tuning.campaign.executor import LocalExecutor
 from tuning.campaign.loop import Data, Settings, build_model, decide
 from tuning.campaign.store import StoredEval
-from tuning.space import encode, initial_design, random_params
-from tuning.synthetic import time_encoded
+from tuning.synthetic import observations
 
 BASELINE_REF = "91e0843"  # the last commit before issue 11 ("today's code")
 APPROACH = {"average": AverageApproach, "single": SingleTaskApproach, "random": RandomApproach}
@@ -53,14 +51,7 @@ APPROACH = {"average": AverageApproach, "single": SingleTaskApproach, "random": 
 
 def data(n: int, seed: int = 0) -> Data:
     """Synthetic six-task data of n observations (design first, then uniform θ)."""
-    design = initial_design(list(range(6)), 18, seed)[:n]
-    rng = np.random.default_rng(seed)
-    while len(design) < n:
-        design.append((random_params(rng), len(design) % 6))
-    x = np.array([encode(p) for p, _ in design])
-    task = np.array([t for _, t in design])
-    y = np.array([-time_encoded(xx, t) for xx, t in zip(x, task, strict=True)])
-    return Data(x, task, y, None)
+    return Data(*observations(n, seed=seed), None)
 
 
 def _evals(d: Data) -> list[StoredEval]:

@@ -25,19 +25,12 @@ from tuning.approaches.single import SingleTaskApproach
 from tuning.campaign.executor import LocalExecutor
 from tuning.campaign.loop import Data, Settings, build_model
 from tuning.campaign.objective import EvalSpec
-from tuning.space import encode, initial_design, random_params
-from tuning.synthetic import time_encoded
+from tuning.space import random_params
+from tuning.synthetic import observations
 
 
 def data(n: int, seed: int = 0) -> Data:
-    design = initial_design(list(range(6)), 18, seed)[:n]
-    rng = np.random.default_rng(seed)
-    while len(design) < n:
-        design.append((random_params(rng), len(design) % 6))
-    x = np.array([encode(p) for p, _ in design])
-    task = np.array([t for _, t in design])
-    y = np.array([-time_encoded(xx, t) for xx, t in zip(x, task, strict=True)])
-    return Data(x, task, y, None)
+    return Data(*observations(n, seed=seed), None)
 
 
 def optimiser_seconds(approach, n: int) -> float:

@@ -13,6 +13,7 @@ from gpytorch.kernels import RBFKernel
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
 from mjswarm.errors import ConfigError
+from tuning import synthetic
 from tuning.approaches.average import AverageApproach
 from tuning.campaign.executor import InProcessExecutor
 from tuning.campaign.loop import Campaign, Data, Settings, build_model
@@ -27,22 +28,13 @@ from tuning.core.model import (
     MultiTaskModel,
     fit_subset,
 )
-from tuning.space import encode, initial_design, random_params
-from tuning.synthetic import time_encoded
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def observations(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """n synthetic six-task observations: the initial design, then uniform θ."""
-    design = initial_design(list(range(6)), 3, seed)[:n]
-    rng = np.random.default_rng(seed)
-    while len(design) < n:
-        design.append((random_params(rng), len(design) % 6))
-    x = np.array([encode(p) for p, _ in design])
-    task = np.array([t for _, t in design])
-    y = np.array([-time_encoded(xx, t) for xx, t in zip(x, task, strict=True)])
-    return x, task, y
+def observations(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n synthetic six-task observations: a 3-per-task design, then uniform θ."""
+    return synthetic.observations(n, per_task=3)
 
 
 def gpytorch_loss_and_grads(gp) -> tuple[float, list[torch.Tensor]]:

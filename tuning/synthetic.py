@@ -6,7 +6,8 @@ model's: tasks 0 and 1 are almost pure h1 (correlation ≈ 1), task 5 is mostly 
 by dense enumeration (:func:`optimum`, :func:`average_optimum`). Every function here has the
 evaluation signature ``fn(params, task, seed, record_path) -> dict`` (a MissionResult-like dict), is
 module level and therefore importable by worker processes. Besides the deterministic family there
-are a noisy variant, a variant with a failure region, and misbehaving functions for executor tests.
+are a noisy variant, a variant with a failure region, and misbehaving functions for executor tests;
+:func:`observations` is data of the family as a campaign gathers it, for model tests and benchmarks.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from mjswarm.params import PlannerParams
-from tuning.space import M_ENCODED, encode
+from tuning.space import M_ENCODED, encode, initial_design, random_params
 
 N_TASKS = 6
 _C = np.array([8.0, 9.0, 10.0, 11.0, 12.0, 14.0])  # s, best-case time per task
@@ -69,6 +70,24 @@ def average_optimum(tasks: list[int]) -> float:
     """Smallest average mission time (s) over ``tasks`` for one shared θ (dense enumeration)."""
     grid = _grid()
     return float(np.mean([time_encoded(grid, t) for t in tasks], axis=0).min())
+
+
+def observations(
+    n: int, per_task: int = 18, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Noise-free observations of the family as a campaign gathers them (n of them).
+
+    The initial design (``per_task`` θ per task) first, then uniform θ on the tasks in turn.
+    Returns encoded θ (n, 3), tasks (n,) and rewards −time (n,).
+    """
+    design = initial_design(list(range(N_TASKS)), per_task, seed)[:n]
+    rng = np.random.default_rng(seed)
+    while len(design) < n:
+        design.append((random_params(rng), len(design) % N_TASKS))
+    x = np.array([encode(p) for p, _ in design])
+    task = np.array([t for _, t in design])
+    y = np.array([-time_encoded(xx, t) for xx, t in zip(x, task, strict=True)])
+    return x, task, y
 
 
 def _result(time_s: float | None, reason: str | None = None) -> dict[str, Any]:
