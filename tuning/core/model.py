@@ -156,12 +156,13 @@ def _fitted(model: GP, gp_of: Callable[[np.ndarray], GP], n: int, max_iter: int,
     ``FIT_SUBSET`` runs on that subset, from ``model``'s hyperparameters, and hands them back.
     """
     rows = fit_subset(n, method)
-    target = model if rows is None else gp_of(rows)
-    if rows is not None:
-        target.load_state_dict(model.state_dict())
-    _fit(ExactMarginalLogLikelihood(target.likelihood, target), max_iter, method)
-    if rows is not None:
-        model.load_state_dict(target.state_dict())
+    if rows is None:
+        _fit(ExactMarginalLogLikelihood(model.likelihood, model), max_iter, method)
+    else:
+        subset = gp_of(rows)
+        subset.load_state_dict(model.state_dict())
+        _fit(ExactMarginalLogLikelihood(subset.likelihood, subset), max_iter, method)
+        model.load_state_dict(subset.state_dict())
     return model.eval()
 
 
