@@ -230,7 +230,7 @@ class Reproduction:
         check_outputs(files=files, dirs=[("--out", self.out)])
         from tuning.campaign.store import Study, stored_settings
 
-        self.settings = {  # a stored study keeps the hyperparameter fit it was decided with
+        self.settings = {  # a stored study keeps the fit and overlap it was decided with
             p.name: settings_of(p, self.scale, self.compute, self.compute_profile, self.confirm)
             .for_stored(stored_settings(study_path(self.out, p.name), p.name))
             for p in CAMPAIGNS
