@@ -32,9 +32,34 @@ def basis(n: int, u: np.ndarray | float) -> np.ndarray:
     uu = np.asarray(u, dtype=float)
     flat = np.atleast_1d(uu)[:, None]
     k = np.arange(n + 1)
-    coef = np.array([comb(n, i) for i in range(n + 1)], dtype=float)
-    out = coef * flat**k * (1.0 - flat) ** (n - k)
+    out = _coef(n) * flat**k * (1.0 - flat) ** (n - k)
     return out[0] if uu.ndim == 0 else out
+
+
+def bases(n: int, u: np.ndarray, count: int) -> list[np.ndarray]:
+    """The bases of degrees n, n−1, …, n−count+1 at u (K,): each (K, degree+1), as :func:`basis`.
+
+    The powers u^k and (1 − u)^k are computed once for all of them (the same ufunc calls on
+    the same values, so each basis equals :func:`basis`'s bit for bit).
+    """
+    _check_degree(n)
+    if not 1 <= count <= n + 1:
+        raise ValueError(f"count: expected 1 <= count <= n+1={n + 1}, got {count!r}")
+    flat = np.asarray(u, dtype=float).reshape(-1, 1)
+    k = np.arange(n + 1)
+    up, down = flat**k, (1.0 - flat) ** k  # (K, n+1): u^k, (1 − u)^k
+    out = []
+    for d in range(n, n - count, -1):
+        out.append(_coef(d) * up[:, : d + 1] * down[:, d::-1])
+    return out
+
+
+@cache
+def _coef(n: int) -> np.ndarray:
+    """(n+1,) binomial coefficients C(n, k), read-only."""
+    coef = np.array([comb(n, i) for i in range(n + 1)], dtype=float)
+    coef.setflags(write=False)
+    return coef
 
 
 @cache

@@ -22,7 +22,7 @@ class Trajectory:
         ctrl: (m, DEGREE+1, 3) m, control points of each segment.
     """
 
-    __slots__ = ("knots", "ctrl", "_deriv", "_h", "_const", "_box")
+    __slots__ = ("knots", "ctrl", "_deriv", "_h", "_const", "_box", "_gap")
 
     def __init__(self, knots: np.ndarray, ctrl: np.ndarray) -> None:
         """Validate and store ``knots`` (m+1,) s and ``ctrl`` (m, DEGREE+1, 3) m (read-only)."""
@@ -42,10 +42,11 @@ class Trajectory:
         c.setflags(write=False)
         self.knots = k
         self.ctrl = c
-        self._deriv: list[np.ndarray] | None = None
+        self._deriv: list[np.ndarray] = []  # control points of derivatives 0, 1, ... (as used)
         self._h = np.diff(k)  # (m,) s, segment durations (private: never handed out)
         self._const: np.ndarray | None = None  # (m,) bool, segments with all points equal
         self._box: tuple[np.ndarray, np.ndarray] | None = None
+        self._gap: float | None = None  # continuity_gap, computed once
 
     # ----------------------------------------------------------------- construction
     @staticmethod
@@ -117,10 +118,10 @@ class Trajectory:
             self._box = (pts.min(axis=0), pts.max(axis=0))
         return self._box
 
-    def _derivs(self) -> list[np.ndarray]:
-        if self._deriv is None:
-            h = self.durations
-            self._deriv = [bernstein.derivative_ctrl(self.ctrl, r, h) for r in range(DEGREE + 1)]
+    def _derivs(self, order: int) -> list[np.ndarray]:
+        """Control points of derivatives 0..order of every segment, each computed once."""
+        for r in range(len(self._deriv), order + 1):
+            self._deriv.append(bernstein.derivative_ctrl(self.ctrl, r, self._h))
         return self._deriv
 
     def sample(self, t: np.ndarray | float, order: int = 4) -> np.ndarray:
@@ -145,10 +146,9 @@ class Trajectory:
         u = (ts - self.knots[seg]) / h
         outside = (u < 0.0) | (u > 1.0)
         u = np.clip(u, 0.0, 1.0)
-        der = self._derivs()
+        der = self._derivs(order)
         out = np.empty((order + 1, ts.size, 3))
-        for r in range(order + 1):
-            b = bernstein.basis(DEGREE - r, u)  # (K, n+1-r)
+        for r, b in enumerate(bernstein.bases(DEGREE, u, order + 1)):  # b: (K, n+1-r)
             out[r] = np.einsum("kj,kjd->kd", b, der[r][seg])
             if r > 0:
                 out[r][outside] = 0.0
@@ -224,9 +224,10 @@ class Trajectory:
 
     def continuity_gap(self) -> float:
         """Largest position jump between consecutive segments (m); 0 for a continuous curve."""
-        if self.n_segments < 2:
-            return 0.0
-        return float(np.max(np.linalg.norm(self.ctrl[1:, 0] - self.ctrl[:-1, -1], axis=-1)))
+        if self._gap is None:
+            jumps = self.ctrl[1:, 0] - self.ctrl[:-1, -1]
+            self._gap = float(np.max(np.linalg.norm(jumps, axis=-1))) if jumps.size else 0.0
+        return self._gap
 
 
 def common_intervals(

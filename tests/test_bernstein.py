@@ -37,6 +37,19 @@ def test_basis_matches_power_expansion_and_sums_to_one(n):
 
 
 @pytest.mark.parametrize("n", DEGREES)
+def test_bases_of_lower_degrees_give_the_bits_of_basis(n):
+    rng = np.random.default_rng(n)
+    u = np.concatenate(([0.0, 1.0, 0.5], rng.random(257)))
+    for count in (1, n + 1):
+        got = bernstein.bases(n, u, count)
+        assert len(got) == count
+        for r, b in enumerate(got):
+            assert np.array_equal(b, bernstein.basis(n - r, u))
+    with pytest.raises(ValueError, match="count"):
+        bernstein.bases(n, u, n + 2)
+
+
+@pytest.mark.parametrize("n", DEGREES)
 def test_derivative_control_points_match_power_basis_derivatives(n):
     rng = np.random.default_rng(n)
     ctrl = rng.normal(size=(n + 1, 2))
