@@ -422,3 +422,18 @@ def test_ellipsoidal_separation_keeps_the_taller_shape_for_all_t(backend):
     # The straight path (0.6 m below, enough for the sphere) violates the shape: it steered clear.
     assert np.linalg.norm(rel, axis=1).min() > 0.62
     assert commit.sample(commit.t_end, 0)[0][0] > 0.0  # and it still went past
+
+
+@pytest.mark.parametrize("m", range(1, 11))
+def test_compiled_facet_values_give_the_einsum_bits(m):
+    """poly_values of a column-major iterate (the kernel) equals np.einsum's, bit for bit."""
+    shape = qp.QPShape(m, ())
+    rng = np.random.default_rng(m)
+    for scale in (1e-4, 1.0, 1e3):
+        x = (scale * rng.normal(size=3 * shape.nz)).reshape(shape.nz, 3, order="F")
+        want = np.einsum("ri,id,fd->rf", shape.d_va, x, qp.POLY_N)
+        assert np.array_equal(shape.poly_values(x), want)
+        c_order = np.ascontiguousarray(x)  # another layout: einsum's own result for it
+        assert np.array_equal(
+            shape.poly_values(c_order), np.einsum("ri,id,fd->rf", shape.d_va, c_order, qp.POLY_N)
+        )

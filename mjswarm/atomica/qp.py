@@ -29,6 +29,13 @@ from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
 from mjswarm.atomica.ipopt import IpoptBackend, IpoptSession
 from mjswarm.atomica.problem import NP, SEP_MARGIN, SNAP_H, N, Subproblem, interval_segments, layout
 
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a declared dependency; numpy path remains
+    numba = None
+
+HAVE_NUMBA = numba is not None
+
 
 def ball_polytope(frequency: int = 3) -> tuple[np.ndarray, float]:
     """Inner polytope of the unit ball: facet normals (F, 3) and offset r, {x: n·x <= r}.
@@ -61,6 +68,7 @@ def ball_polytope(frequency: int = 3) -> tuple[np.ndarray, float]:
 
 
 POLY_N, POLY_R = ball_polytope()
+POLY_NT = np.ascontiguousarray(POLY_N.T)  # (3, F): the normals by axis, for the facet kernel
 POLYTOPE_FACETS = POLY_N.shape[0]
 POLYTOPE_LOSS = 1.0 - POLY_R  # worst-case relative speed/acceleration loss of the QP backend
 POLY_TOL = 1e-8  # relative: an iterate counts as inside the polytope up to this violation
@@ -80,6 +88,30 @@ WS_TOL = 1e-10  # relative (to the row scale) violation that sends a row into th
 
 _QP_SOLVERS: dict[tuple[int, int], Any] = {}  # (m, working-set rows) -> conic
 _POLY_ROWS: dict[int, np.ndarray] = {}
+
+
+def _facet_values(d_va: np.ndarray, x: np.ndarray, normals_t: np.ndarray) -> np.ndarray:
+    """(R, F) Σ_d Σ_i (d_va[r, i]·x[i, d])·n[f, d], summed over d, then i, in one running sum.
+
+    That is the order in which ``np.einsum("ri,id,fd->rf", d_va, x, n)`` sums for an x (I, 3)
+    in column-major order (the iterates' layout), so the compiled kernel gives its bits; the
+    loop over facets is innermost, where it vectorises without reordering any sum.
+    """
+    rows, size = d_va.shape
+    dims, facets = normals_t.shape
+    out = np.zeros((rows, facets))
+    for r in range(rows):
+        acc = out[r]
+        for d in range(dims):
+            for i in range(size):
+                ax = d_va[r, i] * x[i, d]
+                for f in range(facets):
+                    acc[f] += ax * normals_t[d, f]
+    return out
+
+
+if HAVE_NUMBA:
+    _facet_values = numba.njit(cache=True, fastmath=False, nogil=True)(_facet_values)
 
 
 def _poly_rows(m: int, d_va: np.ndarray) -> np.ndarray:
@@ -139,7 +171,13 @@ class QPShape:
         return _QP_SOLVERS[key]
 
     def poly_values(self, x_cur: np.ndarray) -> np.ndarray:
-        """(R, F) facet values n·(D z_d) (scaled units) of an iterate's free variables (nz, 3)."""
+        """(R, F) facet values n·(D z_d) (scaled units) of an iterate's free variables (nz, 3).
+
+        A column-major x_cur (how iterates are laid out) goes to the compiled kernel, which
+        sums in einsum's order for that layout; any other layout to einsum itself.
+        """
+        if HAVE_NUMBA and x_cur.flags.f_contiguous:
+            return _facet_values(self.d_va, x_cur, POLY_NT)
         return np.einsum("ri,id,fd->rf", self.d_va, x_cur, POLY_N)
 
     def poly_offsets(self, x_init: np.ndarray) -> np.ndarray:
