@@ -87,6 +87,7 @@ WS_ROUNDS = 4  # constraint-generation rounds before the full QP is solved
 WS_TOL = 1e-10  # relative (to the row scale) violation that sends a row into the working set
 
 _QP_SOLVERS: dict[tuple[int, int], Any] = {}  # (m, working-set rows) -> conic
+_EYE3 = np.eye(3)  # the Hessian is I₃ ⊗ H_z: np.kron's products, without its overhead
 _POLY_ROWS: dict[int, np.ndarray] = {}
 
 
@@ -143,6 +144,7 @@ class QPShape:
         self.q_snap = 0.5 * (hb + hb.T)  # (nz, nz)
         self.g_snap = np.einsum("sij,jk,skl->il", a3.transpose(0, 2, 1), SNAP_H, f3)  # (nz, 3)
         self.a_last, self.f_last = a3[-1, N], f3[-1, N]  # x_last = a_last·z + f_last·x_init
+        self.last_outer = np.outer(self.a_last, self.a_last)  # (nz, nz), in the terminal Hessian
         # Velocity / acceleration differences of the scaled control points: D z + E x_init.
         dv = np.array([a3[s, k + 1] - a3[s, k] for s, k in lay.v_rows])
         ev = np.array([f3[s, k + 1] - f3[s, k] for s, k in lay.v_rows])
@@ -297,6 +299,9 @@ class QPSession:
         self.lba = np.full(qshape.n_rows, -np.inf)
         self.uba = np.full(qshape.n_rows, np.inf)
         self.g_goal = sub.x_init.T @ qshape.f_last - fixed[0:3]  # (3,) x_last offset - goal
+        # The gradient's two constant parts (nz, 3): snap energy of the fixed points, goal term.
+        self.g_snap_init = qshape.g_snap @ sub.x_init
+        self.g_goal_outer = np.outer(qshape.a_last, self.g_goal)
         self.row_scale = np.concatenate(
             (
                 np.repeat(self.radius, POLYTOPE_FACETS),
@@ -352,11 +357,9 @@ class QPSession:
         e0 = qs.a_last @ zz + self.g_goal  # (3,) scaled terminal error of the current iterate
         s0 = math.sqrt(float(e0 @ e0) + fixed[4] ** 2)
         w = fixed[3] / (2.0 * s0)  # majoriser: ρ_l (‖e‖² − ‖e0‖²) / (2 s0) + const
-        hz = 2.0 * scale * (c_snap * qs.q_snap + w * np.outer(qs.a_last, qs.a_last))
-        hess = np.kron(np.eye(3), hz)
-        grad = 2.0 * scale * (
-            c_snap * (qs.g_snap @ sub.x_init) + w * np.outer(qs.a_last, self.g_goal)
-        )  # (nz, 3)
+        hz = 2.0 * scale * (c_snap * qs.q_snap + w * qs.last_outer)
+        hess = np.multiply(_EYE3[:, None, :, None], hz[None, :, None, :]).reshape(3 * nz, 3 * nz)
+        grad = 2.0 * scale * (c_snap * self.g_snap_init + w * self.g_goal_outer)  # (nz, 3)
         cur = poly_cur + self.poly_off
         self.uba[: qs.n_poly] = (
             np.maximum(self.b_poly * (1.0 - POLY_SHRINK), cur) - self.poly_off
