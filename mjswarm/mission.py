@@ -166,6 +166,7 @@ class _Mission:
         self.due = np.zeros(self.n)
         self.arrived = np.zeros(self.n, dtype=bool)  # (N,) drones that reached their goal
         self.alarm = np.zeros(self.n, dtype=bool)  # (N,) tracking error above TRACKING_ALARM
+        self.fresh = np.zeros(self.n, dtype=bool)  # (N,) this step's new arrivals or excursions
         self.profile = resolve_profile(scenario.sim.compute_profile)
         self.profile.check(scenario.sim.planner, scenario.sim.compute)  # before anything flies
         self.plan_options = {
@@ -437,10 +438,13 @@ class _Mission:
 
         ``dist`` (N,) m and ``speed`` (N,) m/s are this step's (:func:`monitor.distances`).
         """
-        self.best_dist = np.minimum(self.best_dist, dist)
         self.last_pos = state.pos
-        new = (dist < ARRIVAL_RADIUS) & (speed < ARRIVAL_SPEED) & ~self.arrived
-        for i in np.flatnonzero(new):
+        fresh = self.fresh
+        if not monitor.arrivals(
+            self.best_dist, dist, speed, self.arrived, ARRIVAL_RADIUS, ARRIVAL_SPEED, fresh
+        ):
+            return
+        for i in np.flatnonzero(fresh):
             self.drones[i].arrival = self.t
             self.arrived[i] = True
             self._event(int(i), EventKind.ARRIVAL, f"reached its goal at {self.t:.2f} s")
@@ -452,11 +456,11 @@ class _Mission:
         millimetres, so an excursion means a physical disturbance, and re-anchoring the commit at
         the measured state would void the separation guarantee the others rely on.
         """
-        high = err > TRACKING_ALARM
-        for i in np.flatnonzero(high & ~self.alarm):
+        if not monitor.excursions(err, self.alarm, TRACKING_ALARM, self.fresh):
+            return
+        for i in np.flatnonzero(self.fresh):
             self.drones[i].resyncs += 1
             self._event(int(i), EventKind.RESYNC, f"tracking error {err[i]:.2f} m")
-        self.alarm = high
 
     def _sample_progress(self) -> bool:
         """Every PROGRESS_PERIOD, append the best distances to the progress window; True if so."""

@@ -72,7 +72,49 @@ def _health(
     return True, moving, worst if lowest < max_tilt_cos else -1
 
 
+def arrivals(
+    best: np.ndarray,
+    dist: np.ndarray,
+    speed: np.ndarray,
+    arrived: np.ndarray,
+    radius: float,
+    max_speed: float,
+    fresh: np.ndarray,
+) -> int:
+    """One step of the arrival monitor over the drones, in place; the number of new arrivals.
+
+    ``best`` (N,) m is lowered to this step's ``dist`` (as ``np.minimum``: NaN propagates), and
+    ``fresh`` (N,) bool marks the drones not yet ``arrived`` that are within ``radius`` m of
+    their goal and slower than ``max_speed`` m/s (``speed`` (N,)).
+    """
+    count = 0
+    for i in range(dist.shape[0]):
+        d = dist[i]
+        if best[i] == best[i] and (d != d or d < best[i]):
+            best[i] = d
+        fresh[i] = d < radius and speed[i] < max_speed and not arrived[i]
+        count += fresh[i]
+    return count
+
+
+def excursions(err: np.ndarray, alarm: np.ndarray, threshold: float, fresh: np.ndarray) -> int:
+    """One step of the tracking alarm, in place; the number of excursions that began now.
+
+    ``fresh`` (N,) bool marks the drones whose error ``err`` (N,) m rose above ``threshold`` m
+    this step; ``alarm`` (N,) bool becomes ``err > threshold``.
+    """
+    count = 0
+    for i in range(err.shape[0]):
+        high = err[i] > threshold
+        fresh[i] = high and not alarm[i]
+        alarm[i] = high
+        count += fresh[i]
+    return count
+
+
 if HAVE_NUMBA:
+    arrivals = numba.njit(cache=True, nogil=True)(arrivals)
+    excursions = numba.njit(cache=True, nogil=True)(excursions)
     _norm3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(_norm3)
     _distances = numba.njit(cache=True, fastmath=False, nogil=True)(_distances)
     _all_finite = numba.njit(cache=True, nogil=True, inline="always")(_all_finite)

@@ -37,7 +37,7 @@ _BAD_STATE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
-_BAD_STATE_INDEX = np.array([int(w) for w in _BAD_STATE_WARNINGS])  # into data.warning.number
+_BAD_STATE_INDEX = tuple(int(w) for w in _BAD_STATE_WARNINGS)  # into data.warning.number
 
 
 @dataclass(frozen=True)
@@ -211,7 +211,8 @@ class Swarm:
 
     def flagged(self) -> bool:
         """True if MuJoCo raised one of its bad-state warnings since the start (counters only)."""
-        return bool(self._warning_number[_BAD_STATE_INDEX].any())
+        number = self._warning_number
+        return any(number[w] for w in _BAD_STATE_INDEX)  # a few scalar reads, once per step
 
     def warning_messages(self) -> list[str]:
         """Names and counts of the MuJoCo warnings raised so far (for failure reasons)."""

@@ -60,3 +60,26 @@ def test_health_reports_non_finite_positions_before_velocities(field, want):
     state.quat[:] = [1.0, 0.0, 0.0, 0.0]
     getattr(state, field)[2, 1] = np.inf if field in ("pos", "vel") else np.nan
     assert monitor.health(state, 0.0) == want
+
+
+def test_arrival_and_alarm_steps_match_their_numpy_expressions():
+    """The in-place kernels do what the numpy expressions they replace do, NaN included."""
+    rng = np.random.default_rng(5)
+    for trial in range(300):
+        n = int(rng.integers(1, 9))
+        best, dist, speed = rng.random(n), rng.random(n), rng.random(n)
+        arrived, alarm = rng.random(n) < 0.3, rng.random(n) < 0.5
+        if trial % 3 == 0:
+            dist[rng.integers(n)] = np.nan
+        if trial % 4 == 0:
+            best[rng.integers(n)] = np.nan
+        want_best = np.minimum(best, dist)
+        want_new = (dist < 0.4) & (speed < 0.5) & ~arrived
+        fresh = np.ones(n, dtype=bool)
+        assert monitor.arrivals(best, dist, speed, arrived, 0.4, 0.5, fresh) == want_new.sum()
+        assert np.array_equal(best, want_best, equal_nan=True)
+        assert np.array_equal(fresh, want_new)
+        err = 0.6 * rng.random(n)
+        want_fresh, want_alarm = (err > 0.3) & ~alarm, err > 0.3
+        assert monitor.excursions(err, alarm, 0.3, fresh) == want_fresh.sum()
+        assert np.array_equal(fresh, want_fresh) and np.array_equal(alarm, want_alarm)
