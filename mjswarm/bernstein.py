@@ -45,13 +45,18 @@ def bases(n: int, u: np.ndarray, count: int) -> list[np.ndarray]:
     _check_degree(n)
     if not 1 <= count <= n + 1:
         raise ValueError(f"count: expected 1 <= count <= n+1={n + 1}, got {count!r}")
-    flat = np.asarray(u, dtype=float).reshape(-1, 1)
-    k = np.arange(n + 1)
-    up, down = flat**k, (1.0 - flat) ** k  # (K, n+1): u^k, (1 − u)^k
+    up, down = powers(n, u)
     out = []
     for d in range(n, n - count, -1):
         out.append(_coef(d) * up[:, : d + 1] * down[:, d::-1])
     return out
+
+
+def powers(n: int, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(K, n+1) u^k and (1 − u)^k, k = 0..n, for u (K,): the factors of every basis <= n."""
+    flat = np.asarray(u, dtype=float).reshape(-1, 1)
+    k = np.arange(n + 1)
+    return flat**k, (1.0 - flat) ** k
 
 
 @cache

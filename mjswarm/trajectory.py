@@ -6,12 +6,47 @@ with zero derivatives (a plan ends at rest, so the extension is dynamically feas
 
 from __future__ import annotations
 
+from math import comb
+
 import numpy as np
 
 from mjswarm import bernstein
 
 DEGREE = 7
 KNOT_TOL = 1e-9  # s, knots closer than this are the same knot
+# C(n, j) for n, j <= DEGREE (0 past n): the basis coefficients of every derivative's degree
+_BINOMIAL = np.array([[comb(n, j) for j in range(DEGREE + 1)] for n in range(DEGREE + 1)], float)
+
+
+def _evaluate(
+    stack: np.ndarray,
+    seg: np.ndarray,
+    up: np.ndarray,
+    down: np.ndarray,
+    coef: np.ndarray,
+    outside: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Fill out (R, K, 3) with derivatives 0..R−1 at K times, as Trajectory.sample's numpy path.
+
+    Derivative r at time k is Σ_j ((C(n, j)·u^j)·(1 − u)^(n−j))·P_r[seg, j] with n = DEGREE − r,
+    summed over j in order from 0 (np.einsum's order for these layouts), and zero outside the
+    knots for r > 0. ``up``, ``down`` (K, DEGREE+1) are u^j and (1 − u)^j, ``coef`` the
+    binomial table (:data:`_BINOMIAL`), ``stack`` the padded control points.
+    """
+    for r in range(out.shape[0]):
+        n = DEGREE - r
+        for k in range(out.shape[1]):
+            s = seg[k]
+            for d in range(3):
+                acc = 0.0
+                for j in range(n + 1):
+                    acc += coef[n, j] * up[k, j] * down[k, n - j] * stack[r, s, j, d]
+                out[r, k, d] = 0.0 if r > 0 and outside[k] else acc
+
+
+if bernstein.HAVE_NUMBA:
+    _evaluate = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_evaluate)
 
 
 class Trajectory:
@@ -22,7 +57,7 @@ class Trajectory:
         ctrl: (m, DEGREE+1, 3) m, control points of each segment.
     """
 
-    __slots__ = ("knots", "ctrl", "_deriv", "_h", "_const", "_box", "_gap")
+    __slots__ = ("knots", "ctrl", "_deriv", "_h", "_const", "_box", "_gap", "_stack")
 
     def __init__(self, knots: np.ndarray, ctrl: np.ndarray) -> None:
         """Validate and store ``knots`` (m+1,) s and ``ctrl`` (m, DEGREE+1, 3) m (read-only)."""
@@ -47,6 +82,7 @@ class Trajectory:
         self._const: np.ndarray | None = None  # (m,) bool, segments with all points equal
         self._box: tuple[np.ndarray, np.ndarray] | None = None
         self._gap: float | None = None  # continuity_gap, computed once
+        self._stack: np.ndarray | None = None  # _deriv_stack, grown as used
 
     # ----------------------------------------------------------------- construction
     @staticmethod
@@ -148,11 +184,26 @@ class Trajectory:
         u = np.clip(u, 0.0, 1.0)
         der = self._derivs(order)
         out = np.empty((order + 1, ts.size, 3))
-        for r, b in enumerate(bernstein.bases(DEGREE, u, order + 1)):  # b: (K, n+1-r)
-            out[r] = np.einsum("kj,kjd->kd", b, der[r][seg])
-            if r > 0:
-                out[r][outside] = 0.0
+        if bernstein.HAVE_NUMBA:
+            up, down = bernstein.powers(DEGREE, u)  # numpy's pow: the same bits as bases()
+            _evaluate(self._deriv_stack(order), seg, up, down, _BINOMIAL, outside, out)
+        else:  # the numpy path, which the kernel reproduces bit for bit (tested)
+            for r, b in enumerate(bernstein.bases(DEGREE, u, order + 1)):  # b: (K, n+1-r)
+                out[r] = np.einsum("kj,kjd->kd", b, der[r][seg])
+                if r > 0:
+                    out[r][outside] = 0.0
         return out[:, 0] if tt.ndim == 0 else out
+
+    def _deriv_stack(self, order: int) -> np.ndarray:
+        """(order+1, m, DEGREE+1, 3) the derivatives' control points, zero-padded, for _evaluate."""
+        stack = self._stack
+        if stack is None or stack.shape[0] <= order:
+            der = self._derivs(order)
+            stack = np.zeros((order + 1, self.n_segments, DEGREE + 1, 3))
+            for r in range(order + 1):
+                stack[r, :, : DEGREE + 1 - r] = der[r]
+            self._stack = stack
+        return stack
 
     # ----------------------------------------------------------------- editing
     def _pieces(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:

@@ -128,3 +128,21 @@ def test_hover_rejects_bad_position_and_duration():
         Trajectory.hover(np.array([0.0, np.nan, 0.0]), 0.0)
     with pytest.raises(ValueError, match="duration"):
         Trajectory.hover(np.zeros(3), 0.0, -1.0)
+
+
+def test_compiled_sampling_gives_the_numpy_paths_bits(monkeypatch):
+    """Trajectory.sample's kernel against its numpy path: every order, inside and outside."""
+    rng = np.random.default_rng(11)
+    cases = []
+    for trial in range(60):
+        m = int(rng.integers(1, 7))
+        knots = np.cumsum(np.concatenate(([rng.normal()], rng.uniform(0.05, 1.0, m))))
+        ctrl = rng.normal(size=(m, DEGREE + 1, 3)) * 10.0 ** int(rng.integers(-2, 3))
+        t = rng.uniform(knots[0] - 0.5, knots[-1] + 0.5, int(rng.choice([1, 2, 250])))
+        t[: t.size // 2] = knots[rng.integers(0, m + 1, t.size // 2)]
+        cases.append((knots, ctrl, t if trial % 7 else float(t[0]), int(rng.integers(0, 8))))
+    compiled = [Trajectory(k, c).sample(t, r) for k, c, t, r in cases]
+    monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
+    for (k, c, t, r), got in zip(cases, compiled, strict=True):
+        want = Trajectory(k, c).sample(t, r)
+        assert got.shape == want.shape and got.tobytes() == want.tobytes()
