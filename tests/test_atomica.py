@@ -433,7 +433,13 @@ def test_compiled_facet_values_give_the_einsum_bits(m):
         x = (scale * rng.normal(size=3 * shape.nz)).reshape(shape.nz, 3, order="F")
         want = np.einsum("ri,id,fd->rf", shape.d_va, x, qp.POLY_N)
         assert np.array_equal(shape.poly_values(x), want)
-        c_order = np.ascontiguousarray(x)  # another layout: einsum's own result for it
+        c_order = np.ascontiguousarray(x)  # the other layout, which einsum sums in another order
         assert np.array_equal(
             shape.poly_values(c_order), np.einsum("ri,id,fd->rf", shape.d_va, c_order, qp.POLY_N)
         )
+        x_init = scale * rng.normal(size=(3, 3))  # the fixed initial points, row-major
+        want = np.einsum("ri,id,fd->rf", shape.e_va, x_init, qp.POLY_N)
+        assert np.array_equal(shape.poly_offsets(x_init), want)
+        strided = rng.normal(size=(2 * shape.nz, 3))[::2]  # neither layout: einsum itself
+        want = np.einsum("ri,id,fd->rf", shape.d_va, strided, qp.POLY_N)
+        assert np.array_equal(shape.poly_values(strided), want)

@@ -91,20 +91,24 @@ _EYE3 = np.eye(3)  # the Hessian is I₃ ⊗ H_z: np.kron's products, without it
 _POLY_ROWS: dict[int, np.ndarray] = {}
 
 
-def _facet_values(d_va: np.ndarray, x: np.ndarray, normals_t: np.ndarray) -> np.ndarray:
-    """(R, F) Σ_d Σ_i (d_va[r, i]·x[i, d])·n[f, d], summed over d, then i, in one running sum.
+def _facet_values(
+    d_va: np.ndarray, x: np.ndarray, normals_t: np.ndarray, axis_outer: bool
+) -> np.ndarray:
+    """(R, F) Σ_d Σ_i (d_va[r, i]·x[i, d])·n[f, d] in one running sum per entry.
 
-    That is the order in which ``np.einsum("ri,id,fd->rf", d_va, x, n)`` sums for an x (I, 3)
-    in column-major order (the iterates' layout), so the compiled kernel gives its bits; the
-    loop over facets is innermost, where it vectorises without reordering any sum.
+    The order is the one in which ``np.einsum("ri,id,fd->rf", d_va, x, n)`` sums for x's
+    layout: over d, then i, for a column-major x (``axis_outer``: the iterates), over i, then
+    d, for a row-major one (the fixed initial points), so the compiled kernel gives its bits.
+    The loop over facets is innermost, where it vectorises without reordering any sum.
     """
     rows, size = d_va.shape
     dims, facets = normals_t.shape
     out = np.zeros((rows, facets))
     for r in range(rows):
         acc = out[r]
-        for d in range(dims):
-            for i in range(size):
+        for outer in range(dims if axis_outer else size):
+            for inner in range(size if axis_outer else dims):
+                i, d = (inner, outer) if axis_outer else (outer, inner)
                 ax = d_va[r, i] * x[i, d]
                 for f in range(facets):
                     acc[f] += ax * normals_t[d, f]
@@ -173,18 +177,23 @@ class QPShape:
         return _QP_SOLVERS[key]
 
     def poly_values(self, x_cur: np.ndarray) -> np.ndarray:
-        """(R, F) facet values n·(D z_d) (scaled units) of an iterate's free variables (nz, 3).
-
-        A column-major x_cur (how iterates are laid out) goes to the compiled kernel, which
-        sums in einsum's order for that layout; any other layout to einsum itself.
-        """
-        if HAVE_NUMBA and x_cur.flags.f_contiguous:
-            return _facet_values(self.d_va, x_cur, POLY_NT)
-        return np.einsum("ri,id,fd->rf", self.d_va, x_cur, POLY_N)
+        """(R, F) facet values n·(D z_d) (scaled units) of an iterate's free variables (nz, 3)."""
+        return _facets(self.d_va, x_cur)
 
     def poly_offsets(self, x_init: np.ndarray) -> np.ndarray:
-        """(R, F) constant parts n·(E x_init) of the facet rows."""
-        return np.einsum("ri,id,fd->rf", self.e_va, x_init, POLY_N)
+        """(R, F) constant parts n·(E x_init) of the facet rows (x_init (3, 3))."""
+        return _facets(self.e_va, x_init)
+
+
+def _facets(rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """np.einsum("ri,id,fd->rf", rows, x, POLY_N): compiled for the two layouts it sums alike.
+
+    A C- and F-contiguous x (one column or row) goes to einsum itself, as does any other layout.
+    """
+    f_order, c_order = x.flags.f_contiguous, x.flags.c_contiguous
+    if HAVE_NUMBA and f_order != c_order:
+        return _facet_values(rows, x, POLY_NT, f_order)
+    return np.einsum("ri,id,fd->rf", rows, x, POLY_N)
 
 
 class SeparationRows:
