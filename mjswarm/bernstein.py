@@ -164,8 +164,54 @@ def restriction_matrices(n: int, u0: np.ndarray, u1: np.ndarray) -> np.ndarray:
     qu0 = (1.0 - u0[:, None]) ** p
     pu1 = u1[:, None] ** p
     qu1 = (1.0 - u1[:, None]) ** p
+    if HAVE_NUMBA and n == KERNEL_DEGREE:
+        return _restriction_kernel(coef, j, e1, e2, e3, pu0, qu0, pu1, qu1)
     terms = coef * pu0[:, j] * qu0[:, e1] * pu1[:, e2] * qu1[:, e3]
     return terms.sum(axis=-1)
+
+
+KERNEL_DEGREE = 7  # the degree whose restrictions are compiled (trajectories, the planner)
+
+
+def _restriction_kernel(
+    coef: np.ndarray,
+    j: np.ndarray,
+    e1: np.ndarray,
+    e2: np.ndarray,
+    e3: np.ndarray,
+    pu0: np.ndarray,
+    qu0: np.ndarray,
+    pu1: np.ndarray,
+    qu1: np.ndarray,
+) -> np.ndarray:
+    """The restriction matrices from the power tables, as numpy's path computes them (degree 7).
+
+    Each entry is Σ_l coef·u0^j·(1−u0)^e1·u1^e2·(1−u1)^e3, the product taken left to right.
+    numpy's ``terms.sum(axis=-1)`` adds the 8 terms one after another for a batch of two or
+    more, and pairwise ((t0+t1)+(t2+t3))+((t4+t5)+(t6+t7)) for a batch of one: so does this.
+    """
+    batch, size = pu0.shape[0], coef.shape[0]
+    out = np.empty((batch, size, size))
+    t = np.empty(size)
+    for b in range(batch):
+        for k in range(size):
+            for i in range(size):
+                for w in range(size):
+                    t[w] = (
+                        coef[k, i, w]
+                        * pu0[b, j[k, i, w]]
+                        * qu0[b, e1[k, i, w]]
+                        * pu1[b, e2[k, i, w]]
+                        * qu1[b, e3[k, i, w]]
+                    )
+                if batch == 1:
+                    out[b, k, i] = ((t[0] + t[1]) + (t[2] + t[3])) + ((t[4] + t[5]) + (t[6] + t[7]))
+                else:
+                    acc = t[0]
+                    for w in range(1, size):
+                        acc += t[w]
+                    out[b, k, i] = acc
+    return out
 
 
 def restriction_matrix(n: int, u0: float, u1: float) -> np.ndarray:
@@ -344,6 +390,7 @@ def _hull_kernel(pts: np.ndarray, edges: np.ndarray, tris: np.ndarray, out: np.n
 
 
 if HAVE_NUMBA:
+    _restriction_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_restriction_kernel)
     _dot3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(_dot3)
     _hull_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_hull_kernel)
 

@@ -110,6 +110,22 @@ def test_restriction_is_exact_and_convex(n):
     np.testing.assert_allclose(bernstein.restriction_matrix(n, 0.0, 1.0), np.eye(n + 1), atol=1e-15)
 
 
+@pytest.mark.parametrize("batch", [1, 2, 3, 40])
+def test_compiled_restrictions_give_the_numpy_bits(batch, monkeypatch):
+    """The degree-7 kernel against numpy's products and sums (pairwise for one, else in order)."""
+    rng = np.random.default_rng(batch)
+    cases = []
+    for trial in range(40):
+        u0 = rng.random(batch)
+        u1 = u0 if trial % 5 == 0 else np.minimum(1.0, u0 + rng.random(batch))
+        if trial % 3 == 0:
+            u0 = np.minimum(u0, rng.choice([0.0, 0.5], batch))
+        cases.append((u0, u1, bernstein.restriction_matrices(bernstein.KERNEL_DEGREE, u0, u1)))
+    monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
+    for u0, u1, got in cases:
+        assert got.tobytes() == bernstein.restriction_matrices(7, u0, u1).tobytes()
+
+
 @pytest.mark.parametrize("n", DEGREES)
 def test_degree_elevation_keeps_the_polynomial(n):
     rng = np.random.default_rng(30 + n)
