@@ -49,6 +49,95 @@ if bernstein.HAVE_NUMBA:
     _evaluate = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_evaluate)
 
 
+_INSIDE, _BEFORE, _AFTER = 0, 1, 2  # where a piece lies: within the knots, before, after
+_NO_MATRICES = np.empty((0, DEGREE + 1, DEGREE + 1))
+
+
+def _clip01(x: float) -> float:
+    """np.clip(x, 0.0, 1.0) for one float (NaN kept, −0 becomes +0), as numpy computes it."""
+    if x != x:
+        return x
+    x = x if x > 0.0 else 0.0
+    return x if x < 1.0 else 1.0
+
+
+def _piece_kinds(
+    knots: np.ndarray,
+    h: np.ndarray,
+    const: np.ndarray,
+    breaks: np.ndarray,
+    t_start: float,
+    t_end: float,
+    seg: np.ndarray,
+    u0: np.ndarray,
+    u1: np.ndarray,
+    full: np.ndarray,
+    where: np.ndarray,
+) -> bool:
+    """Fill seg, u0, u1, full (a copied segment) and where (_INSIDE, _BEFORE, _AFTER) per piece.
+
+    The same floating-point operations as Trajectory.pieces_on's numpy path, one piece at a
+    time. Returns whether a partial piece lies within the knots: numpy's path restricts the
+    partial pieces (all of them, as one batch) only then.
+    """
+    m = h.shape[0]
+    restricted = False
+    for k in range(breaks.shape[0] - 1):
+        a, b = breaks[k], breaks[k + 1]
+        s = min(max(np.searchsorted(knots, 0.5 * (a + b), side="right") - 1, 0), m - 1)
+        hk = h[s]
+        seg[k] = s
+        u0[k] = _clip01((a - knots[s]) / hk)
+        u1[k] = _clip01((b - knots[s]) / hk)
+        full[k] = (u0[k] <= KNOT_TOL / hk and u1[k] >= 1.0 - KNOT_TOL / hk) or const[s]
+        where[k] = _BEFORE if b <= t_start + KNOT_TOL else _INSIDE
+        if a >= t_end - KNOT_TOL:  # numpy's path writes these last
+            where[k] = _AFTER
+        restricted = restricted or (not full[k] and where[k] == _INSIDE)
+    return restricted
+
+
+def _assemble_pieces(
+    ctrl: np.ndarray,
+    seg: np.ndarray,
+    full: np.ndarray,
+    where: np.ndarray,
+    rm: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Fill out (Q, DEGREE+1, 3) with each piece's control points, as pieces_on's numpy path.
+
+    Hover pieces before / after the knots get the first / last point, full ones a copy of
+    their segment, the rest R·P (rm's rows are the partial pieces in order; each sum taken in
+    order, as np.einsum does for these layouts).
+    """
+    row = 0
+    for k in range(out.shape[0]):
+        s = seg[k]
+        if where[k] != _INSIDE:
+            src = ctrl[0, 0] if where[k] == _BEFORE else ctrl[-1, -1]
+            for i in range(DEGREE + 1):
+                out[k, i] = src
+        elif full[k]:
+            out[k] = ctrl[s]
+        else:
+            for i in range(DEGREE + 1):
+                for d in range(3):
+                    acc = 0.0
+                    for j in range(DEGREE + 1):
+                        acc += rm[row, i, j] * ctrl[s, j, d]
+                    out[k, i, d] = acc
+        row += not full[k]
+
+
+if bernstein.HAVE_NUMBA:
+    _clip01 = bernstein.numba.njit(cache=True, nogil=True, inline="always")(_clip01)
+    _piece_kinds = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_piece_kinds)
+    _assemble_pieces = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(
+        _assemble_pieces
+    )
+
+
 class Trajectory:
     """Piecewise Bernstein curve in absolute time; hovers at its ends outside [t_start, t_end].
 
@@ -220,6 +309,8 @@ class Trajectory:
         interval are copied, others restricted by the constant matrices of :mod:`bernstein`.
         """
         br = np.asarray(breaks, dtype=float)
+        if bernstein.HAVE_NUMBA and br.ndim == 1 and br.size >= 2:
+            return self._pieces_compiled(np.ascontiguousarray(br))
         a, b = br[:-1], br[1:]
         mid = 0.5 * (a + b)
         seg = np.clip(np.searchsorted(self.knots, mid, side="right") - 1, 0, self.n_segments - 1)
@@ -240,6 +331,22 @@ class Trajectory:
             out[part] = np.einsum("bij,bjd->bid", rm, self.ctrl[seg[part]])
         out[before] = self.ctrl[0, 0]
         out[after] = self.ctrl[-1, -1]
+        return out
+
+    def _pieces_compiled(self, br: np.ndarray) -> np.ndarray:
+        """pieces_on by two compiled passes around numpy's restriction matrices (same bits)."""
+        q = br.size - 1
+        seg, u0, u1 = np.empty(q, dtype=np.int64), np.empty(q), np.empty(q)
+        full, where = np.empty(q, dtype=np.bool_), np.empty(q, dtype=np.int8)
+        k0, k1 = self.knots[0], self.knots[-1]
+        restricted = _piece_kinds(
+            self.knots, self._h, self._constant(), br, k0, k1, seg, u0, u1, full, where
+        )
+        rm = _NO_MATRICES
+        if restricted:  # the whole batch of partial pieces, as numpy's path restricts it
+            rm = bernstein.restriction_matrices(DEGREE, u0[~full], u1[~full])
+        out = np.empty((q, DEGREE + 1, 3))
+        _assemble_pieces(self.ctrl, seg, full, where, rm, out)
         return out
 
     def restrict(self, t0: float, t1: float) -> Trajectory:

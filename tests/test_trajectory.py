@@ -146,3 +146,24 @@ def test_compiled_sampling_gives_the_numpy_paths_bits(monkeypatch):
     for (k, c, t, r), got in zip(cases, compiled, strict=True):
         want = Trajectory(k, c).sample(t, r)
         assert got.shape == want.shape and got.tobytes() == want.tobytes()
+
+
+def test_compiled_pieces_give_the_numpy_paths_bits(monkeypatch):
+    """pieces_on's kernels against its numpy path: copies, restrictions, hovers at both ends."""
+    rng = np.random.default_rng(12)
+    cases = []
+    for trial in range(80):
+        m = int(rng.integers(1, 7))
+        knots = np.cumsum(np.concatenate(([rng.normal()], rng.uniform(0.05, 1.0, m))))
+        ctrl = rng.normal(size=(m, DEGREE + 1, 3))
+        if trial % 4 == 0:
+            ctrl[rng.integers(m)] = ctrl[0, 0]  # a constant segment is copied
+        lo, hi = knots[0] - rng.uniform(0, 1), knots[-1] + rng.uniform(0, 1)
+        if trial % 3 == 0:
+            lo, hi = knots[0], knots[-1]  # no hover pieces
+        inner = np.concatenate((knots, rng.uniform(lo, hi, int(rng.integers(0, 5)))))
+        breaks = np.unique(np.concatenate(([lo, hi], inner[(inner > lo) & (inner < hi)])))
+        cases.append((knots, ctrl, breaks, Trajectory(knots, ctrl).pieces_on(breaks)))
+    monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
+    for knots, ctrl, breaks, got in cases:
+        assert got.tobytes() == Trajectory(knots, ctrl).pieces_on(breaks).tobytes()
