@@ -443,3 +443,26 @@ def test_compiled_facet_values_give_the_einsum_bits(m):
         strided = rng.normal(size=(2 * shape.nz, 3))[::2]  # neither layout: einsum itself
         want = np.einsum("ri,id,fd->rf", shape.d_va, strided, qp.POLY_N)
         assert np.array_equal(shape.poly_values(strided), want)
+
+
+def test_compiled_va_check_decides_as_the_numpy_norms(monkeypatch):
+    """va_ok's kernel against its numpy path; the norm test exact at the limit and one ulp off."""
+    rng = np.random.default_rng(4)
+    cases = []
+    for _ in range(300):
+        m, h, r = int(rng.integers(1, 9)), float(rng.uniform(0.1, 1.0)), int(rng.integers(1, 3))
+        ctrl = rng.normal(size=(m, 8, 3)) * 0.05
+        norm = np.max(np.linalg.norm(bernstein.derivative_ctrl(ctrl, r, h), axis=-1))
+        scale = float(7 * (6 if r == 2 else 1) * np.asarray(h) ** (-r))
+        for limit in (norm, np.nextafter(norm, 0.0), np.nextafter(norm, np.inf)):
+            want = bool(norm <= limit)
+            assert problem._within(ctrl, bernstein.difference_matrix(7, r), scale, limit) == want
+        v = np.max(np.linalg.norm(bernstein.derivative_ctrl(ctrl, 1, h), axis=-1))
+        a = np.max(np.linalg.norm(bernstein.derivative_ctrl(ctrl, 2, h), axis=-1))
+        limits = PlannerLimits(v_max=float(v * rng.choice([0.9, 1.1])),
+                               a_max=float(a * rng.choice([0.9, 1.1])))  # fmt: skip
+        cases.append((ctrl, h, limits, problem.va_ok(ctrl, h, limits)))
+    monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
+    decided = [problem.va_ok(ctrl, h, limits) for ctrl, h, limits, _ in cases]
+    assert decided == [got for *_, got in cases]
+    assert 0 < sum(decided) < len(decided)  # both answers occur

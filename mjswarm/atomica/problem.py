@@ -321,11 +321,44 @@ def separation(ctrl: np.ndarray, iv: Intervals, a_dir: np.ndarray) -> np.ndarray
 
 def va_ok(ctrl: np.ndarray, h: float, limits: PlannerLimits) -> bool:
     """True if every velocity and acceleration control point is within v_max / a_max."""
+    v_lim = limits.v_max * (1 + VERIFY_TOL) + 1e-12
+    a_lim = limits.a_max * (1 + VERIFY_TOL) + 1e-12
+    if bernstein.HAVE_NUMBA and ctrl.flags.c_contiguous and ctrl.shape[1:] == (N + 1, 3):
+        hh = np.asarray(h, dtype=float)
+        v_scale = float(math.factorial(N) / math.factorial(N - 1) * hh ** (-1))
+        a_scale = float(math.factorial(N) / math.factorial(N - 2) * hh ** (-2))
+        return bool(
+            _within(ctrl, bernstein.difference_matrix(N, 1), v_scale, v_lim)
+            and _within(ctrl, bernstein.difference_matrix(N, 2), a_scale, a_lim)
+        )
     v = bernstein.derivative_ctrl(ctrl, 1, h)
     a = bernstein.derivative_ctrl(ctrl, 2, h)
-    v_ok = np.max(np.linalg.norm(v, axis=-1)) <= limits.v_max * (1 + VERIFY_TOL) + 1e-12
-    a_ok = np.max(np.linalg.norm(a, axis=-1)) <= limits.a_max * (1 + VERIFY_TOL) + 1e-12
+    v_ok = np.max(np.linalg.norm(v, axis=-1)) <= v_lim
+    a_ok = np.max(np.linalg.norm(a, axis=-1)) <= a_lim
     return bool(v_ok and a_ok)
+
+
+def _within(ctrl: np.ndarray, diff: np.ndarray, scale: float, limit: float) -> bool:
+    """True if every derivative control point (Δ·P)·scale of ctrl (m, 8, 3) has norm <= limit.
+
+    The same operations as derivative_ctrl and np.linalg.norm: Σ_j Δ[i, j]·P[s, j, d] summed in
+    order (einsum's order here), times the scale, then √((x₀² + x₁²) + x₂²); NaN fails.
+    """
+    for s in range(ctrl.shape[0]):
+        for i in range(diff.shape[0]):
+            x0 = x1 = x2 = 0.0
+            for j in range(diff.shape[1]):
+                x0 += diff[i, j] * ctrl[s, j, 0]
+                x1 += diff[i, j] * ctrl[s, j, 1]
+                x2 += diff[i, j] * ctrl[s, j, 2]
+            x0, x1, x2 = x0 * scale, x1 * scale, x2 * scale
+            if not math.sqrt((x0 * x0 + x1 * x1) + x2 * x2) <= limit:
+                return False
+    return True
+
+
+if bernstein.HAVE_NUMBA:
+    _within = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_within)
 
 
 def cost(ctrl: np.ndarray, goal: np.ndarray, limits: PlannerLimits, c_snap: float) -> float:
