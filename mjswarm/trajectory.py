@@ -54,11 +54,10 @@ _NO_MATRICES = np.empty((0, DEGREE + 1, DEGREE + 1))
 
 
 def _clip01(x: float) -> float:
-    """np.clip(x, 0.0, 1.0) for one float (NaN kept, −0 becomes +0), as numpy computes it."""
-    if x != x:
-        return x
-    x = x if x > 0.0 else 0.0
-    return x if x < 1.0 else 1.0
+    """np.clip(x, 0.0, 1.0) for one float, as numpy computes it (NaN and −0 kept)."""
+    if x < 0.0:
+        return 0.0
+    return 1.0 if x > 1.0 else x
 
 
 def _piece_kinds(

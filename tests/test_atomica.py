@@ -466,3 +466,20 @@ def test_compiled_va_check_decides_as_the_numpy_norms(monkeypatch):
     decided = [problem.va_ok(ctrl, h, limits) for ctrl, h, limits, _ in cases]
     assert decided == [got for *_, got in cases]
     assert 0 < sum(decided) < len(decided)  # both answers occur
+
+
+def test_compiled_interval_layout_gives_the_numpy_values():
+    """The neighbour's common breaks and the own pieces on them, compiled against numpy."""
+    rng = np.random.default_rng(6)
+    for trial in range(500):
+        m, h, t_s = int(rng.integers(1, 9)), float(rng.uniform(0.1, 1)), float(rng.uniform(0, 30))
+        own = t_s + h * np.arange(m + 1)
+        nb = np.sort(rng.uniform(t_s - 2, t_s + m * h + 2, int(rng.integers(2, 9))))
+        if trial % 3 == 0:  # knots on, or within rounding of, the own grid
+            near = own[rng.integers(0, m + 1, 2)] + rng.choice([0.0, 1e-8, -1e-10], 2)
+            nb = np.unique(np.concatenate((nb, near)))
+        t_hi = max(own[-1], nb[-1])
+        ks = problem._common_breaks(own, nb, t_s, t_hi)
+        assert ks.tobytes() == problem._common_breaks_np(own, nb, t_s, t_hi).tobytes()
+        got, want = problem._own_pieces(ks, t_s, h, m), problem._own_pieces_np(ks, t_s, h, m)
+        assert all(g.tobytes() == w.tobytes() for g, w in zip(got, want, strict=True))

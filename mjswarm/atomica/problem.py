@@ -221,11 +221,8 @@ def intervals(
         if box_distance(nb, p0, scale) > reach_max + 1e-9 + BOX_MARGIN:
             continue  # culled below on every interval: its whole control box is out of reach
         t_hi = max(t_hor, nb.t_end)
-        ks = np.concatenate((own_knots, nb.knots, [t_hi]))
-        ks = np.unique(ks[(ks >= t_s - KNOT_TOL) & (ks <= t_hi + KNOT_TOL)])
-        ks = ks[np.concatenate(([True], np.diff(ks) > 1e-7))]
-        ks[0], ks[-1] = t_s, t_hi
-        a, b = ks[:-1], ks[1:]
+        ks = _common_breaks(own_knots, nb.knots, t_s, t_hi)
+        b = ks[1:]
         q = nb.pieces_on(ks)
         # Cull: the own curve stays within v_max·(t − t_s) of p0 (and hovers after the horizon);
         # distances in the separation metric ‖S x‖ <= max(S)·‖x‖.
@@ -234,11 +231,7 @@ def intervals(
         dist = np.linalg.norm(bernstein.hull_closest_points((q - p0) * scale), axis=1)
         if not np.any(dist <= reach + 1e-9):
             continue  # culled: it cannot come within d_min during the horizon
-        mid = 0.5 * (a + b)
-        seg = np.clip(np.floor((mid - t_s) / h).astype(int), 0, m - 1)
-        u0 = np.clip((a - t_s) / h - seg, 0.0, 1.0)
-        u1 = np.clip((b - t_s) / h - seg, 0.0, 1.0)
-        per_nb.append((seg, u0, u1, q))
+        per_nb.append((*_own_pieces(ks, t_s, h, m), q))
     if not per_nb:
         z = np.zeros((0,), dtype=int)
         return Intervals(z, np.zeros((0, NP, NP)), np.zeros((0, NP, 3)), ())
@@ -250,6 +243,38 @@ def intervals(
     qs = np.concatenate([per_nb[j][3] for j in order])
     rmat = bernstein.restriction_matrices(N, u0s, u1s)
     return Intervals(segs, rmat, qs, tuple(pats[j] for j in order))
+
+
+def _common_breaks_np(
+    own_knots: np.ndarray, nb_knots: np.ndarray, t_s: float, t_hi: float
+) -> np.ndarray:
+    """Sorted breaks (Q+1,) s of the own grid and a neighbour's knots on [t_s, t_hi].
+
+    Breaks closer than 1e-7 s to the previous distinct one are dropped; the ends are t_s, t_hi.
+    """
+    ks = np.concatenate((own_knots, nb_knots, np.array([t_hi])))
+    ks = np.unique(ks[(ks >= t_s - KNOT_TOL) & (ks <= t_hi + KNOT_TOL)])
+    ks = ks[np.concatenate((np.array([True]), np.diff(ks) > 1e-7))]
+    ks[0], ks[-1] = t_s, t_hi
+    return ks
+
+
+def _own_pieces_np(
+    ks: np.ndarray, t_s: float, h: float, m: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each interval's own segment (Q,) and its bounds u0, u1 (Q,) in that segment's units."""
+    a, b = ks[:-1], ks[1:]
+    seg = np.clip(np.floor((0.5 * (a + b) - t_s) / h).astype(np.int64), 0, m - 1)
+    u0 = np.clip((a - t_s) / h - seg, 0.0, 1.0)
+    u1 = np.clip((b - t_s) / h - seg, 0.0, 1.0)
+    return seg, u0, u1
+
+
+# Compiled where numba is: a sort and elementwise operations, so the same values (tested).
+_common_breaks, _own_pieces = _common_breaks_np, _own_pieces_np
+if bernstein.HAVE_NUMBA:
+    _compile = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)
+    _common_breaks, _own_pieces = _compile(_common_breaks_np), _compile(_own_pieces_np)
 
 
 # --------------------------------------------------------------------------- linearisation
