@@ -483,3 +483,35 @@ def test_compiled_interval_layout_gives_the_numpy_values():
         assert ks.tobytes() == problem._common_breaks_np(own, nb, t_s, t_hi).tobytes()
         got, want = problem._own_pieces(ks, t_s, h, m), problem._own_pieces_np(ks, t_s, h, m)
         assert all(g.tobytes() == w.tobytes() for g, w in zip(got, want, strict=True))
+
+
+def test_compiled_linearisation_gives_the_numpy_paths_bits(monkeypatch):
+    """linearise and separation compiled against their numpy paths: scaled or not, near-vertical
+    normals (the sidestep's other branch) and hulls around the origin included."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(8)
+    cases = []
+    for trial in range(200):
+        m, q = int(rng.integers(1, 6)), int(rng.integers(1, 30))
+        ctrl = rng.normal(size=(m, 8, 3))
+        seg = rng.integers(0, m, q)
+        u0 = rng.random(q)
+        rmat = bernstein.restriction_matrices(7, u0, np.minimum(1.0, u0 + rng.random(q)))
+        own = np.einsum("qij,qjd->qid", rmat, ctrl[seg])
+        offset = rng.normal(size=(q, 1, 3))
+        if trial % 3 == 0:
+            offset[:, :, :2] *= 1e-3  # one above the other
+        nb = own + offset + 0.05 * rng.normal(size=(q, 8, 3))
+        if trial % 7 == 0:
+            nb[0] = own[0]  # the origin in a hull
+        iv = SimpleNamespace(rmat=rmat, seg=seg, nb_ctrl=nb)
+        scale = None if trial % 2 else np.array([1.0, 1.0, 1.5])
+        d_min = float(rng.uniform(0.1, 1.0))
+        a_dir, rhs = problem.linearise(ctrl, iv, d_min, scale)
+        cases.append((ctrl, iv, d_min, scale, a_dir, rhs, problem.separation(ctrl, iv, a_dir)))
+    monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
+    for ctrl, iv, d_min, scale, a_dir, rhs, sep in cases:
+        want_dir, want_rhs = problem.linearise(ctrl, iv, d_min, scale)
+        assert a_dir.tobytes() == want_dir.tobytes() and rhs.tobytes() == want_rhs.tobytes()
+        assert sep.tobytes() == problem.separation(ctrl, iv, want_dir).tobytes()

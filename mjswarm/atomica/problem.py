@@ -317,6 +317,16 @@ def linearise(
     With ``scale`` S (3,) the separation is ‖S (p_i − p_j)‖ >= d_min (an ellipsoid): the
     half-space is found in the scaled space and returned as (S a)ᵀ (P − Q) >= rhs.
     """
+    if bernstein.HAVE_NUMBA and iv.rmat.flags.c_contiguous and ctrl.flags.c_contiguous:
+        unit = scale is None
+        rel = _relative(iv.rmat, ctrl, iv.seg, iv.nb_ctrl, _UNIT if unit else scale, not unit)
+        q = rel.shape[0]
+        a_dir, support = np.empty((q, 3)), np.empty(q)
+        _directions(rel, bernstein.hull_closest_points(rel), d_min, SIDESTEP_ANGLE > 0.0,
+                    a_dir, support)  # fmt: skip
+        if scale is not None:
+            a_dir = a_dir * scale
+        return a_dir, support
     own = np.einsum("qij,qjd->qid", iv.rmat, ctrl[iv.seg])
     rel = own - iv.nb_ctrl
     if scale is not None:
@@ -338,8 +348,106 @@ def linearise(
     return a_dir, np.minimum(d_min, support)
 
 
+_UNIT = np.ones(3)
+_COS, _SIN = math.cos(SIDESTEP_ANGLE), math.sin(SIDESTEP_ANGLE)
+
+
+def _relative(
+    rmat: np.ndarray,
+    ctrl: np.ndarray,
+    seg: np.ndarray,
+    nb_ctrl: np.ndarray,
+    scale: np.ndarray,
+    scaled: bool,
+) -> np.ndarray:
+    """(Q, 8, 3) (R_q·P_seg − Q_q)·S: linearise's relative control points, in its operations.
+
+    R·P summed over j in order (np.einsum's order for these layouts), then the subtraction and,
+    if ``scaled``, the product with S.
+    """
+    out = np.empty(nb_ctrl.shape)
+    for q in range(rmat.shape[0]):
+        s = seg[q]
+        for i in range(NP):
+            for d in range(3):
+                acc = 0.0
+                for j in range(NP):
+                    acc += rmat[q, i, j] * ctrl[s, j, d]
+                r = acc - nb_ctrl[q, i, d]
+                out[q, i, d] = r * scale[d] if scaled else r
+    return out
+
+
+def _support(rel: np.ndarray, q: int, a0: float, a1: float, a2: float) -> float:
+    """min_k rel[q, k]·a, each dot as np.einsum sums it here ((x₀a₀ + x₂a₂) + x₁a₁); NaN wins."""
+    low = (rel[q, 0, 0] * a0 + rel[q, 0, 2] * a2) + rel[q, 0, 1] * a1
+    for k in range(1, rel.shape[1]):
+        v = (rel[q, k, 0] * a0 + rel[q, k, 2] * a2) + rel[q, k, 1] * a1
+        if low == low and (v != v or v < low):
+            low = v
+    return low
+
+
+def _directions(
+    rel: np.ndarray,
+    closest: np.ndarray,
+    d_min: float,
+    sidestep: bool,
+    a_dir: np.ndarray,
+    support: np.ndarray,
+) -> None:
+    """Fill a_dir (Q, 3) and support (Q,) as linearise's numpy path (before the scale).
+
+    The unit normal towards each hull's closest point (x if that is the origin), its support,
+    the sidestep tilt of :func:`sidestep_directions` where that still separates by d_min, and
+    min(d_min, support).
+    """
+    for q in range(rel.shape[0]):
+        c0, c1, c2 = closest[q, 0], closest[q, 1], closest[q, 2]
+        norm = math.sqrt((c0 * c0 + c1 * c1) + c2 * c2)
+        if norm > 1e-12:
+            a0, a1, a2 = c0 / norm, c1 / norm, c2 / norm
+        else:
+            a0, a1, a2 = 1.0, 0.0, 0.0
+        low = _support(rel, q, a0, a1, a2)
+        if sidestep:
+            t0, t1, t2 = _COS * a0 + _SIN * a1, -_SIN * a0 + _COS * a1, a2
+            if math.hypot(a0, a1) < VERTICAL_SIN:
+                w0, w1, w2 = (1.0 if a2 >= 0.0 else -1.0), 0.0, 0.0
+                dot = (w0 * a0 + w2 * a2) + w1 * a1
+                w0, w1, w2 = w0 - dot * a0, w1 - dot * a1, w2 - dot * a2
+                wn = math.sqrt((w0 * w0 + w1 * w1) + w2 * w2)
+                w0, w1, w2 = w0 / wn, w1 / wn, w2 / wn
+                t0, t1, t2 = _COS * a0 + _SIN * w0, _COS * a1 + _SIN * w1, _COS * a2 + _SIN * w2
+            t_low = _support(rel, q, t0, t1, t2)
+            if t_low >= d_min:
+                a0, a1, a2, low = t0, t1, t2, t_low
+        a_dir[q, 0], a_dir[q, 1], a_dir[q, 2] = a0, a1, a2
+        support[q] = d_min if d_min <= low else low
+
+
+def _supports(rel: np.ndarray, a_dir: np.ndarray) -> np.ndarray:
+    """(Q,) min_k rel[q, k]·a_dir[q] (as :func:`_support`)."""
+    out = np.empty(rel.shape[0])
+    for q in range(rel.shape[0]):
+        out[q] = _support(rel, q, a_dir[q, 0], a_dir[q, 1], a_dir[q, 2])
+    return out
+
+
+if bernstein.HAVE_NUMBA:
+    _relative = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_relative)
+    _support = bernstein.numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(
+        _support
+    )
+    _directions = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_directions)
+    _supports = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_supports)
+
+
 def separation(ctrl: np.ndarray, iv: Intervals, a_dir: np.ndarray) -> np.ndarray:
     """(Q,) m, smallest signed distance of the relative control points along each normal."""
+    layouts = (iv.rmat, ctrl, a_dir)  # einsum sums in this order for these (C) layouts
+    if bernstein.HAVE_NUMBA and all(x.flags.c_contiguous and x.dtype == float for x in layouts):
+        return _supports(_relative(iv.rmat, ctrl, iv.seg, iv.nb_ctrl, _UNIT, False), a_dir)
     own = np.einsum("qij,qjd->qid", iv.rmat, ctrl[iv.seg])
     return np.einsum("qkd,qd->qk", own - iv.nb_ctrl, a_dir).min(axis=1)
 
