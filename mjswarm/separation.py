@@ -9,6 +9,7 @@ for all t, a curve that fails may still be (the test is conservative).
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -23,10 +24,31 @@ BOX_MARGIN = 1e-6  # m: a gap of the control boxes this far past a bound is no r
 def _boxes_apart(
     lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray, scale: np.ndarray | None
 ) -> float:
-    gap = np.maximum(0.0, np.maximum(lo_b - hi_a, lo_a - hi_b))
-    if scale is not None:
-        gap = gap * scale
-    return float(np.sqrt(gap @ gap))
+    if bernstein.HAVE_NUMBA:
+        gap = _box_gap_vector(lo_a, hi_a, lo_b, hi_b, _UNIT if scale is None else scale)
+    else:
+        gap = np.maximum(0.0, np.maximum(lo_b - hi_a, lo_a - hi_b))
+        if scale is not None:
+            gap = gap * scale
+    return math.sqrt(float(gap @ gap))  # numpy's dot (BLAS) as before; √ is exact either way
+
+
+_UNIT = np.ones(3)
+
+
+def _box_gap_vector(
+    lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray, scale: np.ndarray
+) -> np.ndarray:
+    """(3,) per-axis gap of two boxes, max(0, lo_b − hi_a, lo_a − hi_b)·S (m), elementwise."""
+    gap = np.empty(3)
+    for d in range(3):
+        x = max(lo_b[d] - hi_a[d], lo_a[d] - hi_b[d])
+        gap[d] = (x if x > 0.0 else 0.0) * scale[d]
+    return gap
+
+
+if bernstein.HAVE_NUMBA:
+    _box_gap_vector = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_box_gap_vector)
 
 
 def box_gap(a: Trajectory, b: Trajectory, scale: np.ndarray | None = None) -> float:

@@ -77,3 +77,19 @@ def test_a_neighbour_out_of_reach_by_its_box_is_out_of_reach_on_every_interval()
             )
             assert np.all(dist > reach) and kept == 0
     assert culled > 0
+
+
+def test_compiled_box_gap_gives_the_numpy_value(monkeypatch):
+    """The per-axis gap kernel against the numpy expression, scaled or not, points included."""
+    rng = np.random.default_rng(9)
+    cases = []
+    for trial in range(2000):
+        lo_a, lo_b = rng.normal(size=3), 2.0 * rng.normal(size=3)
+        hi_a, hi_b = lo_a + rng.random(3), lo_b + rng.random(3)
+        if trial % 4 == 0:
+            hi_b = lo_b  # a point
+        scale = None if trial % 2 else np.array([1.0, 1.0, 1.3])
+        args = (lo_a, hi_a, lo_b, hi_b, scale)
+        cases.append((args, separation._boxes_apart(*args)))
+    monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
+    assert all(separation._boxes_apart(*args) == got for args, got in cases)
