@@ -515,3 +515,22 @@ def test_compiled_linearisation_gives_the_numpy_paths_bits(monkeypatch):
         want_dir, want_rhs = problem.linearise(ctrl, iv, d_min, scale)
         assert a_dir.tobytes() == want_dir.tobytes() and rhs.tobytes() == want_rhs.tobytes()
         assert sep.tobytes() == problem.separation(ctrl, iv, want_dir).tobytes()
+
+
+def test_working_set_row_tests_match_their_numpy_expressions():
+    """The compiled tight-row and violated-row tests against numpy's, infinite bounds and NaN."""
+    rng = np.random.default_rng(10)
+    for _ in range(300):
+        n = int(rng.integers(1, 200))
+        val, scale = rng.normal(size=n), rng.uniform(0.1, 2.0, n)
+        lba = np.where(rng.random(n) < 0.5, -np.inf, val - rng.uniform(-0.05, 0.3, n))
+        uba = np.where(rng.random(n) < 0.5, np.inf, val + rng.uniform(-0.05, 0.3, n))
+        val[rng.random(n) < 0.02] = np.nan
+        keep = np.empty(n, dtype=bool)
+        qp._tight_rows(val, lba, uba, scale, keep)
+        assert np.array_equal(keep, np.minimum(val - lba, uba - val) <= qp.KEEP_SLACK * scale)
+        before = rng.random(n) < 0.3
+        keep = before.copy()
+        viol = np.maximum(lba - val, val - uba) > qp.WS_TOL * scale
+        assert qp._add_violated(val, lba, uba, scale, keep) == bool(np.any(viol & ~before))
+        assert np.array_equal(keep, before | viol)

@@ -257,9 +257,8 @@ def qp_working_set(
         def values(x: np.ndarray) -> np.ndarray:
             return np.concatenate([b @ x for b in a_blocks])
 
-    val = values(x0)
-    slack = np.minimum(val - lba, uba - val)
-    keep = slack <= KEEP_SLACK * row_scale
+    keep = np.empty(n_rows, dtype=np.bool_)
+    _tight_rows(values(x0), lba, uba, row_scale, keep)
     for rnd in range(WS_ROUNDS + 1):
         idx = np.flatnonzero(keep) if rnd < WS_ROUNDS else np.arange(n_rows)
         rows = max(ROW_BUCKET, -(-idx.size // ROW_BUCKET) * ROW_BUCKET)
@@ -277,12 +276,36 @@ def qp_working_set(
         z = np.asarray(sol["x"]).ravel()
         if idx.size == n_rows or not np.all(np.isfinite(z)):
             return sol
-        val = values(z)
-        viol = np.maximum(lba - val, val - uba) > WS_TOL * row_scale
-        if not np.any(viol & ~keep):
+        if not _add_violated(values(z), lba, uba, row_scale, keep):
             return sol
-        keep |= viol
     return sol
+
+
+def _tight_rows(
+    val: np.ndarray, lba: np.ndarray, uba: np.ndarray, row_scale: np.ndarray, keep: np.ndarray
+) -> None:
+    """Mark in keep the rows nearly tight at x0: min(val − lba, uba − val) <= KEEP_SLACK·scale."""
+    for r in range(val.shape[0]):
+        lo, hi = val[r] - lba[r], uba[r] - val[r]
+        keep[r] = lo == lo and hi == hi and min(lo, hi) <= KEEP_SLACK * row_scale[r]
+
+
+def _add_violated(
+    val: np.ndarray, lba: np.ndarray, uba: np.ndarray, row_scale: np.ndarray, keep: np.ndarray
+) -> bool:
+    """Add the rows violated beyond WS_TOL·row_scale at val to keep; True if one was not in it."""
+    fresh = False
+    for r in range(val.shape[0]):
+        below, above = lba[r] - val[r], val[r] - uba[r]
+        if below == below and above == above and max(below, above) > WS_TOL * row_scale[r]:
+            fresh = fresh or not keep[r]
+            keep[r] = True
+    return fresh
+
+
+if HAVE_NUMBA:
+    _tight_rows = numba.njit(cache=True, fastmath=False, nogil=True)(_tight_rows)
+    _add_violated = numba.njit(cache=True, fastmath=False, nogil=True)(_add_violated)
 
 
 class QPSession:
