@@ -153,20 +153,21 @@ class Trajectory:
         c = np.array(ctrl, dtype=float)
         if k.ndim != 1 or k.size < 2:
             raise ValueError(f"knots: expected a (m+1,) array with m >= 1, got shape {k.shape}")
-        if not np.all(np.isfinite(k)):
+        if not np.isfinite(k).all():
             raise ValueError("knots: expected finite times (s)")
-        if np.any(np.diff(k) <= 0):
+        h = np.diff(k)  # (m,) s, segment durations (private: never handed out)
+        if (h <= 0).any():
             raise ValueError("knots: expected strictly increasing times (s)")
         if c.shape != (k.size - 1, DEGREE + 1, 3):
             raise ValueError(f"ctrl: expected shape ({k.size - 1}, {DEGREE + 1}, 3), got {c.shape}")
-        if not np.all(np.isfinite(c)):
+        if not np.isfinite(c).all():
             raise ValueError("ctrl: expected finite control points (m)")
         k.setflags(write=False)
         c.setflags(write=False)
         self.knots = k
         self.ctrl = c
         self._deriv: list[np.ndarray] = []  # control points of derivatives 0, 1, ... (as used)
-        self._h = np.diff(k)  # (m,) s, segment durations (private: never handed out)
+        self._h = h
         self._const: np.ndarray | None = None  # (m,) bool, segments with all points equal
         self._box: tuple[np.ndarray, np.ndarray] | None = None
         self._gap: float | None = None  # continuity_gap, computed once
