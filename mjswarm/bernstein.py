@@ -105,6 +105,54 @@ def derivative_ctrl(ctrl: np.ndarray, r: int, h: float | np.ndarray = 1.0) -> np
     return np.einsum("ij,...jd->...id", dm, ctrl) * np.asarray(scale)[..., None, None]
 
 
+def derivative_stack(ctrl: np.ndarray, order: int, h: np.ndarray) -> np.ndarray:
+    """Control points of derivatives 0..order of segments ``ctrl`` (m, n+1, 3), zero-padded.
+
+    Returns (order+1, m, n+1, 3): entry r holds :func:`derivative_ctrl` (ctrl, r, h) in its
+    first n+1−r points, bit for bit (its scales and its einsum's order: Σ_j over all n+1
+    points, in order), computed in one compiled pass where numba is.
+    """
+    n = ctrl.shape[-2] - 1
+    hh = np.asarray(h, dtype=float)
+    scales = np.stack([factorial(n) / factorial(n - r) * hh ** (-r) for r in range(order + 1)])
+    if not HAVE_NUMBA:
+        out = np.zeros((order + 1, *ctrl.shape))
+        for r in range(order + 1):
+            out[r, :, : n + 1 - r] = derivative_ctrl(ctrl, r, h)
+        return out
+    out = np.empty((order + 1, *ctrl.shape))
+    _derivative_kernel(np.ascontiguousarray(ctrl, dtype=float), _difference_table(n), scales, out)
+    return out
+
+
+@cache
+def _difference_table(n: int) -> np.ndarray:
+    """(n+1, n+1, n+1) Δ^r zero-padded to n+1 rows, r = 0..n (read-only)."""
+    table = np.zeros((n + 1, n + 1, n + 1))
+    for r in range(n + 1):
+        table[r, : n + 1 - r] = difference_matrix(n, r)
+    table.setflags(write=False)
+    return table
+
+
+def _derivative_kernel(
+    ctrl: np.ndarray, table: np.ndarray, scales: np.ndarray, out: np.ndarray
+) -> None:
+    """out[r, s, i] = (Σ_j Δ^r[i, j]·ctrl[s, j]) · scales[r, s] for i <= n−r, else 0."""
+    size = ctrl.shape[1]
+    for r in range(out.shape[0]):
+        for s in range(ctrl.shape[0]):
+            for i in range(size):
+                for d in range(ctrl.shape[2]):
+                    if i >= size - r:
+                        out[r, s, i, d] = 0.0
+                        continue
+                    acc = 0.0
+                    for j in range(size):
+                        acc += table[r, i, j] * ctrl[s, j, d]
+                    out[r, s, i, d] = acc * scales[r, s]
+
+
 @cache
 def gram_matrix(n: int) -> np.ndarray:
     """G[a, b] = ∫_0^1 B_a^n B_b^n du = C(n,a) C(n,b) / ((2n+1) C(2n, a+b)), (n+1, n+1)."""
@@ -390,6 +438,7 @@ def _hull_kernel(pts: np.ndarray, edges: np.ndarray, tris: np.ndarray, out: np.n
 
 
 if HAVE_NUMBA:
+    _derivative_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_derivative_kernel)
     _restriction_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_restriction_kernel)
     _dot3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(_dot3)
     _hull_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_hull_kernel)

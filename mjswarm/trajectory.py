@@ -271,12 +271,12 @@ class Trajectory:
         u = (ts - self.knots[seg]) / h
         outside = (u < 0.0) | (u > 1.0)
         u = np.clip(u, 0.0, 1.0)
-        der = self._derivs(order)
         out = np.empty((order + 1, ts.size, 3))
         if bernstein.HAVE_NUMBA:
             up, down = bernstein.powers(DEGREE, u)  # numpy's pow: the same bits as bases()
             _evaluate(self._deriv_stack(order), seg, up, down, _BINOMIAL, outside, out)
         else:  # the numpy path, which the kernel reproduces bit for bit (tested)
+            der = self._derivs(order)
             for r, b in enumerate(bernstein.bases(DEGREE, u, order + 1)):  # b: (K, n+1-r)
                 out[r] = np.einsum("kj,kjd->kd", b, der[r][seg])
                 if r > 0:
@@ -285,14 +285,9 @@ class Trajectory:
 
     def _deriv_stack(self, order: int) -> np.ndarray:
         """(order+1, m, DEGREE+1, 3) the derivatives' control points, zero-padded, for _evaluate."""
-        stack = self._stack
-        if stack is None or stack.shape[0] <= order:
-            der = self._derivs(order)
-            stack = np.zeros((order + 1, self.n_segments, DEGREE + 1, 3))
-            for r in range(order + 1):
-                stack[r, :, : DEGREE + 1 - r] = der[r]
-            self._stack = stack
-        return stack
+        if self._stack is None or self._stack.shape[0] <= order:
+            self._stack = bernstein.derivative_stack(self.ctrl, order, self._h)
+        return self._stack
 
     # ----------------------------------------------------------------- editing
     def _pieces(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:

@@ -110,6 +110,18 @@ def test_restriction_is_exact_and_convex(n):
     np.testing.assert_allclose(bernstein.restriction_matrix(n, 0.0, 1.0), np.eye(n + 1), atol=1e-15)
 
 
+def test_derivative_stack_holds_derivative_ctrl_bit_for_bit():
+    rng = np.random.default_rng(13)
+    for _ in range(200):
+        m, order = int(rng.integers(1, 9)), int(rng.integers(0, 8))
+        ctrl, h = rng.normal(size=(m, 8, 3)), rng.uniform(0.05, 2.0, m)
+        stack = bernstein.derivative_stack(ctrl, order, h)
+        assert stack.shape == (order + 1, m, 8, 3)
+        for r in range(order + 1):
+            assert stack[r, :, : 8 - r].tobytes() == bernstein.derivative_ctrl(ctrl, r, h).tobytes()
+            assert not np.any(stack[r, :, 8 - r :])
+
+
 @pytest.mark.parametrize("batch", [1, 2, 3, 40])
 def test_compiled_restrictions_give_the_numpy_bits(batch, monkeypatch):
     """The degree-7 kernel against numpy's products and sums (pairwise for one, else in order)."""
