@@ -113,15 +113,16 @@ def derivative_stack(ctrl: np.ndarray, order: int, h: np.ndarray) -> np.ndarray:
     points, in order), computed in one compiled pass where numba is.
     """
     n = ctrl.shape[-2] - 1
-    hh = np.asarray(h, dtype=float)
-    scales = np.stack([factorial(n) / factorial(n - r) * hh ** (-r) for r in range(order + 1)])
-    if not HAVE_NUMBA:
+    if not (HAVE_NUMBA and ctrl.flags.c_contiguous and ctrl.dtype == float):
+        # einsum sums in another order for other layouts (e.g. the copy of a broadcast hover)
         out = np.zeros((order + 1, *ctrl.shape))
         for r in range(order + 1):
             out[r, :, : n + 1 - r] = derivative_ctrl(ctrl, r, h)
         return out
+    hh = np.asarray(h, dtype=float)
+    scales = np.stack([factorial(n) / factorial(n - r) * hh ** (-r) for r in range(order + 1)])
     out = np.empty((order + 1, *ctrl.shape))
-    _derivative_kernel(np.ascontiguousarray(ctrl, dtype=float), _difference_table(n), scales, out)
+    _derivative_kernel(ctrl, _difference_table(n), scales, out)
     return out
 
 

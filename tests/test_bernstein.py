@@ -111,10 +111,14 @@ def test_restriction_is_exact_and_convex(n):
 
 
 def test_derivative_stack_holds_derivative_ctrl_bit_for_bit():
+    """Also for a layout einsum sums in another order: the copy of a broadcast hover segment."""
     rng = np.random.default_rng(13)
-    for _ in range(200):
+    for trial in range(200):
         m, order = int(rng.integers(1, 9)), int(rng.integers(0, 8))
         ctrl, h = rng.normal(size=(m, 8, 3)), rng.uniform(0.05, 2.0, m)
+        if trial % 4 == 0:
+            ctrl = np.array(np.broadcast_to(rng.normal(size=3), (m, 8, 3))) + ctrl * 1e-3
+            ctrl = np.array(np.broadcast_to(ctrl[:, :1], (m, 8, 3)))  # not C-contiguous
         stack = bernstein.derivative_stack(ctrl, order, h)
         assert stack.shape == (order + 1, m, 8, 3)
         for r in range(order + 1):
