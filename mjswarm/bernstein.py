@@ -208,11 +208,10 @@ def restriction_matrices(n: int, u0: np.ndarray, u1: np.ndarray) -> np.ndarray:
     if u0.shape != u1.shape or u0.ndim != 1:
         raise ValueError(f"u0, u1: expected equal (B,) shapes, got {u0.shape} and {u1.shape}")
     coef, j, e1, e2, e3 = _restriction_tables(n)
-    p = np.arange(n + 1)
-    pu0 = u0[:, None] ** p
-    qu0 = (1.0 - u0[:, None]) ** p
-    pu1 = u1[:, None] ** p
-    qu1 = (1.0 - u1[:, None]) ** p
+    b = u0.shape[0]
+    # u0^p, (1 − u0)^p, u1^p, (1 − u1)^p as one power call (elementwise: the same values)
+    powers = np.concatenate((u0, 1.0 - u0, u1, 1.0 - u1))[:, None] ** np.arange(n + 1)
+    pu0, qu0, pu1, qu1 = powers[:b], powers[b : 2 * b], powers[2 * b : 3 * b], powers[3 * b :]
     if HAVE_NUMBA and n == KERNEL_DEGREE:
         return _restriction_kernel(coef, j, e1, e2, e3, pu0, qu0, pu1, qu1)
     terms = coef * pu0[:, j] * qu0[:, e1] * pu1[:, e2] * qu1[:, e3]

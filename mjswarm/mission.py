@@ -164,6 +164,7 @@ class _Mission:
         # s, per drone: its pending plan's publication time, else its next replan (an arrived
         # drone's is stale, which only costs a look): _events does nothing while all are later.
         self.due = np.zeros(self.n)
+        self.next_due = 0.0  # s, min(due), kept by _events
         self.arrived = np.zeros(self.n, dtype=bool)  # (N,) drones that reached their goal
         self.alarm = np.zeros(self.n, dtype=bool)  # (N,) tracking error above TRACKING_ALARM
         self.fresh = np.zeros(self.n, dtype=bool)  # (N,) this step's new arrivals or excursions
@@ -286,8 +287,15 @@ class _Mission:
         the result it has in the serial loop.
         """
         eps = 0.5 * self.dt
-        if self.due.min() > self.t + eps:
+        if self.next_due > self.t + eps:
             return
+        try:
+            self._due_events(eps)
+        finally:
+            self.next_due = float(self.due.min())  # due only changes in here
+
+    def _due_events(self, eps: float) -> None:
+        """_events' work when something is due (``eps``: half a step, s)."""
         for i, d in enumerate(self.drones):
             if d.pending is not None and d.pending.publish <= self.t + eps:
                 self._publish(i)
