@@ -38,6 +38,7 @@ from mjswarm.scenario import Protocol, Scenario, path_crossings
 from mjswarm.sim import Swarm
 from mjswarm.trace import EnvironmentBuffer, EventKind, EventRecord, PlanRecord, TraceBuffer, Watch
 from mjswarm.trajectory import Trajectory
+from mjswarm.warmup import warm_kernels
 
 LOG = logging.getLogger(__name__)
 
@@ -217,6 +218,7 @@ class _Mission:
         self.drone_index = np.arange(self.n)
         self.last: tuple[int, Any, np.ndarray, float] | None = None  # latest observation
         self.last_recorded = -1  # step of the latest recorded sample
+        warm_kernels()  # before the clocks: no replan or step pays for loading a kernel
         self.wall_start = time.monotonic()
         self.t = 0.0
 

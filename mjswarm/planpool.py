@@ -61,8 +61,11 @@ def solve_all(requests: Sequence[PlanRequest]) -> list[atomica.PlanResult]:
 
 
 def _warm() -> None:
-    """Worker start-up: import the planner before the first request arrives."""
+    """Worker start-up: import the planner and load its kernels before the first request."""
     import mjswarm.atomica.registry  # noqa: F401, PLC0415 - the import is the warm-up
+    from mjswarm.warmup import warm_kernels  # noqa: PLC0415
+
+    warm_kernels()
 
 
 class PlanPool:

@@ -1,0 +1,44 @@
+"""Load the compiled (numba) kernels once per process, before anything is timed.
+
+numba compiles a kernel at its first call, or loads it from its on-disk cache: milliseconds each
+from the cache, seconds when the cache is cold (a fresh install). Without this, a process's first
+replan would pay for them inside its measured CPU time (``compute: measured``), and its first
+mission inside its wall clock. One tiny deterministic plan among one neighbour runs the planner's
+kernels; a sample and the monitors run the rest. It changes no result: the kernels are pure.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+_warm = False  # this process has loaded them
+
+
+def warm_kernels() -> None:
+    """Call every compiled kernel once in this process (a no-op after the first call)."""
+    global _warm
+    if _warm:
+        return
+    _warm = True
+    from mjswarm import monitor  # noqa: PLC0415 - loaded on first use, like the kernels
+    from mjswarm.atomica import plan  # noqa: PLC0415
+    from mjswarm.params import PlannerParams  # noqa: PLC0415
+    from mjswarm.trajectory import Trajectory  # noqa: PLC0415
+
+    own = Trajectory.hover(np.zeros(3), 0.0, 1.0)
+    path = np.linspace([1.0, 1.0, 1.0], [0.6, 0.2, 1.0], 15)  # two continuous segments, near
+    other = Trajectory(np.array([0.0, 0.5, 1.5]), np.stack((path[:8], path[7:])))
+    plan(own, 0.0, np.array([2.0, 0.0, 0.0]), [other], PlannerParams(2, 1.0, 0.1),
+         max_iterations=2)  # fmt: skip
+    other.sample(np.linspace(0.0, 2.0, 5), 4)
+    pos, zeros = np.eye(2, 3), np.zeros((2, 3))
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    goals = np.zeros((2, 3))
+    goals.setflags(write=False)  # a scenario's goals are read-only: their own specialisation
+    _, dist, speed, err = monitor.distances(pos, zeros, goals, zeros)
+    monitor.health(SimpleNamespace(pos=pos, quat=quat, vel=zeros, omega=zeros), 0.0)
+    flags = np.zeros(2, dtype=bool)
+    monitor.arrivals(dist.copy(), dist, speed, flags.copy(), 0.1, 0.1, flags.copy())
+    monitor.excursions(err, flags.copy(), 0.3, flags.copy())
