@@ -68,6 +68,16 @@ def _coef(n: int) -> np.ndarray:
 
 
 @cache
+def binomial_table(n: int) -> np.ndarray:
+    """(n+1, n+1) C(d, k) for d, k <= n (0 past d), read-only: every basis coefficient <= n."""
+    table = np.zeros((n + 1, n + 1))
+    for d in range(n + 1):
+        table[d, : d + 1] = _coef(d)
+    table.setflags(write=False)
+    return table
+
+
+@cache
 def difference_matrix(n: int, r: int) -> np.ndarray:
     """Forward-difference operator Δ^r as an (n+1−r, n+1) matrix (no n!/(n−r)! or h factors)."""
     _check_degree(n)
@@ -101,8 +111,13 @@ def derivative_ctrl(ctrl: np.ndarray, r: int, h: float | np.ndarray = 1.0) -> np
     ctrl = np.asarray(ctrl, dtype=float)
     n = ctrl.shape[-2] - 1
     dm = difference_matrix(n, r)
-    scale = factorial(n) / factorial(n - r) * np.asarray(h, dtype=float) ** (-r)
+    scale = derivative_scale(n, r, h)
     return np.einsum("ij,...jd->...id", dm, ctrl) * np.asarray(scale)[..., None, None]
+
+
+def derivative_scale(n: int, r: int, h: float | np.ndarray) -> np.ndarray:
+    """n!/(n−r)! · h^(−r) (s^−r), the factor of Δ^r in :func:`derivative_ctrl`, for h (s)."""
+    return factorial(n) / factorial(n - r) * np.asarray(h, dtype=float) ** (-r)
 
 
 def derivative_stack(ctrl: np.ndarray, order: int, h: np.ndarray) -> np.ndarray:
@@ -119,8 +134,7 @@ def derivative_stack(ctrl: np.ndarray, order: int, h: np.ndarray) -> np.ndarray:
         for r in range(order + 1):
             out[r, :, : n + 1 - r] = derivative_ctrl(ctrl, r, h)
         return out
-    hh = np.asarray(h, dtype=float)
-    scales = np.stack([factorial(n) / factorial(n - r) * hh ** (-r) for r in range(order + 1)])
+    scales = np.stack([derivative_scale(n, r, h) for r in range(order + 1)])
     out = np.empty((order + 1, *ctrl.shape))
     _derivative_kernel(ctrl, _difference_table(n), scales, out)
     return out

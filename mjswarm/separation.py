@@ -18,6 +18,7 @@ from mjswarm import bernstein
 from mjswarm.trajectory import DEGREE, Trajectory, common_intervals
 
 HOVER_TAIL = 1.0  # s checked past the later end: both curves are constant there
+UNIT_SCALE = np.ones(3)  # the separation metric's scale when it is the round one (S = I)
 BOX_MARGIN = 1e-6  # m: a gap of the control boxes this far past a bound is no rounding artefact
 
 
@@ -25,15 +26,12 @@ def _boxes_apart(
     lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray, scale: np.ndarray | None
 ) -> float:
     if bernstein.HAVE_NUMBA:
-        gap = _box_gap_vector(lo_a, hi_a, lo_b, hi_b, _UNIT if scale is None else scale)
+        gap = _box_gap_vector(lo_a, hi_a, lo_b, hi_b, UNIT_SCALE if scale is None else scale)
     else:
         gap = np.maximum(0.0, np.maximum(lo_b - hi_a, lo_a - hi_b))
         if scale is not None:
             gap = gap * scale
     return math.sqrt(float(gap @ gap))  # numpy's dot (BLAS) as before; √ is exact either way
-
-
-_UNIT = np.ones(3)
 
 
 def _box_gap_vector(

@@ -6,16 +6,12 @@ with zero derivatives (a plan ends at rest, so the extension is dynamically feas
 
 from __future__ import annotations
 
-from math import comb
-
 import numpy as np
 
 from mjswarm import bernstein
 
 DEGREE = 7
 KNOT_TOL = 1e-9  # s, knots closer than this are the same knot
-# C(n, j) for n, j <= DEGREE (0 past n): the basis coefficients of every derivative's degree
-_BINOMIAL = np.array([[comb(n, j) for j in range(DEGREE + 1)] for n in range(DEGREE + 1)], float)
 
 
 def _evaluate(
@@ -32,7 +28,7 @@ def _evaluate(
     Derivative r at time k is Σ_j ((C(n, j)·u^j)·(1 − u)^(n−j))·P_r[seg, j] with n = DEGREE − r,
     summed over j in order from 0 (np.einsum's order for these layouts), and zero outside the
     knots for r > 0. ``up``, ``down`` (K, DEGREE+1) are u^j and (1 − u)^j, ``coef`` the
-    binomial table (:data:`_BINOMIAL`), ``stack`` the padded control points.
+    binomial table (:func:`bernstein.binomial_table`), ``stack`` the padded control points.
     """
     for r in range(out.shape[0]):
         n = DEGREE - r
@@ -274,7 +270,8 @@ class Trajectory:
         out = np.empty((order + 1, ts.size, 3))
         if bernstein.HAVE_NUMBA:
             up, down = bernstein.powers(DEGREE, u)  # numpy's pow: the same bits as bases()
-            _evaluate(self._deriv_stack(order), seg, up, down, _BINOMIAL, outside, out)
+            table = bernstein.binomial_table(DEGREE)
+            _evaluate(self._deriv_stack(order), seg, up, down, table, outside, out)
         else:  # the numpy path, which the kernel reproduces bit for bit (tested)
             der = self._derivs(order)
             for r, b in enumerate(bernstein.bases(DEGREE, u, order + 1)):  # b: (K, n+1-r)

@@ -33,7 +33,7 @@ import numpy as np
 
 from mjswarm import bernstein
 from mjswarm.params import M_RANGE, PlannerLimits, PlannerParams
-from mjswarm.separation import BOX_MARGIN, box_distance
+from mjswarm.separation import BOX_MARGIN, UNIT_SCALE, box_distance
 from mjswarm.trajectory import DEGREE, KNOT_TOL, Trajectory
 
 N = DEGREE
@@ -319,7 +319,7 @@ def linearise(
     """
     if bernstein.HAVE_NUMBA and iv.rmat.flags.c_contiguous and ctrl.flags.c_contiguous:
         unit = scale is None
-        rel = _relative(iv.rmat, ctrl, iv.seg, iv.nb_ctrl, _UNIT if unit else scale, not unit)
+        rel = _relative(iv.rmat, ctrl, iv.seg, iv.nb_ctrl, UNIT_SCALE if unit else scale, not unit)
         q = rel.shape[0]
         a_dir, support = np.empty((q, 3)), np.empty(q)
         _directions(rel, bernstein.hull_closest_points(rel), d_min, SIDESTEP_ANGLE > 0.0,
@@ -348,7 +348,6 @@ def linearise(
     return a_dir, np.minimum(d_min, support)
 
 
-_UNIT = np.ones(3)
 _COS, _SIN = math.cos(SIDESTEP_ANGLE), math.sin(SIDESTEP_ANGLE)
 
 
@@ -447,7 +446,7 @@ def separation(ctrl: np.ndarray, iv: Intervals, a_dir: np.ndarray) -> np.ndarray
     """(Q,) m, smallest signed distance of the relative control points along each normal."""
     layouts = (iv.rmat, ctrl, a_dir)  # einsum sums in this order for these (C) layouts
     if bernstein.HAVE_NUMBA and all(x.flags.c_contiguous and x.dtype == float for x in layouts):
-        return _supports(_relative(iv.rmat, ctrl, iv.seg, iv.nb_ctrl, _UNIT, False), a_dir)
+        return _supports(_relative(iv.rmat, ctrl, iv.seg, iv.nb_ctrl, UNIT_SCALE, False), a_dir)
     own = np.einsum("qij,qjd->qid", iv.rmat, ctrl[iv.seg])
     return np.einsum("qkd,qd->qk", own - iv.nb_ctrl, a_dir).min(axis=1)
 
@@ -457,9 +456,8 @@ def va_ok(ctrl: np.ndarray, h: float, limits: PlannerLimits) -> bool:
     v_lim = limits.v_max * (1 + VERIFY_TOL) + 1e-12
     a_lim = limits.a_max * (1 + VERIFY_TOL) + 1e-12
     if bernstein.HAVE_NUMBA and ctrl.flags.c_contiguous and ctrl.shape[1:] == (N + 1, 3):
-        hh = np.asarray(h, dtype=float)
-        v_scale = float(math.factorial(N) / math.factorial(N - 1) * hh ** (-1))
-        a_scale = float(math.factorial(N) / math.factorial(N - 2) * hh ** (-2))
+        v_scale = float(bernstein.derivative_scale(N, 1, h))
+        a_scale = float(bernstein.derivative_scale(N, 2, h))
         return bool(
             _within(ctrl, bernstein.difference_matrix(N, 1), v_scale, v_lim)
             and _within(ctrl, bernstein.difference_matrix(N, 2), a_scale, a_lim)

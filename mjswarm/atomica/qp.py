@@ -25,16 +25,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from mjswarm import bernstein
 from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
 from mjswarm.atomica.ipopt import IpoptBackend, IpoptSession
 from mjswarm.atomica.problem import NP, SEP_MARGIN, SNAP_H, N, Subproblem, interval_segments, layout
-
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a declared dependency; numpy path remains
-    numba = None
-
-HAVE_NUMBA = numba is not None
 
 
 def ball_polytope(frequency: int = 3) -> tuple[np.ndarray, float]:
@@ -115,8 +109,8 @@ def _facet_values(
     return out
 
 
-if HAVE_NUMBA:
-    _facet_values = numba.njit(cache=True, fastmath=False, nogil=True)(_facet_values)
+if bernstein.HAVE_NUMBA:
+    _facet_values = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_facet_values)
 
 
 def _poly_rows(m: int, d_va: np.ndarray) -> np.ndarray:
@@ -191,7 +185,7 @@ def _facets(rows: np.ndarray, x: np.ndarray) -> np.ndarray:
     A C- and F-contiguous x (one column or row) goes to einsum itself, as does any other layout.
     """
     f_order, c_order = x.flags.f_contiguous, x.flags.c_contiguous
-    if HAVE_NUMBA and f_order != c_order:
+    if bernstein.HAVE_NUMBA and f_order != c_order:
         return _facet_values(rows, x, POLY_NT, f_order)
     return np.einsum("ri,id,fd->rf", rows, x, POLY_N)
 
@@ -303,9 +297,9 @@ def _add_violated(
     return fresh
 
 
-if HAVE_NUMBA:
-    _tight_rows = numba.njit(cache=True, fastmath=False, nogil=True)(_tight_rows)
-    _add_violated = numba.njit(cache=True, fastmath=False, nogil=True)(_add_violated)
+if bernstein.HAVE_NUMBA:
+    _compile = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)
+    _tight_rows, _add_violated = _compile(_tight_rows), _compile(_add_violated)
 
 
 class QPSession:
