@@ -130,14 +130,20 @@ def test_hover_rejects_bad_position_and_duration():
         Trajectory.hover(np.zeros(3), 0.0, -1.0)
 
 
+def random_pieces(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Knots and control points of a random curve of 1–6 segments starting anywhere."""
+    m = int(rng.integers(1, 7))
+    knots = np.cumsum(np.concatenate(([rng.normal()], rng.uniform(0.05, 1.0, m))))
+    return knots, rng.normal(size=(m, DEGREE + 1, 3))
+
+
 def test_compiled_sampling_gives_the_numpy_paths_bits(monkeypatch):
     """Trajectory.sample's kernel against its numpy path: every order, inside and outside."""
     rng = np.random.default_rng(11)
     cases = []
     for trial in range(60):
-        m = int(rng.integers(1, 7))
-        knots = np.cumsum(np.concatenate(([rng.normal()], rng.uniform(0.05, 1.0, m))))
-        ctrl = rng.normal(size=(m, DEGREE + 1, 3)) * 10.0 ** int(rng.integers(-2, 3))
+        knots, ctrl = random_pieces(rng)
+        m, ctrl = ctrl.shape[0], ctrl * 10.0 ** int(rng.integers(-2, 3))
         t = rng.uniform(knots[0] - 0.5, knots[-1] + 0.5, int(rng.choice([1, 2, 250])))
         t[: t.size // 2] = knots[rng.integers(0, m + 1, t.size // 2)]
         cases.append((knots, ctrl, t if trial % 7 else float(t[0]), int(rng.integers(0, 8))))
@@ -153,9 +159,8 @@ def test_compiled_pieces_give_the_numpy_paths_bits(monkeypatch):
     rng = np.random.default_rng(12)
     cases = []
     for trial in range(80):
-        m = int(rng.integers(1, 7))
-        knots = np.cumsum(np.concatenate(([rng.normal()], rng.uniform(0.05, 1.0, m))))
-        ctrl = rng.normal(size=(m, DEGREE + 1, 3))
+        knots, ctrl = random_pieces(rng)
+        m = ctrl.shape[0]
         if trial % 4 == 0:
             ctrl[rng.integers(m)] = ctrl[0, 0]  # a constant segment is copied
         lo, hi = knots[0] - rng.uniform(0, 1), knots[-1] + rng.uniform(0, 1)
