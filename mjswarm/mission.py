@@ -167,6 +167,7 @@ class _Mission:
         self.due = np.zeros(self.n)
         self.next_due = 0.0  # s, min(due), kept by _events
         self.arrived = np.zeros(self.n, dtype=bool)  # (N,) drones that reached their goal
+        self.n_arrived = 0  # drones in self.arrived (counted: no reduction per step)
         self.alarm = np.zeros(self.n, dtype=bool)  # (N,) tracking error above TRACKING_ALARM
         self.fresh = np.zeros(self.n, dtype=bool)  # (N,) this step's new arrivals or excursions
         self.profile = resolve_profile(scenario.sim.compute_profile)
@@ -215,7 +216,6 @@ class _Mission:
         self.ref_block = np.zeros((5, self.n, REFERENCE_BLOCK, 3))
         self.ref_origin = np.full(self.n, -(10**9), dtype=int)  # step at block index 0
         self.ref_fresh_until = -1  # every drone's block covers the steps before this one
-        self.drone_index = np.arange(self.n)
         self.last: tuple[int, Any, np.ndarray, float] | None = None  # latest observation
         self.last_recorded = -1  # step of the latest recorded sample
         warm_kernels()  # before the clocks: no replan or step pays for loading a kernel
@@ -250,7 +250,7 @@ class _Mission:
             if failure is not None:
                 return self.result(*failure)
             self._arrivals(state, dist, speed)
-            if self.arrived.all():
+            if self.n_arrived == self.n:
                 return self.result(None, "all drones reached their goals")
             self._tracking(err)
             if self._sample_progress():
@@ -421,7 +421,7 @@ class _Mission:
                 self.ref_origin[stale] = step
                 idx = step - self.ref_origin
             self.ref_fresh_until = int(self.ref_origin.min()) + REFERENCE_BLOCK
-        self.ref[:] = self.ref_block[:, self.drone_index, idx]
+        monitor.take_reference(self.ref_block, idx, self.ref)
 
     # ------------------------------------------------------------------ monitors
     def _failure(self, state: Any, sep_now: float) -> tuple[str, str] | None:
@@ -457,6 +457,7 @@ class _Mission:
         for i in np.flatnonzero(fresh):
             self.drones[i].arrival = self.t
             self.arrived[i] = True
+            self.n_arrived += 1
             self._event(int(i), EventKind.ARRIVAL, f"reached its goal at {self.t:.2f} s")
 
     def _tracking(self, err: np.ndarray) -> None:

@@ -1,4 +1,6 @@
-"""Per-step distances of the mission monitors, in one pass over the drones (compiled by numba).
+"""Per-step kernels of the mission loop (compiled by numba): monitors and the reference gather.
+
+The monitors' distances are computed in one pass over the drones.
 
 Every 3-vector norm is √((x₀² + x₁²) + x₂²), the order in which ``np.linalg.norm(·, axis=-1)``
 sums three squares, so the monitors see the same bits as the numpy expressions they replace.
@@ -112,7 +114,27 @@ def excursions(err: np.ndarray, alarm: np.ndarray, threshold: float, fresh: np.n
     return count
 
 
+def take_reference(block: np.ndarray, index: np.ndarray, out: np.ndarray) -> None:
+    """out[:, i] = block[:, i, index[i]]: every drone's sampled reference at this step (a copy).
+
+    ``block`` (R, N, K, 3) holds K steps of R derivatives per drone, ``index`` (N,) each drone's
+    step in its block, ``out`` (R, N, 3) receives them (the mission's ``ref``, filled in place).
+    """
+    out[:] = block[:, np.arange(block.shape[1]), index]
+
+
+def _take_reference(block: np.ndarray, index: np.ndarray, out: np.ndarray) -> None:
+    for i in range(block.shape[1]):
+        k = index[i]
+        if not 0 <= k < block.shape[2]:
+            raise IndexError("take_reference: a drone's step lies outside its block")
+        for r in range(block.shape[0]):
+            for d in range(3):
+                out[r, i, d] = block[r, i, k, d]
+
+
 if HAVE_NUMBA:
+    take_reference = numba.njit(cache=True, nogil=True)(_take_reference)
     arrivals = numba.njit(cache=True, nogil=True)(arrivals)
     excursions = numba.njit(cache=True, nogil=True)(excursions)
     _norm3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(_norm3)

@@ -42,3 +42,4 @@ def warm_kernels() -> None:
     flags = np.zeros(2, dtype=bool)
     monitor.arrivals(dist.copy(), dist, speed, flags.copy(), 0.1, 0.1, flags.copy())
     monitor.excursions(err, flags.copy(), 0.3, flags.copy())
+    monitor.take_reference(np.zeros((5, 2, 4, 3)), np.zeros(2, dtype=int), np.zeros((5, 2, 3)))

@@ -83,3 +83,16 @@ def test_arrival_and_alarm_steps_match_their_numpy_expressions():
         want_fresh, want_alarm = (err > 0.3) & ~alarm, err > 0.3
         assert monitor.excursions(err, alarm, 0.3, fresh) == want_fresh.sum()
         assert np.array_equal(fresh, want_fresh) and np.array_equal(alarm, want_alarm)
+
+
+def test_reference_gather_takes_each_drones_own_step_and_rejects_one_outside_its_block():
+    rng = np.random.default_rng(11)
+    block = rng.normal(size=(5, 7, 250, 3))
+    index = rng.integers(0, 250, size=7)
+    out = np.empty((5, 7, 3))
+    monitor.take_reference(block, index, out)
+    want = np.stack([block[:, i, index[i]] for i in range(7)], axis=1)
+    assert out.tobytes() == want.tobytes()
+    index[3] = 250
+    with pytest.raises(IndexError):
+        monitor.take_reference(block, index, out)
