@@ -350,8 +350,23 @@ def _se3_kernel(
     return saturated
 
 
+def _within_feedforward(jerk: np.ndarray, snap: np.ndarray, jmax2: float, smax2: float) -> bool:
+    """True if every drone's ‖jerk‖² <= jmax2 and ‖snap‖² <= smax2 (False on NaN).
+
+    For C-ordered (N, 3) rows: the squares are summed as np.einsum("nd,nd->n") sums them in
+    numpy's baseline build, (x₀² + x₂²) + x₁² (two lanes), so the test sees the same bits.
+    """
+    for i in range(jerk.shape[0]):
+        j2 = (jerk[i, 0] * jerk[i, 0] + jerk[i, 2] * jerk[i, 2]) + jerk[i, 1] * jerk[i, 1]
+        s2 = (snap[i, 0] * snap[i, 0] + snap[i, 2] * snap[i, 2]) + snap[i, 1] * snap[i, 1]
+        if not (j2 <= jmax2 and s2 <= smax2):
+            return False
+    return True
+
+
 if HAVE_NUMBA:
     _se3_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_se3_kernel)
+    _within_feedforward = numba.njit(cache=True, fastmath=False, nogil=True)(_within_feedforward)
 
 
 class SE3Controller:
@@ -453,9 +468,12 @@ class SE3Controller:
     def _limit_feedforward(self, ref: Reference) -> Reference:
         """``ref`` with jerk and snap scaled down to the gains' feed-forward limits (if over)."""
         jerk, snap = ref.jerk, ref.snap
+        jmax, smax = self.gains.max_ff_jerk, self.gains.max_ff_snap
+        if self.compiled and jerk.flags.c_contiguous and snap.flags.c_contiguous:
+            if _within_feedforward(jerk, snap, jmax * jmax, smax * smax):
+                return ref
         j2 = np.einsum("nd,nd->n", jerk, jerk)
         s2 = np.einsum("nd,nd->n", snap, snap)
-        jmax, smax = self.gains.max_ff_jerk, self.gains.max_ff_snap
         if j2.max() <= jmax * jmax and s2.max() <= smax * smax:
             return ref
         jerk = jerk * np.minimum(1.0, jmax / np.sqrt(np.maximum(j2, 1e-300)))[:, None]

@@ -4,7 +4,8 @@ numba compiles a kernel at its first call, or loads it from its on-disk cache: m
 from the cache, seconds when the cache is cold (a fresh install). Without this, a process's first
 replan would pay for them inside its measured CPU time (``compute: measured``), and its first
 mission inside its wall clock. One tiny deterministic plan among one neighbour runs the planner's
-kernels; a sample and the monitors run the rest. It changes no result: the kernels are pure.
+kernels; a sample, the controller and the monitors run the rest. It changes no result: the
+kernels are pure.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ def warm_kernels() -> None:
     _warm = True
     from mjswarm import monitor  # noqa: PLC0415 - loaded on first use, like the kernels
     from mjswarm.atomica import plan  # noqa: PLC0415
+    from mjswarm.control import Reference, SE3Controller  # noqa: PLC0415
     from mjswarm.params import PlannerParams  # noqa: PLC0415
     from mjswarm.trajectory import Trajectory  # noqa: PLC0415
 
@@ -42,4 +44,8 @@ def warm_kernels() -> None:
     flags = np.zeros(2, dtype=bool)
     monitor.arrivals(dist.copy(), dist, speed, flags.copy(), 0.1, 0.1, flags.copy())
     monitor.excursions(err, flags.copy(), 0.3, flags.copy())
+    for n in (1, 2):  # the swarm's state is a view of qpos, qvel: C-ordered for one drone only
+        qpos, qvel = np.hstack((pos, quat))[:n], np.zeros((n, 6))
+        ref = Reference(*np.zeros((5, n, 3)), np.zeros(n))
+        SE3Controller(n)(qpos[:, :3], qvel[:, :3], qpos[:, 3:], qvel[:, 3:], ref)
     monitor.take_reference(np.zeros((5, 2, 4, 3)), np.zeros(2, dtype=int), np.zeros((5, 2, 3)))

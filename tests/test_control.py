@@ -237,3 +237,25 @@ def test_each_drone_command_is_independent_of_the_others(compiled):
             )
             want = single(pos[s], vel[s], quat[s], omega[s], alone)
             np.testing.assert_allclose(got[i], want[0], rtol=0, atol=1e-13)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_feedforward_limit_test_decides_as_the_numpy_sum_of_squares_does():
+    """The compiled ‖jerk‖², ‖snap‖² test sums as np.einsum does: limits one ulp either side."""
+    from mjswarm.control import _within_feedforward
+
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        n = int(rng.integers(1, 13))
+        jerk = rng.normal(size=(n, 3)) * 10 ** rng.uniform(-2, 2, size=(n, 3))
+        snap = rng.normal(size=(n, 3)) * 10 ** rng.uniform(-2, 2, size=(n, 3))
+        j2 = np.einsum("nd,nd->n", jerk, jerk)
+        s2 = np.einsum("nd,nd->n", snap, snap)
+        if rng.random() < 0.05:
+            snap[rng.integers(n), rng.integers(3)] = np.nan
+            s2 = np.einsum("nd,nd->n", snap, snap)
+        jlim, slim = float(j2.max()), float(s2.max())
+        for jmax2 in (np.nextafter(jlim, -np.inf), jlim, np.nextafter(jlim, np.inf)):
+            for smax2 in (np.nextafter(slim, -np.inf), slim, 2.0 * slim):
+                want = bool(j2.max() <= jmax2 and s2.max() <= smax2)
+                assert _within_feedforward(jerk, snap, jmax2, smax2) == want

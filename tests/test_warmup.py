@@ -16,6 +16,7 @@ MODULES = (
     "mjswarm.atomica.problem",
     "mjswarm.atomica.qp",
     "mjswarm.bernstein",
+    "mjswarm.control",
     "mjswarm.monitor",
     "mjswarm.separation",
     "mjswarm.trajectory",
