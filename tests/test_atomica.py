@@ -295,6 +295,39 @@ def test_working_set_solution_equals_the_full_qp(monkeypatch):
         assert np.all(val >= lba - 1e-9) and np.all(val <= uba + 1e-9)
 
 
+@pytest.mark.skipif(not bernstein.HAVE_NUMBA, reason="the kernel is compiled by numba")
+def test_working_set_kernel_builds_the_rows_the_numpy_path_builds(monkeypatch):
+    """Same solver inputs, so the same solutions bit for bit, with 2 blocks (kernel) or numpy."""
+    rng = np.random.default_rng(4)
+    shape, _ = atomica.BACKENDS["qp"].shape(3, ())
+    n = shape.n_x
+    seen: list[tuple[bytes, ...]] = []
+    orig_solver = shape.solver
+
+    def solver(rows):
+        def call(**kw):
+            seen.append(tuple(np.ascontiguousarray(kw[k]).tobytes() for k in ("a", "lba", "uba")))
+            return orig_solver(rows)(**kw)
+
+        return call
+
+    monkeypatch.setattr(shape, "solver", solver)
+    for trial in range(6):
+        q = rng.normal(size=(n, n))
+        hess, grad = q @ q.T + 0.1 * np.eye(n), rng.normal(size=n) * 5
+        a_mat = rng.normal(size=(300, n))
+        lba, uba = -rng.uniform(0.1, 1.0, 300), rng.uniform(0.1, 1.0, 300)
+        cut = (0, 120, 300)[trial % 3]  # an empty block either side, or rows in both
+        blocks = [a_mat[:cut], a_mat[cut:]]
+        got = []
+        for numba_on in (True, False):
+            monkeypatch.setattr(bernstein, "HAVE_NUMBA", numba_on)
+            seen.clear()
+            x = qp.qp_working_set(shape, hess, grad, blocks, lba, uba, np.zeros(n), np.ones(300))
+            got.append((np.asarray(x["x"]).tobytes(), list(seen)))
+        assert got[0] == got[1] and got[0][1]
+
+
 def test_qp_plans_respect_the_true_balls_and_d_min_when_they_bind():
     """Far goal, strong pull: speed and acceleration limits bind; the QP stays inside them."""
     rng = np.random.default_rng(11)

@@ -253,15 +253,20 @@ def qp_working_set(
 
     keep = np.empty(n_rows, dtype=np.bool_)
     _tight_rows(values(x0), lba, uba, row_scale, keep)
+    compiled = bernstein.HAVE_NUMBA and len(a_blocks) == 2
     for rnd in range(WS_ROUNDS + 1):
         idx = np.flatnonzero(keep) if rnd < WS_ROUNDS else np.arange(n_rows)
         rows = max(ROW_BUCKET, -(-idx.size // ROW_BUCKET) * ROW_BUCKET)
-        a_ws = np.zeros((rows, x0.size))
-        lo, hi = np.full(rows, -np.inf), np.full(rows, np.inf)
-        lo[: idx.size], hi[: idx.size] = lba[idx], uba[idx]
-        split = np.searchsorted(idx, starts)
-        for b, o, i0, i1 in zip(a_blocks, starts, split[:-1], split[1:], strict=False):
-            a_ws[i0:i1] = b[idx[i0:i1] - o]
+        if compiled:
+            a_ws, lo, hi = np.empty((rows, x0.size)), np.empty(rows), np.empty(rows)
+            _working_rows(idx, a_blocks[0], a_blocks[1], lba, uba, a_ws, lo, hi)
+        else:  # the numpy path, which the kernel reproduces (tested)
+            a_ws = np.zeros((rows, x0.size))
+            lo, hi = np.full(rows, -np.inf), np.full(rows, np.inf)
+            lo[: idx.size], hi[: idx.size] = lba[idx], uba[idx]
+            split = np.searchsorted(idx, starts)
+            for b, o, i0, i1 in zip(a_blocks, starts, split[:-1], split[1:], strict=False):
+                a_ws[i0:i1] = b[idx[i0:i1] - o]
         sol = qshape.solver(rows)(h=hess, g=grad, a=a_ws, lba=lo, uba=hi, x0=x0)
         if work is not None:
             work.solves += 1
@@ -273,6 +278,36 @@ def qp_working_set(
         if not _add_violated(values(z), lba, uba, row_scale, keep):
             return sol
     return sol
+
+
+def _working_rows(
+    idx: np.ndarray,
+    first: np.ndarray,
+    second: np.ndarray,
+    lba: np.ndarray,
+    uba: np.ndarray,
+    a_ws: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> None:
+    """Fill the working set: rows ``idx`` (sorted) of A = [first; second] and their bounds.
+
+    a_ws (rows, n), lo, hi (rows,) get the kept rows first, then free padding rows (zero, ±inf).
+    """
+    n_first = first.shape[0]
+    for r in range(idx.shape[0]):
+        k = idx[r]
+        if k < n_first:
+            for c in range(a_ws.shape[1]):
+                a_ws[r, c] = first[k, c]
+        else:
+            for c in range(a_ws.shape[1]):
+                a_ws[r, c] = second[k - n_first, c]
+        lo[r], hi[r] = lba[k], uba[k]
+    for r in range(idx.shape[0], a_ws.shape[0]):
+        for c in range(a_ws.shape[1]):
+            a_ws[r, c] = 0.0
+        lo[r], hi[r] = -np.inf, np.inf
 
 
 def _tight_rows(
@@ -300,6 +335,7 @@ def _add_violated(
 if bernstein.HAVE_NUMBA:
     _compile = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)
     _tight_rows, _add_violated = _compile(_tight_rows), _compile(_add_violated)
+    _working_rows = _compile(_working_rows)
 
 
 class QPSession:
