@@ -567,3 +567,22 @@ def test_working_set_row_tests_match_their_numpy_expressions():
         viol = np.maximum(lba - val, val - uba) > qp.WS_TOL * scale
         assert qp._add_violated(val, lba, uba, scale, keep) == bool(np.any(viol & ~before))
         assert np.array_equal(keep, before | viol)
+
+
+@pytest.mark.skipif(not bernstein.HAVE_NUMBA, reason="the kernel is compiled by numba")
+def test_compiled_snap_energy_sums_as_the_einsum_does(monkeypatch):
+    """The plan cost's kernel gives np.einsum's bits for C-ordered control points of any m."""
+    rng = np.random.default_rng(21)
+    goal, limits = np.array([3.0, -1.0, 1.5]), PlannerLimits()
+    for trial in range(600):
+        m = int(rng.integers(1, 11))
+        ctrl = rng.normal(size=(m, 8, 3)) * 10 ** rng.uniform(-3, 2)
+        if trial % 2:
+            ctrl = np.cumsum(ctrl, axis=1)  # smooth-ish curves, like plans: cancelling terms
+        want = float(np.einsum("sid,ij,sjd->", ctrl, problem.SNAP_H, ctrl))
+        assert problem._snap_energy(ctrl, problem.SNAP_H) == want
+        fortran = np.asfortranarray(ctrl)  # einsum sums this layout in another order
+        fast = [problem.cost(c, goal, limits, 0.7) for c in (ctrl, fortran)]
+        monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
+        assert [problem.cost(c, goal, limits, 0.7) for c in (ctrl, fortran)] == fast
+        monkeypatch.undo()

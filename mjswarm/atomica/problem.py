@@ -492,11 +492,34 @@ if bernstein.HAVE_NUMBA:
     _within = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_within)
 
 
+def _snap_energy(ctrl: np.ndarray, hess: np.ndarray) -> float:
+    """Σ_sijd ctrl[s,i,d]·H[i,j]·ctrl[s,j,d] for a C-ordered ctrl (m, 8, 3).
+
+    In the order np.einsum("sid,ij,sjd->") sums it for that layout (s, i, j, d outermost to
+    innermost, each product (c·H)·c added straight to the total), so the cost has the same bits.
+    """
+    out = 0.0
+    for s in range(ctrl.shape[0]):
+        for i in range(ctrl.shape[1]):
+            for j in range(ctrl.shape[1]):
+                h = hess[i, j]
+                for d in range(3):
+                    out += (ctrl[s, i, d] * h) * ctrl[s, j, d]
+    return out
+
+
+if bernstein.HAVE_NUMBA:
+    _snap_energy = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_snap_energy)
+
+
 def cost(ctrl: np.ndarray, goal: np.ndarray, limits: PlannerLimits, c_snap: float) -> float:
     """The true cost (m²-like units) of a plan's control points (m, 8, 3)."""
     e = ctrl[-1, -1] - goal
     term = limits.rho * (math.sqrt(float(e @ e) + limits.eps**2) - limits.eps)
-    energy = float(np.einsum("sid,ij,sjd->", ctrl, SNAP_H, ctrl))
+    if bernstein.HAVE_NUMBA and ctrl.flags.c_contiguous:
+        energy = _snap_energy(ctrl, SNAP_H)
+    else:  # the numpy path, which the kernel reproduces bit for bit for C-ordered ctrl (tested)
+        energy = float(np.einsum("sid,ij,sjd->", ctrl, SNAP_H, ctrl))
     return term + c_snap * energy
 
 
