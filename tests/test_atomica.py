@@ -586,3 +586,24 @@ def test_compiled_snap_energy_sums_as_the_einsum_does(monkeypatch):
         monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
         assert [problem.cost(c, goal, limits, 0.7) for c in (ctrl, fortran)] == fast
         monkeypatch.undo()
+
+
+@pytest.mark.skipif(not bernstein.HAVE_NUMBA, reason="the kernels are compiled by numba")
+def test_separation_row_kernels_give_the_einsum_rows_and_bounds_bit_for_bit(monkeypatch):
+    rng = np.random.default_rng(9)
+    for trial in range(300):
+        q, nz = int(rng.integers(1, 9)), int(rng.integers(3, 40))
+        rows = object.__new__(qp.SeparationRows)
+        rows.q_lin = rng.normal(size=(q, 8, nz))
+        rows.q_off = rng.normal(size=(q, 8, 3)) * 10 ** rng.uniform(-2, 2)
+        rows.nb_rel = rng.normal(size=(q, 8, 3)) * 10 ** rng.uniform(-2, 2)
+        rows.length = float(rng.uniform(0.5, 20.0))
+        a_dir = rng.normal(size=(q, 3))
+        a_dir /= np.linalg.norm(a_dir, axis=1)[:, None]
+        rhs = rng.uniform(0.0, 1.0, q)
+        if trial % 10 == 0:
+            a_dir[0, 1] = np.nan
+        got = rows.matrix(a_dir).tobytes(), rows.bounds(a_dir, rhs).tobytes()
+        monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
+        assert (rows.matrix(a_dir).tobytes(), rows.bounds(a_dir, rhs).tobytes()) == got
+        monkeypatch.undo()

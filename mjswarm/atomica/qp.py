@@ -205,18 +205,63 @@ class SeparationRows:
         self.nb_rel = (iv.nb_ctrl - sub.p0) / sub.length  # (Q, 8, 3)
         self.length = sub.length
 
-    def matrix(self, a_dir: np.ndarray) -> np.ndarray:
-        """(8 Q, 3 nz) the rows' coefficients on w for directions a_dir (Q, 3)."""
-        return np.einsum("qkn,qd->qkdn", self.q_lin, a_dir).reshape(-1, 3 * self.q_lin.shape[2])
+    def matrix(self, a_dir: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """(8 Q, 3 nz) the rows' coefficients on w for directions a_dir (Q, 3), into ``out``."""
+        nz = self.q_lin.shape[2]
+        if out is None:
+            out = np.empty((self.q_lin.shape[0] * NP, 3 * nz))
+        if bernstein.HAVE_NUMBA:  # one product per entry: the same bits in any order
+            _row_matrix(self.q_lin, a_dir, out)
+        else:
+            out[:] = np.einsum("qkn,qd->qkdn", self.q_lin, a_dir).reshape(-1, 3 * nz)
+        return out
 
     def bounds(self, a_dir: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """(8 Q,) the rows' lower bounds: rhs (m) plus the solve's margin, in scaled units."""
         bound = (rhs + SEP_MARGIN) / self.length
-        return (
+        if bernstein.HAVE_NUMBA and all(
+            a.flags.c_contiguous for a in (a_dir, self.nb_rel, self.q_off)
+        ):
+            out = np.empty(self.nb_rel.shape[0] * NP)
+            _row_bounds(bound, self.nb_rel, self.q_off, a_dir, out)
+            return out
+        return (  # the numpy path, which the kernel reproduces for C-ordered arrays (tested)
             bound[:, None]
             + np.einsum("qkd,qd->qk", self.nb_rel, a_dir)
             - np.einsum("qkd,qd->qk", self.q_off, a_dir)
         ).ravel()
+
+
+def _row_matrix(q_lin: np.ndarray, a_dir: np.ndarray, out: np.ndarray) -> None:
+    """out[8q + k, nz·d + n] = q_lin[q, k, n]·a_dir[q, d] (SeparationRows.matrix)."""
+    nz = q_lin.shape[2]
+    for q in range(q_lin.shape[0]):
+        for k in range(q_lin.shape[1]):
+            r = q * q_lin.shape[1] + k
+            for d in range(3):
+                a = a_dir[q, d]
+                for n in range(nz):
+                    out[r, d * nz + n] = q_lin[q, k, n] * a
+
+
+def _row_bounds(
+    bound: np.ndarray, nb_rel: np.ndarray, q_off: np.ndarray, a_dir: np.ndarray, out: np.ndarray
+) -> None:
+    """out[8q + k] = (bound[q] + nb_rel[q, k]·a) − q_off[q, k]·a for a = a_dir[q].
+
+    Each 3-vector dot as np.einsum("qkd,qd->qk") sums C-ordered operands: (x₀a₀ + x₂a₂) + x₁a₁.
+    """
+    for q in range(nb_rel.shape[0]):
+        a0, a1, a2 = a_dir[q, 0], a_dir[q, 1], a_dir[q, 2]
+        for k in range(nb_rel.shape[1]):
+            nb = (nb_rel[q, k, 0] * a0 + nb_rel[q, k, 2] * a2) + nb_rel[q, k, 1] * a1
+            off = (q_off[q, k, 0] * a0 + q_off[q, k, 2] * a2) + q_off[q, k, 1] * a1
+            out[q * nb_rel.shape[1] + k] = (bound[q] + nb) - off
+
+
+if bernstein.HAVE_NUMBA:
+    _row_matrix = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_row_matrix)
+    _row_bounds = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_row_bounds)
 
 
 def qp_working_set(
@@ -429,7 +474,7 @@ class QPSession:
         self.a_dir = a_dir
         iv = sub.iv
         if iv.rmat.shape[0]:
-            self.a_sep[:] = self.sep.matrix(a_dir)
+            self.sep.matrix(a_dir, self.a_sep)
             self.lba[qs.n_poly :] = self.sep.bounds(a_dir, rhs)
         blocks = (qs.a_poly, self.a_sep)
         sol = qp_working_set(
