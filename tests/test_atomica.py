@@ -607,3 +607,18 @@ def test_separation_row_kernels_give_the_einsum_rows_and_bounds_bit_for_bit(monk
         monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
         assert (rows.matrix(a_dir).tobytes(), rows.bounds(a_dir, rhs).tobytes()) == got
         monkeypatch.undo()
+
+
+@pytest.mark.skipif(not bernstein.HAVE_NUMBA, reason="the kernel is compiled by numba")
+def test_separation_row_values_kernel_sums_as_the_two_einsums_do():
+    """Contractions of every length nz (the 8-wide blocks and each tail) give einsum's bits."""
+    rng = np.random.default_rng(13)
+    for _ in range(400):
+        q, nz = int(rng.integers(1, 7)), int(rng.integers(1, 45))
+        q_lin = rng.normal(size=(q, 8, nz)) * 10 ** rng.uniform(-2, 2, size=(q, 8, nz))
+        zz = rng.normal(size=3 * nz).reshape(nz, 3, order="F")
+        a_dir = rng.normal(size=(q, 3))
+        want = np.einsum("qkd,qd->qk", np.einsum("qkn,nd->qkd", q_lin, zz), a_dir).ravel()
+        out = np.empty(8 * q)
+        qp._separation_values(q_lin, zz, a_dir, out)
+        assert out.tobytes() == want.tobytes(), (q, nz)

@@ -259,9 +259,60 @@ def _row_bounds(
             out[q * nb_rel.shape[1] + k] = (bound[q] + nb) - off
 
 
+def _einsum_dot(x: np.ndarray, y: np.ndarray) -> float:
+    """Σ x[n]·y[n] summed as np.einsum sums two unit-stride operands in numpy's baseline build.
+
+    Two lanes (SSE2 doubles, no FMA): blocks of 8 are added in the order 6, 4, 2, 0 to lane 0
+    and 7, 5, 3, 1 to lane 1, the rest pairwise in order (a missing last element adds 0), and the
+    result is lane 0 + lane 1.
+    """
+    n = x.shape[0]
+    l0 = l1 = 0.0
+    i = 0
+    while n - i >= 8:
+        l0 = x[i + 6] * y[i + 6] + l0
+        l1 = x[i + 7] * y[i + 7] + l1
+        l0 = x[i + 4] * y[i + 4] + l0
+        l1 = x[i + 5] * y[i + 5] + l1
+        l0 = x[i + 2] * y[i + 2] + l0
+        l1 = x[i + 3] * y[i + 3] + l1
+        l0 = x[i] * y[i] + l0
+        l1 = x[i + 1] * y[i + 1] + l1
+        i += 8
+    while i < n:
+        l0 = x[i] * y[i] + l0
+        l1 = (x[i + 1] * y[i + 1] if i + 1 < n else 0.0) + l1
+        i += 2
+    return l0 + l1
+
+
+def _separation_values(
+    q_lin: np.ndarray, zz: np.ndarray, a_dir: np.ndarray, out: np.ndarray
+) -> None:
+    """out[8q + k] = a_dir[q]·(q_lin[q, k] @ zz), as _row_values' two einsums sum it.
+
+    ``zz`` (nz, 3) must have unit stride along nz (the F-ordered view of x); the 3-vector dot is
+    (o₀a₀ + o₂a₂) + o₁a₁, and each o_d = 0 + Σ_n (the einsum's zeroed output).
+    """
+    for q in range(q_lin.shape[0]):
+        a0, a1, a2 = a_dir[q, 0], a_dir[q, 1], a_dir[q, 2]
+        for k in range(q_lin.shape[1]):
+            row = q_lin[q, k]
+            o0 = _einsum_dot(row, zz[:, 0]) + 0.0
+            o1 = _einsum_dot(row, zz[:, 1]) + 0.0
+            o2 = _einsum_dot(row, zz[:, 2]) + 0.0
+            out[q * q_lin.shape[1] + k] = (o0 * a0 + o2 * a2) + o1 * a1
+
+
 if bernstein.HAVE_NUMBA:
     _row_matrix = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_row_matrix)
     _row_bounds = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_row_bounds)
+    _einsum_dot = bernstein.numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(
+        _einsum_dot
+    )
+    _separation_values = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(
+        _separation_values
+    )
 
 
 def qp_working_set(
@@ -446,8 +497,14 @@ class QPSession:
         poly = ((self.qshape.d_va @ zz) @ POLY_N.T).ravel()
         if not self.sub.iv.seg.size:
             return poly
-        own = np.einsum("qkn,nd->qkd", self.sep.q_lin, zz)
-        return np.concatenate((poly, np.einsum("qkd,qd->qk", own, self.a_dir).ravel()))
+        q_lin, a_dir = self.sep.q_lin, self.a_dir
+        if bernstein.HAVE_NUMBA and q_lin.flags.c_contiguous and a_dir.flags.c_contiguous:
+            out = np.empty(poly.size + q_lin.shape[0] * NP)
+            out[: poly.size] = poly
+            _separation_values(q_lin, zz, a_dir, out[poly.size :])
+            return out
+        own = np.einsum("qkn,nd->qkd", q_lin, zz)  # numpy: the kernel's reference (tested)
+        return np.concatenate((poly, np.einsum("qkd,qd->qk", own, a_dir).ravel()))
 
     def _solve(
         self,
