@@ -6,6 +6,8 @@ with zero derivatives (a plan ends at rest, so the extension is dynamically feas
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from mjswarm import bernstein
@@ -54,6 +56,39 @@ def _clip01(x: float) -> float:
     if x < 0.0:
         return 0.0
     return 1.0 if x > 1.0 else x
+
+
+def _locate(
+    knots: np.ndarray,
+    h: np.ndarray,
+    ts: np.ndarray,
+    seg: np.ndarray,
+    u: np.ndarray,
+    outside: np.ndarray,
+) -> bool:
+    """Fill seg, u, outside (K,) for times ts (K,) as Trajectory.sample's numpy path does.
+
+    seg: the segment holding t (the last knot <= t, clipped to the segments), u its local time
+    clipped to [0, 1], outside whether it was clipped. False (and nothing filled) if some t is
+    not finite.
+    """
+    for k in range(ts.shape[0]):
+        if not math.isfinite(ts[k]):
+            return False
+    last = h.shape[0] - 1
+    for k in range(ts.shape[0]):
+        t = ts[k]
+        lo, hi = 0, knots.shape[0]  # searchsorted(knots, t, side="right"): knots <= t
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if knots[mid] <= t:
+                lo = mid + 1
+            else:
+                hi = mid
+        s = min(max(lo - 1, 0), last)
+        x = (t - knots[s]) / h[s]
+        seg[k], outside[k], u[k] = s, x < 0.0 or x > 1.0, _clip01(x)
+    return True
 
 
 def _piece_kinds(
@@ -127,6 +162,7 @@ def _assemble_pieces(
 
 if bernstein.HAVE_NUMBA:
     _clip01 = bernstein.numba.njit(cache=True, nogil=True, inline="always")(_clip01)
+    _locate = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_locate)
     _piece_kinds = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_piece_kinds)
     _assemble_pieces = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(
         _assemble_pieces
@@ -260,13 +296,20 @@ class Trajectory:
             raise ValueError(f"order: expected an integer in 0..{DEGREE}, got {order!r}")
         tt = np.asarray(t, dtype=float)
         ts = np.atleast_1d(tt).ravel()
-        if not np.all(np.isfinite(ts)):
-            raise ValueError("t: expected finite times (s)")
-        seg = np.clip(np.searchsorted(self.knots, ts, side="right") - 1, 0, self.n_segments - 1)
-        h = self._h[seg]
-        u = (ts - self.knots[seg]) / h
-        outside = (u < 0.0) | (u > 1.0)
-        u = np.clip(u, 0.0, 1.0)
+        if bernstein.HAVE_NUMBA:
+            seg, u = np.empty(ts.size, dtype=np.intp), np.empty(ts.size)
+            outside = np.empty(ts.size, dtype=np.bool_)
+            if not _locate(self.knots, self._h, ts, seg, u, outside):
+                raise ValueError("t: expected finite times (s)")
+        else:  # the numpy path, which _locate reproduces (tested)
+            if not np.all(np.isfinite(ts)):
+                raise ValueError("t: expected finite times (s)")
+            seg = np.clip(
+                np.searchsorted(self.knots, ts, side="right") - 1, 0, self.n_segments - 1
+            )
+            u = (ts - self.knots[seg]) / self._h[seg]
+            outside = (u < 0.0) | (u > 1.0)
+            u = np.clip(u, 0.0, 1.0)
         out = np.empty((order + 1, ts.size, 3))
         if bernstein.HAVE_NUMBA:
             up, down = bernstein.powers(DEGREE, u)  # numpy's pow: the same bits as bases()

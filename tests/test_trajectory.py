@@ -172,3 +172,12 @@ def test_compiled_pieces_give_the_numpy_paths_bits(monkeypatch):
     monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
     for knots, ctrl, breaks, got in cases:
         assert got.tobytes() == Trajectory(knots, ctrl).pieces_on(breaks).tobytes()
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_sample_rejects_non_finite_times_naming_t(monkeypatch, compiled):
+    monkeypatch.setattr(bernstein, "HAVE_NUMBA", compiled and bernstein.HAVE_NUMBA)
+    traj = Trajectory.hover(np.zeros(3), 0.0, 1.0)
+    for bad in (np.nan, np.inf, [0.5, -np.inf]):
+        with pytest.raises(ValueError, match="^t: expected finite times"):
+            traj.sample(bad)
