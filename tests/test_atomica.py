@@ -622,3 +622,11 @@ def test_separation_row_values_kernel_sums_as_the_two_einsums_do():
         out = np.empty(8 * q)
         qp._separation_values(q_lin, zz, a_dir, out)
         assert out.tobytes() == want.tobytes(), (q, nz)
+
+
+def test_dense_vector_keeps_every_element_of_a_solver_output():
+    import casadi as ca
+
+    sparse = ca.DM(ca.Sparsity.triplet(5, 1, [0, 3], [0, 0]), [1.5, -2.0])  # structural zeros
+    for value in (sparse, ca.DM([np.nan, -0.0, np.inf, 1e-300])):
+        assert qp.dense_vector(value).tobytes() == np.asarray(value).ravel().tobytes()

@@ -341,7 +341,6 @@ def qp_working_set(
     free rows so that a few cached conic instances serve every working set.
     """
     n_rows = sum(b.shape[0] for b in a_blocks)
-    starts = np.cumsum([0] + [b.shape[0] for b in a_blocks])
     if values is None:
 
         def values(x: np.ndarray) -> np.ndarray:
@@ -357,6 +356,7 @@ def qp_working_set(
             a_ws, lo, hi = np.empty((rows, x0.size)), np.empty(rows), np.empty(rows)
             _working_rows(idx, a_blocks[0], a_blocks[1], lba, uba, a_ws, lo, hi)
         else:  # the numpy path, which the kernel reproduces (tested)
+            starts = np.cumsum([0] + [b.shape[0] for b in a_blocks])
             a_ws = np.zeros((rows, x0.size))
             lo, hi = np.full(rows, -np.inf), np.full(rows, np.inf)
             lo[: idx.size], hi[: idx.size] = lba[idx], uba[idx]
@@ -368,12 +368,24 @@ def qp_working_set(
             work.solves += 1
             work.qp_row_work += float(rows) * x0.size**2
             work.qp_var_work += float(x0.size) ** 3
-        z = np.asarray(sol["x"]).ravel()
-        if idx.size == n_rows or not np.all(np.isfinite(z)):
+        z = dense_vector(sol["x"])
+        if idx.size == n_rows or not _all_finite(z):
             return sol
         if not _add_violated(values(z), lba, uba, row_scale, keep):
             return sol
     return sol
+
+
+def dense_vector(value: ca.DM) -> np.ndarray:
+    """A solver output (n, 1) as a numpy vector (n,), every element (3× faster than __array__)."""
+    return np.array(value.elements())
+
+
+def _all_finite(x: np.ndarray) -> bool:
+    for v in x:
+        if not math.isfinite(v):
+            return False
+    return True
 
 
 def _working_rows(
@@ -431,7 +443,7 @@ def _add_violated(
 if bernstein.HAVE_NUMBA:
     _compile = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)
     _tight_rows, _add_violated = _compile(_tight_rows), _compile(_add_violated)
-    _working_rows = _compile(_working_rows)
+    _working_rows, _all_finite = _compile(_working_rows), _compile(_all_finite)
 
 
 class QPSession:
@@ -546,7 +558,7 @@ class QPSession:
             self._row_values,
             work,
         )
-        yield np.asarray(sol["x"]).ravel()
+        yield dense_vector(sol["x"])
 
 
 class QPBackend:
