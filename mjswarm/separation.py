@@ -10,6 +10,7 @@ for all t, a curve that fails may still be (the test is conservative).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
@@ -66,6 +67,52 @@ def box_distance(a: Trajectory, point: np.ndarray, scale: np.ndarray | None = No
     """
     lo, hi = a.box()
     return _boxes_apart(lo, hi, point, point, scale)
+
+
+def beyond_boxes(
+    trajs: Sequence[Trajectory], point: np.ndarray, limit: float, scale: np.ndarray | None = None
+) -> np.ndarray:
+    """(K,) bool: ``box_distance(traj, point, scale) > limit`` for every trajectory, in one pass.
+
+    The decisions are box_distance's own: the compiled pass sums the squared gaps in its own
+    order, which can move a distance by a few ulps, so a distance within a relative 1e-12 of
+    ``limit`` (or NaN) is left undecided there and taken from box_distance itself.
+    """
+    if not bernstein.HAVE_NUMBA:
+        return np.array([box_distance(t, point, scale) > limit for t in trajs], dtype=bool)
+    boxes = np.empty((len(trajs), 2, 3))
+    for k, t in enumerate(trajs):
+        boxes[k] = t.box_array()
+    verdict = np.empty(len(trajs), dtype=np.int8)
+    _box_verdicts(boxes, point, UNIT_SCALE if scale is None else scale, float(limit), verdict)
+    out = verdict == 1
+    for k in np.flatnonzero(verdict == 2):
+        out[k] = box_distance(trajs[k], point, scale) > limit
+    return out
+
+
+def _box_verdicts(
+    boxes: np.ndarray, point: np.ndarray, scale: np.ndarray, limit: float, verdict: np.ndarray
+) -> None:
+    """verdict[k] = 1 if box k lies farther than limit from point, 0 if nearer, 2 if too close."""
+    band = 1e-12 * abs(limit)
+    for k in range(boxes.shape[0]):
+        s = 0.0
+        for d in range(3):
+            x = max(point[d] - boxes[k, 1, d], boxes[k, 0, d] - point[d])
+            g = (x if x > 0.0 else 0.0) * scale[d]
+            s += g * g
+        dist = math.sqrt(s)
+        if dist > limit + band:
+            verdict[k] = 1
+        elif dist < limit - band:
+            verdict[k] = 0
+        else:
+            verdict[k] = 2
+
+
+if bernstein.HAVE_NUMBA:
+    _box_verdicts = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_box_verdicts)
 
 
 @lru_cache(maxsize=1)

@@ -201,7 +201,7 @@ class Trajectory:
         self._deriv: list[np.ndarray] = []  # control points of derivatives 0, 1, ... (as used)
         self._h = h
         self._const: np.ndarray | None = None  # (m,) bool, segments with all points equal
-        self._box: tuple[np.ndarray, np.ndarray] | None = None
+        self._box: np.ndarray | None = None  # (2, 3) lo, hi of the control points
         self._gap: float | None = None  # continuity_gap, computed once
         self._stack: np.ndarray | None = None  # _deriv_stack, grown as used
 
@@ -272,7 +272,14 @@ class Trajectory:
         """
         if self._box is None:
             pts = self.ctrl.reshape(-1, 3)
-            self._box = (pts.min(axis=0), pts.max(axis=0))
+            self._box = np.stack((pts.min(axis=0), pts.max(axis=0)))
+            self._box.setflags(write=False)
+        return self._box[0], self._box[1]
+
+    def box_array(self) -> np.ndarray:
+        """(2, 3) m: :meth:`box` as one read-only array, rows lo and hi."""
+        if self._box is None:
+            self.box()
         return self._box
 
     def _derivs(self, order: int) -> list[np.ndarray]:

@@ -93,3 +93,19 @@ def test_compiled_box_gap_gives_the_numpy_value(monkeypatch):
         cases.append((args, separation._boxes_apart(*args)))
     monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
     assert all(separation._boxes_apart(*args) == got for args, got in cases)
+
+
+@pytest.mark.parametrize("scale", [None, np.array([1.0, 1.0, 1.3])])
+def test_the_one_pass_box_cull_decides_as_box_distance_does(scale):
+    """Limits exactly at a distance and one ulp either side, where the sum order could flip it."""
+    rng = np.random.default_rng(17)
+    trajs = [curve(rng, rng.normal(size=3) * 4.0, 0.0) for _ in range(40)]
+    point = rng.normal(size=3)
+    dists = [separation.box_distance(t, point, scale) for t in trajs]
+    limits = [3.0, 0.0, *dists[:10]]
+    limits += [np.nextafter(d, sign * np.inf) for d in dists[:10] for sign in (-1, 1)]
+    for limit in limits:
+        want = np.array([d > limit for d in dists])
+        got = separation.beyond_boxes(trajs, point, limit, scale)
+        assert got.dtype == bool and np.array_equal(got, want)
+    assert separation.beyond_boxes([], point, 1.0, scale).shape == (0,)

@@ -33,7 +33,7 @@ import numpy as np
 
 from mjswarm import bernstein
 from mjswarm.params import M_RANGE, PlannerLimits, PlannerParams
-from mjswarm.separation import BOX_MARGIN, UNIT_SCALE, box_distance
+from mjswarm.separation import BOX_MARGIN, UNIT_SCALE, beyond_boxes
 from mjswarm.trajectory import DEGREE, KNOT_TOL, Trajectory
 
 N = DEGREE
@@ -217,8 +217,9 @@ def intervals(
     scale = limits.separation_scale
     reach_max = max(1.0, float(scale.max())) * limits.v_max * (t_hor - t_s) + limits.d_min
     per_nb = []
-    for nb in neighbours:
-        if box_distance(nb, p0, scale) > reach_max + 1e-9 + BOX_MARGIN:
+    far = beyond_boxes(neighbours, p0, reach_max + 1e-9 + BOX_MARGIN, scale)
+    for nb, out_of_reach in zip(neighbours, far, strict=True):
+        if out_of_reach:
             continue  # culled below on every interval: its whole control box is out of reach
         t_hi = max(t_hor, nb.t_end)
         ks = _common_breaks(own_knots, nb.knots, t_s, t_hi)
