@@ -23,7 +23,7 @@ def warm_kernels() -> None:
     if _warm:
         return
     _warm = True
-    from mjswarm import monitor  # noqa: PLC0415 - loaded on first use, like the kernels
+    from mjswarm import monitor, separation  # noqa: PLC0415 - loaded on first use, like the kernels
     from mjswarm.atomica import plan  # noqa: PLC0415
     from mjswarm.control import Reference, SE3Controller  # noqa: PLC0415
     from mjswarm.params import PlannerParams  # noqa: PLC0415
@@ -35,6 +35,8 @@ def warm_kernels() -> None:
     plan(own, 0.0, np.array([2.0, 0.0, 0.0]), [other], PlannerParams(2, 1.0, 0.1),
          max_iterations=2)  # fmt: skip
     other.sample(np.linspace(0.0, 2.0, 5), 4)
+    separation.box_gap(own, other)  # the commit check's cull, and the planner's exact fallback
+    separation.box_distance(other, np.zeros(3), np.ones(3))
     pos, zeros = np.eye(2, 3), np.zeros((2, 3))
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
     goals = np.zeros((2, 3))

@@ -630,3 +630,18 @@ def test_dense_vector_keeps_every_element_of_a_solver_output():
     sparse = ca.DM(ca.Sparsity.triplet(5, 1, [0, 3], [0, 0]), [1.5, -2.0])  # structural zeros
     for value in (sparse, ca.DM([np.nan, -0.0, np.inf, 1e-300])):
         assert qp.dense_vector(value).tobytes() == np.asarray(value).ravel().tobytes()
+
+
+@pytest.mark.skipif(not bernstein.HAVE_NUMBA, reason="the kernel is compiled by numba")
+def test_restricted_separation_rows_kernel_sums_as_the_einsums_do():
+    rng = np.random.default_rng(23)
+    for _ in range(300):
+        q, nz, p = int(rng.integers(1, 6)), int(rng.integers(2, 40)), int(rng.integers(1, 5))
+        rmat = rng.normal(size=(q, 8, 8))
+        a_seg = rng.normal(size=(q, 8, nz)) * 10 ** rng.uniform(-2, 2, (q, 8, nz))
+        f_seg = rng.normal(size=(q, 8, p))
+        x_init = rng.normal(size=(p, 3)) * 10 ** rng.uniform(-2, 2, (p, 3))
+        q_lin, q_off = np.empty((q, 8, nz)), np.empty((q, 8, 3))
+        qp._restricted_rows(rmat, a_seg, f_seg, x_init, q_lin, q_off)
+        assert q_lin.tobytes() == np.einsum("qij,qjn->qin", rmat, a_seg).tobytes()
+        assert q_off.tobytes() == np.einsum("qij,qjp,pd->qid", rmat, f_seg, x_init).tobytes()

@@ -200,8 +200,18 @@ class SeparationRows:
 
     def __init__(self, sub: Subproblem, qshape: QPShape) -> None:
         iv = sub.iv
-        self.q_lin = np.einsum("qij,qjn->qin", iv.rmat, qshape.a_seg)  # (Q, 8, nz)
-        self.q_off = np.einsum("qij,qjp,pd->qid", iv.rmat, qshape.f_seg, sub.x_init)  # (Q, 8, 3)
+        rmat, a_seg, f_seg, x_init = iv.rmat, qshape.a_seg, qshape.f_seg, sub.x_init
+        if (
+            bernstein.HAVE_NUMBA
+            and a_seg.shape[2] > 1  # a single column is summed otherwise (a contiguous pair)
+            and all(a.flags.c_contiguous for a in (rmat, a_seg, f_seg, x_init))
+        ):
+            self.q_lin = np.empty((rmat.shape[0], NP, a_seg.shape[2]))
+            self.q_off = np.empty((rmat.shape[0], NP, 3))
+            _restricted_rows(rmat, a_seg, f_seg, x_init, self.q_lin, self.q_off)
+        else:  # the numpy path, which the kernel reproduces for these layouts (tested)
+            self.q_lin = np.einsum("qij,qjn->qin", rmat, a_seg)  # (Q, 8, nz)
+            self.q_off = np.einsum("qij,qjp,pd->qid", rmat, f_seg, x_init)  # (Q, 8, 3)
         self.nb_rel = (iv.nb_ctrl - sub.p0) / sub.length  # (Q, 8, 3)
         self.length = sub.length
 
@@ -230,6 +240,35 @@ class SeparationRows:
             + np.einsum("qkd,qd->qk", self.nb_rel, a_dir)
             - np.einsum("qkd,qd->qk", self.q_off, a_dir)
         ).ravel()
+
+
+def _restricted_rows(
+    rmat: np.ndarray,
+    a_seg: np.ndarray,
+    f_seg: np.ndarray,
+    x_init: np.ndarray,
+    q_lin: np.ndarray,
+    q_off: np.ndarray,
+) -> None:
+    """q_lin = R·A_s (Q, 8, nz) and q_off = R·F_s·x_init (Q, 8, 3), summed as np.einsum sums them.
+
+    For C-ordered operands (nz > 1) einsum's innermost loop runs along n (resp. d) and the
+    reduction runs outside it in order: Σ_j from j = 0 (resp. j, then p), each term
+    (resp. (r·f)·x) added to the running total.
+    """
+    for q in range(rmat.shape[0]):
+        for i in range(rmat.shape[1]):
+            for n in range(a_seg.shape[2]):
+                acc = 0.0
+                for j in range(rmat.shape[2]):
+                    acc = rmat[q, i, j] * a_seg[q, j, n] + acc
+                q_lin[q, i, n] = acc
+            for d in range(3):
+                acc = 0.0
+                for j in range(rmat.shape[2]):
+                    for p in range(f_seg.shape[2]):
+                        acc = (rmat[q, i, j] * f_seg[q, j, p]) * x_init[p, d] + acc
+                q_off[q, i, d] = acc
 
 
 def _row_matrix(q_lin: np.ndarray, a_dir: np.ndarray, out: np.ndarray) -> None:
@@ -306,6 +345,9 @@ def _separation_values(
 
 if bernstein.HAVE_NUMBA:
     _row_matrix = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_row_matrix)
+    _restricted_rows = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(
+        _restricted_rows
+    )
     _row_bounds = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_row_bounds)
     _einsum_dot = bernstein.numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(
         _einsum_dot
