@@ -169,7 +169,11 @@ class _Mission:
         self.arrived = np.zeros(self.n, dtype=bool)  # (N,) drones that reached their goal
         self.n_arrived = 0  # drones in self.arrived (counted: no reduction per step)
         self.alarm = np.zeros(self.n, dtype=bool)  # (N,) tracking error above TRACKING_ALARM
-        self.fresh = np.zeros(self.n, dtype=bool)  # (N,) this step's new arrivals or excursions
+        self.fresh = np.zeros(self.n, dtype=bool)  # (N,) this step's new arrivals
+        self.fresh_alarm = np.zeros(self.n, dtype=bool)  # (N,) this step's new excursions
+        self.err = np.zeros(self.n)  # (N,) m, this step's tracking errors (the quiet path's)
+        self.sep_now = math.inf  # m, this step's smallest pairwise distance (the quiet path's)
+        self.quiet_counts = (0, 0)  # the quiet path's new arrivals and excursions this step
         self.profile = resolve_profile(scenario.sim.compute_profile)
         self.profile.check(scenario.sim.planner, scenario.sim.compute)  # before anything flies
         self.plan_options = {
@@ -187,6 +191,10 @@ class _Mission:
         self.check_invariant = check_invariant
         self.invariant_violations = 0
         self.collision_size = 2.0 * float(self.swarm.vehicle.collision_half_size[0])
+        self.live = self.swarm.live_state  # views of the physics state: read, never kept
+        self.step_limits = np.array(
+            [MAX_TILT_COS, self.collision_size, ARRIVAL_RADIUS, ARRIVAL_SPEED, TRACKING_ALARM]
+        )
         self.min_sep = math.inf
         self.best_dist = np.linalg.norm(starts - scenario.goals, axis=1)
         self.last_pos = starts  # (N, 3) m, latest measured positions
@@ -239,20 +247,30 @@ class _Mission:
             thrusts = self.swarm.step(self.reference)
             step += 1
             self.t = step * self.dt
-            state = self.swarm.state()
-            sep_now, dist, speed, err = monitor.distances(
-                state.pos, state.vel, self.sc.goals, self.ref[0]
-            )
-            self._observe(step, state, thrusts, sep_now)
-            if self.watch is not None:
-                self._watch("stepped", self.t)
-            failure = self._failure(state, sep_now)
-            if failure is not None:
-                return self.result(*failure)
-            self._arrivals(state, dist, speed)
+            quiet = self.watch is None and self.swarm.data.ncon == 0 and self._quiet_step()
+            if quiet:  # the same work as below, in one compiled pass (see _quiet_step)
+                self._observe(step, self.live, thrusts, self.sep_now)  # views: this step only
+                self.last_pos = self.live.pos
+                if self.quiet_counts[0]:
+                    self._arrived(self.fresh)
+            else:  # something may have failed, or a watch looks on: every check, in order
+                state = self.swarm.state()
+                sep_now, dist, speed, err = monitor.distances(
+                    state.pos, state.vel, self.sc.goals, self.ref[0]
+                )
+                self._observe(step, state, thrusts, sep_now)
+                if self.watch is not None:
+                    self._watch("stepped", self.t)
+                failure = self._failure(state, sep_now)
+                if failure is not None:
+                    return self.result(*failure)
+                self._arrivals(state, dist, speed)
             if self.n_arrived == self.n:
                 return self.result(None, "all drones reached their goals")
-            self._tracking(err)
+            if not quiet:
+                self._tracking(err)
+            elif self.quiet_counts[1]:
+                self._excursions(self.fresh_alarm, self.err)
             if self._sample_progress():
                 self._standoffs()
                 if self._deadlocked():
@@ -261,6 +279,22 @@ class _Mission:
                 return self.result("timeout", f"not all drones arrived by {self.timeout:.1f} s")
             if step % WALL_CHECK_STEPS == 0 and self._wall_exceeded():
                 return self.result("wall_limit", f"wall clock exceeded {self.wall_limit:g} s")
+
+    def _quiet_step(self) -> bool:
+        """This step's monitor arrays in one compiled pass, if no failure check fires.
+
+        What distances, _failure and the kernels of _arrivals and _tracking do on a sound step,
+        with the same values (:func:`monitor.step_checks`): ``sep_now``, ``best_dist``,
+        ``fresh`` (new arrivals), ``alarm``, ``fresh_alarm`` (new excursions), ``err`` and
+        ``quiet_counts`` (their numbers). False if a check may fire: nothing has changed then.
+        """
+        ok, self.sep_now, arrivals, excursions = monitor.step_checks(
+            self.live, self.sc.goals, self.ref[0], self.swarm.warning_counters,
+            self.swarm.bad_warnings, self.step_limits, self.best_dist, self.arrived, self.alarm,
+            self.fresh, self.fresh_alarm, self.err,
+        )  # fmt: skip
+        self.quiet_counts = (arrivals, excursions)
+        return ok
 
     def _observe(self, step: int, state: Any, thrusts: np.ndarray, sep_now: float) -> None:
         """Track the minimum separation (this step's: ``sep_now`` m) and feed the recording."""
@@ -449,11 +483,13 @@ class _Mission:
         ``dist`` (N,) m and ``speed`` (N,) m/s are this step's (:func:`monitor.distances`).
         """
         self.last_pos = state.pos
-        fresh = self.fresh
-        if not monitor.arrivals(
-            self.best_dist, dist, speed, self.arrived, ARRIVAL_RADIUS, ARRIVAL_SPEED, fresh
+        if monitor.arrivals(
+            self.best_dist, dist, speed, self.arrived, ARRIVAL_RADIUS, ARRIVAL_SPEED, self.fresh
         ):
-            return
+            self._arrived(self.fresh)
+
+    def _arrived(self, fresh: np.ndarray) -> None:
+        """Mark the drones ``fresh`` (N,) bool as arrived now."""
         for i in np.flatnonzero(fresh):
             self.drones[i].arrival = self.t
             self.arrived[i] = True
@@ -467,9 +503,12 @@ class _Mission:
         millimetres, so an excursion means a physical disturbance, and re-anchoring the commit at
         the measured state would void the separation guarantee the others rely on.
         """
-        if not monitor.excursions(err, self.alarm, TRACKING_ALARM, self.fresh):
-            return
-        for i in np.flatnonzero(self.fresh):
+        if monitor.excursions(err, self.alarm, TRACKING_ALARM, self.fresh_alarm):
+            self._excursions(self.fresh_alarm, err)
+
+    def _excursions(self, fresh: np.ndarray, err: np.ndarray) -> None:
+        """Count the excursions that began now (``fresh`` (N,) bool; errors ``err`` (N,) m)."""
+        for i in np.flatnonzero(fresh):
             self.drones[i].resyncs += 1
             self._event(int(i), EventKind.RESYNC, f"tracking error {err[i]:.2f} m")
 

@@ -114,6 +114,89 @@ def excursions(err: np.ndarray, alarm: np.ndarray, threshold: float, fresh: np.n
     return count
 
 
+def _step_checks(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    quat: np.ndarray,
+    omega: np.ndarray,
+    goals: np.ndarray,
+    ref: np.ndarray,
+    warnings: np.ndarray,
+    bad_warnings: np.ndarray,
+    limits: np.ndarray,
+    best: np.ndarray,
+    arrived: np.ndarray,
+    alarm: np.ndarray,
+    fresh_arrivals: np.ndarray,
+    fresh_excursions: np.ndarray,
+    err: np.ndarray,
+) -> tuple[bool, float, int, int]:
+    """One step of every monitor when nothing failed; see :func:`step_checks`."""
+    for w in range(bad_warnings.shape[0]):
+        if warnings[bad_warnings[w]]:
+            return False, math.nan, 0, 0
+    max_tilt_cos, collision_size, radius, max_speed, threshold = (
+        limits[0], limits[1], limits[2], limits[3], limits[4]
+    )  # fmt: skip
+    ok, moving, tilted = _health(pos, quat, vel, omega, max_tilt_cos)
+    if not (ok and moving) or tilted >= 0:
+        return False, math.nan, 0, 0
+    n = pos.shape[0]
+    sep = math.inf
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = _norm3(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1], pos[i, 2] - pos[j, 2])
+            if d < sep:
+                sep = d
+    if sep < collision_size:
+        return False, sep, 0, 0
+    n_arrivals = n_excursions = 0
+    for i in range(n):
+        dist = _norm3(pos[i, 0] - goals[i, 0], pos[i, 1] - goals[i, 1], pos[i, 2] - goals[i, 2])
+        speed = _norm3(vel[i, 0], vel[i, 1], vel[i, 2])
+        e = _norm3(pos[i, 0] - ref[i, 0], pos[i, 1] - ref[i, 1], pos[i, 2] - ref[i, 2])
+        err[i] = e
+        if best[i] == best[i] and dist < best[i]:  # dist is finite: the state is
+            best[i] = dist
+        fresh_arrivals[i] = dist < radius and speed < max_speed and not arrived[i]
+        n_arrivals += fresh_arrivals[i]
+        high = e > threshold
+        fresh_excursions[i] = high and not alarm[i]
+        alarm[i] = high
+        n_excursions += fresh_excursions[i]
+    return True, sep, n_arrivals, n_excursions
+
+
+def step_checks(
+    state: Any,
+    goals: np.ndarray,
+    ref: np.ndarray,
+    warnings: np.ndarray,
+    bad_warnings: np.ndarray,
+    limits: np.ndarray,
+    best: np.ndarray,
+    arrived: np.ndarray,
+    alarm: np.ndarray,
+    fresh_arrivals: np.ndarray,
+    fresh_excursions: np.ndarray,
+    err: np.ndarray,
+) -> tuple[bool, float, int, int]:
+    """The mission's per-step monitors in one pass, when no failure check fires.
+
+    If none of MuJoCo's bad-state ``warnings`` counters (at ``bad_warnings``) is set, the state
+    (pos, vel, quat, omega of ``state``) is finite, no drone is tilted past ``limits[0]`` (cos)
+    and the smallest pairwise distance is at least ``limits[1]`` m, it does this step's work of
+    :func:`distances`, :func:`arrivals` (radius ``limits[2]`` m, speed ``limits[3]`` m/s) and
+    :func:`excursions` (``limits[4]`` m) in place, with the same values, and returns (True,
+    separation m, new arrivals, new excursions); ``err`` (N,) gets the tracking errors (m).
+    Otherwise it changes nothing and returns (False, ...): the caller takes the full path.
+    """
+    return _step_checks(
+        state.pos, state.vel, state.quat, state.omega, goals, ref, warnings, bad_warnings,
+        limits, best, arrived, alarm, fresh_arrivals, fresh_excursions, err,
+    )  # fmt: skip
+
+
 def take_reference(block: np.ndarray, index: np.ndarray, out: np.ndarray) -> None:
     """out[:, i] = block[:, i, index[i]]: every drone's sampled reference at this step (a copy).
 
@@ -141,6 +224,7 @@ if HAVE_NUMBA:
     _distances = numba.njit(cache=True, fastmath=False, nogil=True)(_distances)
     _all_finite = numba.njit(cache=True, nogil=True, inline="always")(_all_finite)
     _health = numba.njit(cache=True, fastmath=False, nogil=True)(_health)
+    _step_checks = numba.njit(cache=True, fastmath=False, nogil=True)(_step_checks)
 
 
 def health(state: Any, max_tilt_cos: float) -> tuple[bool, bool, int]:

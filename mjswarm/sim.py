@@ -94,7 +94,11 @@ class Swarm:
         qvel = self.data.qvel.reshape(n, 6)
         self._pos, self._quat = qpos[:, 0:3], qpos[:, 3:7]
         self._warning_number = self.data.warning.number  # a view: read per step without a lookup
+        self.warning_counters = self._warning_number  # (mjNWARNING,) MuJoCo's, live
+        self.bad_warnings = np.array(_BAD_STATE_INDEX)  # the counters that mean a bad state
         self._vel, self._omega = qvel[:, 0:3], qvel[:, 3:6]
+        # The current state as views of MuJoCo's arrays: every step changes it; state() copies.
+        self.live_state = SwarmState(self._pos, self._vel, self._quat, self._omega)
         self._ctrl = self.data.ctrl.reshape(n, 4)  # (N, 4) [T, Mx, My, Mz] per drone
         b0 = int(self._bodies[0])
         self._xfrc = self.data.xfrc_applied[b0 : b0 + n]  # (N, 6) N, N·m world, a view

@@ -46,8 +46,16 @@ def warm_kernels() -> None:
     flags = np.zeros(2, dtype=bool)
     monitor.arrivals(dist.copy(), dist, speed, flags.copy(), 0.1, 0.1, flags.copy())
     monitor.excursions(err, flags.copy(), 0.3, flags.copy())
+    counters = np.zeros((8, 2), dtype=np.int32)[:, 0]  # MuJoCo's warning counters: a view
+    limits = np.array([0.0, 0.1, 0.1, 0.1, 0.3])
     for n in (1, 2):  # the swarm's state is a view of qpos, qvel: C-ordered for one drone only
         qpos, qvel = np.hstack((pos, quat))[:n], np.zeros((n, 6))
+        pos_n, quat_n, vel_n, omega_n = qpos[:, :3], qpos[:, 3:], qvel[:, :3], qvel[:, 3:]
+        live = SimpleNamespace(pos=pos_n, vel=vel_n, quat=quat_n, omega=omega_n)
         ref = Reference(*np.zeros((5, n, 3)), np.zeros(n))
-        SE3Controller(n)(qpos[:, :3], qvel[:, :3], qpos[:, 3:], qvel[:, 3:], ref)
+        SE3Controller(n)(live.pos, live.vel, live.quat, live.omega, ref)
+        flags = np.zeros(n, dtype=bool)
+        monitor.step_checks(live, goals[:n], ref.pos, counters, np.arange(2), limits,
+                            np.ones(n), flags, flags.copy(), flags.copy(), flags.copy(),
+                            np.zeros(n))  # fmt: skip
     monitor.take_reference(np.zeros((5, 2, 4, 3)), np.zeros(2, dtype=int), np.zeros((5, 2, 3)))

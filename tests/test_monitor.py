@@ -96,3 +96,54 @@ def test_reference_gather_takes_each_drones_own_step_and_rejects_one_outside_its
     index[3] = 250
     with pytest.raises(IndexError):
         monitor.take_reference(block, index, out)
+
+
+def test_the_one_pass_step_checks_do_what_the_separate_monitors_do():
+    """Sound steps: the same arrays and counts; any failing check: False and nothing touched."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(8)
+    limits = np.array([0.0, 0.05, 0.4, 0.5, 0.3])  # cos tilt, size, radius, speed, alarm
+    bad = np.array([1, 3])
+    kinds = set()
+    for trial in range(400):
+        n = int(rng.integers(1, 8))
+        qpos, qvel = rng.normal(size=(n, 7)), rng.normal(size=(n, 6)) * 0.3
+        qpos[:, :3] *= 0.5 + 3.0 * rng.random()
+        qpos[:, 3:] = np.abs(qpos[:, 3:]) * [4.0, 1.0, 1.0, 1.0]
+        qpos[:, 3:] /= np.linalg.norm(qpos[:, 3:], axis=1)[:, None]
+        fault = trial % 8
+        if fault == 1:
+            qvel[rng.integers(n), rng.integers(6)] = np.nan
+        elif fault == 2:
+            qpos[rng.integers(n), 3:] = [0.0, 1.0, 0.0, 0.0]  # upside down
+        counters = np.zeros(6, dtype=np.int32)
+        if fault == 3:
+            counters[3] = 1
+        pos, quat, vel, omega = qpos[:, :3], qpos[:, 3:], qvel[:, :3], qvel[:, 3:]
+        state = SimpleNamespace(pos=pos, quat=quat, vel=vel, omega=omega)  # views, as a swarm's
+        goals = state.pos + rng.normal(size=(n, 3)) * 0.3
+        ref = state.pos + rng.normal(size=(n, 3)) * 0.3
+        best, arrived, alarm = rng.random(n) * 2, rng.random(n) < 0.3, rng.random(n) < 0.5
+        arrays = [best, arrived, alarm, np.zeros(n, bool), np.zeros(n, bool), np.zeros(n)]
+        before = [a.copy() for a in arrays]
+        ok, sep, n_arr, n_exc = monitor.step_checks(
+            state, goals, ref, counters, bad, limits, *arrays
+        )
+        want_sep, dist, speed, err = monitor.distances(state.pos, state.vel, goals, ref)
+        finite, moving, tilted = monitor.health(state, limits[0])
+        sound = finite and moving and tilted < 0 and not counters[bad].any()
+        sound = sound and want_sep >= limits[1]
+        kinds.add(sound)
+        assert ok == sound
+        if not ok:
+            assert all(a.tobytes() == b.tobytes() for a, b in zip(arrays, before, strict=True))
+            continue
+        assert sep == want_sep
+        w_best, w_arrived, w_alarm = before[0], before[1], before[2].copy()
+        fresh_a, fresh_e = np.zeros(n, bool), np.zeros(n, bool)
+        assert n_arr == monitor.arrivals(w_best, dist, speed, w_arrived, 0.4, 0.5, fresh_a)
+        assert n_exc == monitor.excursions(err, w_alarm, 0.3, fresh_e)
+        wanted = [w_best, w_arrived, w_alarm, fresh_a, fresh_e, err]
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(arrays, wanted, strict=True))
+    assert kinds == {True, False}
