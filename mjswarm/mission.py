@@ -401,17 +401,10 @@ class _Mission:
         d.pending = None
         rejected = False
         if pend.changed and self.sc.sim.protocol == Protocol.DECENTRALIZED:
-            newer = np.flatnonzero(self.versions != pend.snapshot)
-            rejected = any(
-                not separation.hull_separated(
-                    pend.commit,
-                    self.drones[j].commit,
-                    pend.t_s,
-                    self.limits.d_min,
-                    scale=self.sep_scale,
-                )
-                for j in newer
-                if j != i
+            changed = np.flatnonzero(self.versions != pend.snapshot)
+            newer = [self.drones[j].commit for j in changed if j != i]
+            rejected = not separation.hull_separated_from(
+                pend.commit, newer, pend.t_s, self.limits.d_min, scale=self.sep_scale
             )
         self._record_plan(i, pend, rejected)
         if rejected:

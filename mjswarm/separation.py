@@ -21,6 +21,7 @@ from mjswarm.trajectory import DEGREE, Trajectory, common_intervals
 HOVER_TAIL = 1.0  # s checked past the later end: both curves are constant there
 UNIT_SCALE = np.ones(3)  # the separation metric's scale when it is the round one (S = I)
 BOX_MARGIN = 1e-6  # m: a gap of the control boxes this far past a bound is no rounding artefact
+HULL_DEPTH = 3  # de Casteljau halvings the hull test tries before it gives up
 
 
 def _boxes_apart(
@@ -70,36 +71,52 @@ def box_distance(a: Trajectory, point: np.ndarray, scale: np.ndarray | None = No
 
 
 def beyond_boxes(
-    trajs: Sequence[Trajectory], point: np.ndarray, limit: float, scale: np.ndarray | None = None
+    trajs: Sequence[Trajectory],
+    other: np.ndarray | Trajectory,
+    limit: float,
+    scale: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(K,) bool: ``box_distance(traj, point, scale) > limit`` for every trajectory, in one pass.
+    """(K,) bool: each trajectory's control box lies farther than ``limit`` (m) from ``other``.
 
-    The decisions are box_distance's own: the compiled pass sums the squared gaps in its own
-    order, which can move a distance by a few ulps, so a distance within a relative 1e-12 of
-    ``limit`` (or NaN) is left undecided there and taken from box_distance itself.
+    ``other`` is a point (3,) m (the test is ``box_distance(traj, other, scale) > limit``) or a
+    trajectory (``box_gap(other, traj, scale) > limit``). The decisions are those functions'
+    own: the compiled pass sums the squared gaps in its own order, which can move a distance by
+    a few ulps, so a distance within a relative 1e-12 of ``limit`` (or NaN) is left undecided
+    there and taken from them.
     """
+    if isinstance(other, Trajectory):
+        box = other.box_array()
+
+        def exact(t: Trajectory) -> float:
+            return box_gap(other, t, scale)
+    else:
+        box = np.stack((other, other))
+
+        def exact(t: Trajectory) -> float:
+            return box_distance(t, other, scale)
+
     if not bernstein.HAVE_NUMBA:
-        return np.array([box_distance(t, point, scale) > limit for t in trajs], dtype=bool)
+        return np.array([exact(t) > limit for t in trajs], dtype=bool)
     boxes = np.empty((len(trajs), 2, 3))
     for k, t in enumerate(trajs):
         boxes[k] = t.box_array()
     verdict = np.empty(len(trajs), dtype=np.int8)
-    _box_verdicts(boxes, point, UNIT_SCALE if scale is None else scale, float(limit), verdict)
+    _box_verdicts(boxes, box, UNIT_SCALE if scale is None else scale, float(limit), verdict)
     out = verdict == 1
     for k in np.flatnonzero(verdict == 2):
-        out[k] = box_distance(trajs[k], point, scale) > limit
+        out[k] = exact(trajs[k]) > limit
     return out
 
 
 def _box_verdicts(
-    boxes: np.ndarray, point: np.ndarray, scale: np.ndarray, limit: float, verdict: np.ndarray
+    boxes: np.ndarray, other: np.ndarray, scale: np.ndarray, limit: float, verdict: np.ndarray
 ) -> None:
-    """verdict[k] = 1 if box k lies farther than limit from point, 0 if nearer, 2 if too close."""
+    """verdict[k] = 1 if box k lies farther than limit from box other, 0 if nearer, 2 if close."""
     band = 1e-12 * abs(limit)
     for k in range(boxes.shape[0]):
         s = 0.0
         for d in range(3):
-            x = max(point[d] - boxes[k, 1, d], boxes[k, 0, d] - point[d])
+            x = max(other[0, d] - boxes[k, 1, d], boxes[k, 0, d] - other[1, d])
             g = (x if x > 0.0 else 0.0) * scale[d]
             s += g * g
         dist = math.sqrt(s)
@@ -136,7 +153,7 @@ def hull_separated(
     b: Trajectory,
     t0: float,
     d_min: float,
-    depth: int = 3,
+    depth: int = HULL_DEPTH,
     tol: float = 1e-6,
     scale: np.ndarray | None = None,
 ) -> bool:
@@ -147,6 +164,25 @@ def hull_separated(
     if box_gap(a, b, scale) > d_min - tol + BOX_MARGIN:
         return True  # every hull of the test lies that far out: its first pass would accept all
     return _hull_test(a, b, t0, d_min, depth, tol, scale)
+
+
+def hull_separated_from(
+    a: Trajectory,
+    others: Sequence[Trajectory],
+    t0: float,
+    d_min: float,
+    tol: float = 1e-6,
+    scale: np.ndarray | None = None,
+) -> bool:
+    """True if ``hull_separated(a, b, t0, d_min, tol=tol, scale=scale)`` for every b in others.
+
+    The box checks run in one compiled pass (:func:`beyond_boxes`); the hull tests only where a
+    box check does not decide, in order, stopping at the first that fails.
+    """
+    far = beyond_boxes(others, a, d_min - tol + BOX_MARGIN, scale)
+    return all(
+        far[k] or _hull_test(a, b, t0, d_min, HULL_DEPTH, tol, scale) for k, b in enumerate(others)
+    )
 
 
 def _hull_test(

@@ -36,6 +36,7 @@ def warm_kernels() -> None:
          max_iterations=2)  # fmt: skip
     other.sample(np.linspace(0.0, 2.0, 5), 4)
     separation.box_gap(own, other)  # the commit check's cull, and the planner's exact fallback
+    separation.hull_separated_from(own, [other], 0.0, 0.4)  # the commit check's one pass
     separation.box_distance(other, np.zeros(3), np.ones(3))
     pos, zeros = np.eye(2, 3), np.zeros((2, 3))
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))

@@ -109,3 +109,19 @@ def test_the_one_pass_box_cull_decides_as_box_distance_does(scale):
         got = separation.beyond_boxes(trajs, point, limit, scale)
         assert got.dtype == bool and np.array_equal(got, want)
     assert separation.beyond_boxes([], point, 1.0, scale).shape == (0,)
+
+
+@pytest.mark.parametrize("scale", [None, np.array([1.0, 1.0, 1.3])])
+def test_the_one_pass_commit_check_answers_as_hull_separated_for_each(scale):
+    rng = np.random.default_rng(19)
+    for _ in range(60):
+        a = curve(rng, np.zeros(3), 0.0)
+        others = [curve(rng, rng.normal(size=3) * rng.choice([0.3, 1.5, 4.0]), 0.0)
+                  for _ in range(int(rng.integers(0, 6)))]  # fmt: skip
+        d_min = float(rng.choice([0.2, 0.6, 1.5]))
+        want = all(separation.hull_separated(a, b, 0.1, d_min, scale=scale) for b in others)
+        assert separation.hull_separated_from(a, others, 0.1, d_min, scale=scale) == want
+        gaps = [separation.box_gap(a, b, scale) for b in others]
+        for limit in [d_min, *gaps, *(np.nextafter(g, np.inf) for g in gaps)]:
+            got = separation.beyond_boxes(others, a, limit, scale)
+            assert np.array_equal(got, np.array([g > limit for g in gaps], dtype=bool))
