@@ -7,6 +7,7 @@ Control points are stored with the point index on axis −2: ``(..., n+1, d)``.
 
 from __future__ import annotations
 
+import math
 from functools import cache
 from itertools import combinations
 from math import comb, factorial
@@ -345,6 +346,30 @@ def hull_closest_points(points: np.ndarray) -> np.ndarray:
     return _hull_closest_numpy(pts, edges, tris)
 
 
+def any_hull_within(points: np.ndarray, bound: np.ndarray) -> bool:
+    """True if some hull's closest point to the origin is within its bound (m).
+
+    ``np.any(np.linalg.norm(hull_closest_points(points), axis=1) <= bound)`` for (B, K, 3)
+    point sets and (B,) bounds, in one compiled pass when numba is installed (the norm summed as
+    numpy sums three squares, (x₀² + x₁²) + x₂², so the answer is the same).
+    """
+    pts = np.asarray(points, dtype=float)
+    if not (HAVE_NUMBA and pts.ndim == 3 and pts.shape[2] == 3 and pts.shape[1] >= 1):
+        return bool(np.any(np.linalg.norm(hull_closest_points(pts), axis=1) <= bound))
+    edges, tris = _hull_subsets(pts.shape[1])
+    closest = np.empty((pts.shape[0], 3))
+    _hull_kernel(np.ascontiguousarray(pts), edges, tris, closest)
+    return bool(_any_within(closest, np.asarray(bound, dtype=float)))
+
+
+def _any_within(closest: np.ndarray, bound: np.ndarray) -> bool:
+    for b in range(closest.shape[0]):
+        c0, c1, c2 = closest[b, 0], closest[b, 1], closest[b, 2]
+        if math.sqrt((c0 * c0 + c1 * c1) + c2 * c2) <= bound[b]:
+            return True
+    return False
+
+
 def _hull_closest_numpy(pts: np.ndarray, edges: np.ndarray, tris: np.ndarray) -> np.ndarray:
     """:func:`hull_closest_points` in numpy: (B, K, d) point sets (m) -> (B, d) m."""
     b, _, d = pts.shape
@@ -456,6 +481,7 @@ if HAVE_NUMBA:
     _restriction_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_restriction_kernel)
     _dot3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(_dot3)
     _hull_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_hull_kernel)
+    _any_within = numba.njit(cache=True, fastmath=False, nogil=True)(_any_within)
 
 
 def hull_closest_point(points: np.ndarray) -> np.ndarray:

@@ -209,3 +209,19 @@ def test_bad_shapes_raise_naming_the_argument():
         bernstein.hull_closest_points(np.zeros((3, 4)))
     with pytest.raises(ValueError, match="u0, u1"):
         bernstein.restriction_matrices(7, np.zeros(2), np.zeros(3))
+
+
+def test_any_hull_within_answers_as_the_numpy_norm_of_the_closest_points(monkeypatch):
+    rng = np.random.default_rng(31)
+    cases = []
+    for _ in range(300):
+        pts = rng.normal(size=(int(rng.integers(1, 6)), 8, 3)) * 3.0 + rng.normal(size=3) * 2.0
+        dist = np.linalg.norm(bernstein.hull_closest_points(pts), axis=1)
+        k = int(rng.integers(dist.size))
+        bound = dist + rng.choice([-1.0, 1.0]) * rng.random(dist.size)
+        bound[k] = np.nextafter(dist[k], rng.choice([-np.inf, np.inf]))  # one ulp either side
+        cases.append((pts, bound, bool(np.any(dist <= bound))))
+    assert {want for *_, want in cases} == {True, False}
+    for numba_on in (True, False):
+        monkeypatch.setattr(bernstein, "HAVE_NUMBA", numba_on and bernstein.HAVE_NUMBA)
+        assert all(bernstein.any_hull_within(p, b) == want for p, b, want in cases)

@@ -229,8 +229,7 @@ def intervals(
         # distances in the separation metric ‖S x‖ <= max(S)·‖x‖.
         reach = max(1.0, float(scale.max())) * limits.v_max * (np.minimum(b, t_hor) - t_s)
         reach = reach + limits.d_min
-        dist = np.linalg.norm(bernstein.hull_closest_points((q - p0) * scale), axis=1)
-        if not np.any(dist <= reach + 1e-9):
+        if not bernstein.any_hull_within((q - p0) * scale, reach + 1e-9):
             continue  # culled: it cannot come within d_min during the horizon
         per_nb.append((*_own_pieces(ks, t_s, h, m), q))
     if not per_nb:
