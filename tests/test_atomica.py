@@ -645,3 +645,28 @@ def test_restricted_separation_rows_kernel_sums_as_the_einsums_do():
         qp._restricted_rows(rmat, a_seg, f_seg, x_init, q_lin, q_off)
         assert q_lin.tobytes() == np.einsum("qij,qjn->qin", rmat, a_seg).tobytes()
         assert q_off.tobytes() == np.einsum("qij,qjp,pd->qid", rmat, f_seg, x_init).tobytes()
+
+
+@pytest.mark.skipif(not bernstein.HAVE_NUMBA, reason="the kernels are compiled by numba")
+def test_qp_input_kernels_build_the_numpy_hessian_bounds_and_polytope_test():
+    """Bit for bit, the signed zeros of the Hessian's off-diagonal blocks included."""
+    rng = np.random.default_rng(29)
+    for trial in range(200):
+        nz, rows = int(rng.integers(2, 30)), int(rng.integers(1, 40))
+        q_snap, outer = rng.normal(size=(nz, nz)), rng.normal(size=(nz, nz))
+        k, c_snap, w = (float(x) for x in rng.uniform(0.1, 3.0, 3))
+        hz = k * (c_snap * q_snap + w * outer)
+        want = np.multiply(qp._EYE3[:, None, :, None], hz[None, :, None, :]).reshape(3 * nz, -1)
+        got = np.full((3 * nz, 3 * nz), np.nan)
+        qp._block_hessian(k, c_snap, q_snap, w, outer, got)
+        assert got.tobytes() == want.tobytes()
+        b_poly = np.broadcast_to(rng.uniform(0.5, 2.0, rows)[:, None], (rows, qp.POLYTOPE_FACETS))
+        off = rng.normal(size=b_poly.shape)
+        cur = b_poly - off + rng.normal(size=b_poly.shape) * (0.5 if trial % 2 else 1e-9)
+        uba = np.full(b_poly.size + 5, 7.0)
+        qp._poly_upper(b_poly, 1.0 - qp.POLY_SHRINK, cur, off, uba)
+        want_uba = (np.maximum(b_poly * (1.0 - qp.POLY_SHRINK), cur + off) - off).ravel()
+        assert uba[: b_poly.size].tobytes() == want_uba.tobytes()
+        assert np.all(uba[b_poly.size :] == 7.0)  # the separation rows' bounds are left alone
+        inside = bool(np.all(cur + off <= b_poly * (1.0 + qp.POLY_TOL)))
+        assert qp._within_polytope(cur, off, b_poly, 1.0 + qp.POLY_TOL) == inside

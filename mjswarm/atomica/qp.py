@@ -271,6 +271,43 @@ def _restricted_rows(
                 q_off[q, i, d] = acc
 
 
+def _block_hessian(
+    k: float, c_snap: float, q_snap: np.ndarray, w: float, last_outer: np.ndarray, out: np.ndarray
+) -> None:
+    """Fill out (3 nz, 3 nz) = I₃ ⊗ H_z, H_z = k·(c_snap·Q + w·L), as _solve's numpy path does.
+
+    Every entry is the product E[a, b]·H_z[i, j] np.multiply forms, off-diagonal zeros (with
+    their signs) included.
+    """
+    nz = q_snap.shape[0]
+    for i in range(nz):
+        for j in range(nz):
+            h = k * (c_snap * q_snap[i, j] + w * last_outer[i, j])
+            for a in range(3):
+                for b in range(3):
+                    out[a * nz + i, b * nz + j] = (1.0 if a == b else 0.0) * h
+
+
+def _poly_upper(
+    b_poly: np.ndarray, factor: float, cur: np.ndarray, off: np.ndarray, uba: np.ndarray
+) -> None:
+    """Fill uba[:R·F] = max(b·factor, cur + off) − off, row-major (as np.maximum: NaN wins)."""
+    facets = b_poly.shape[1]
+    for r in range(b_poly.shape[0]):
+        for f in range(facets):
+            x, y = b_poly[r, f] * factor, cur[r, f] + off[r, f]
+            uba[r * facets + f] = (x if (x >= y or x != x) else y) - off[r, f]
+
+
+def _within_polytope(cur: np.ndarray, off: np.ndarray, b_poly: np.ndarray, factor: float) -> bool:
+    """np.all(cur + off <= b_poly·factor): the iterate lies in the polytope (False on NaN)."""
+    for r in range(cur.shape[0]):
+        for f in range(cur.shape[1]):
+            if not cur[r, f] + off[r, f] <= b_poly[r, f] * factor:
+                return False
+    return True
+
+
 def _row_matrix(q_lin: np.ndarray, a_dir: np.ndarray, out: np.ndarray) -> None:
     """out[8q + k, nz·d + n] = q_lin[q, k, n]·a_dir[q, d] (SeparationRows.matrix)."""
     nz = q_lin.shape[2]
@@ -345,6 +382,11 @@ def _separation_values(
 
 if bernstein.HAVE_NUMBA:
     _row_matrix = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_row_matrix)
+    _block_hessian = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_block_hessian)
+    _poly_upper = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_poly_upper)
+    _within_polytope = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(
+        _within_polytope
+    )
     _restricted_rows = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(
         _restricted_rows
     )
@@ -521,11 +563,16 @@ class QPSession:
             )
         )
         self.a_dir = np.zeros((iv.seg.size, 3))
+        self.hess = np.empty((3 * nz, 3 * nz))  # each solve's Hessian, written in place
 
     def step(self, x0: np.ndarray, a_dir: np.ndarray, rhs: np.ndarray) -> Step:
         """The QP at x0 if x0 lies in the polytope, else an Ipopt iteration."""
         poly_cur = self.qshape.poly_values(x0.reshape(self.qshape.nz, 3, order="F"))
-        if np.all(poly_cur + self.poly_off <= self.b_poly * (1.0 + POLY_TOL)):
+        if bernstein.HAVE_NUMBA:
+            inside = _within_polytope(poly_cur, self.poly_off, self.b_poly, 1.0 + POLY_TOL)
+        else:
+            inside = bool(np.all(poly_cur + self.poly_off <= self.b_poly * (1.0 + POLY_TOL)))
+        if inside:
             step = Step(iter(()), SolverWork("qp", self.sub.n_intervals))
             step.candidates = self._solve(x0, a_dir, rhs, poly_cur, step.work)
             return step
@@ -575,13 +622,18 @@ class QPSession:
         e0 = qs.a_last @ zz + self.g_goal  # (3,) scaled terminal error of the current iterate
         s0 = math.sqrt(float(e0 @ e0) + fixed[4] ** 2)
         w = fixed[3] / (2.0 * s0)  # majoriser: ρ_l (‖e‖² − ‖e0‖²) / (2 s0) + const
-        hz = 2.0 * scale * (c_snap * qs.q_snap + w * qs.last_outer)
-        hess = np.multiply(_EYE3[:, None, :, None], hz[None, :, None, :]).reshape(3 * nz, 3 * nz)
         grad = 2.0 * scale * (c_snap * self.g_snap_init + w * self.g_goal_outer)  # (nz, 3)
-        cur = poly_cur + self.poly_off
-        self.uba[: qs.n_poly] = (
-            np.maximum(self.b_poly * (1.0 - POLY_SHRINK), cur) - self.poly_off
-        ).ravel()
+        if bernstein.HAVE_NUMBA:  # the numpy expressions below, elementwise, in one pass each
+            hess = self.hess
+            _block_hessian(2.0 * scale, c_snap, qs.q_snap, w, qs.last_outer, hess)
+            _poly_upper(self.b_poly, 1.0 - POLY_SHRINK, poly_cur, self.poly_off, self.uba)
+        else:
+            hz = 2.0 * scale * (c_snap * qs.q_snap + w * qs.last_outer)
+            hess = np.multiply(_EYE3[:, None, :, None], hz[None, :, None, :]).reshape(3 * nz, -1)
+            cur = poly_cur + self.poly_off
+            self.uba[: qs.n_poly] = (
+                np.maximum(self.b_poly * (1.0 - POLY_SHRINK), cur) - self.poly_off
+            ).ravel()
         self.a_dir = a_dir
         iv = sub.iv
         if iv.rmat.shape[0]:
