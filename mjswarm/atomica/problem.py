@@ -215,7 +215,8 @@ def intervals(
     t_hor = t_s + m * h
     own_knots = t_s + h * np.arange(m + 1)
     scale = limits.separation_scale
-    reach_max = max(1.0, float(scale.max())) * limits.v_max * (t_hor - t_s) + limits.d_min
+    speed = max(1.0, float(scale.max())) * limits.v_max  # m/s, in the separation metric
+    reach_max = speed * (t_hor - t_s) + limits.d_min
     per_nb = []
     far = beyond_boxes(neighbours, p0, reach_max + 1e-9 + BOX_MARGIN, scale)
     for nb, out_of_reach in zip(neighbours, far, strict=True):
@@ -227,8 +228,7 @@ def intervals(
         q = nb.pieces_on(ks)
         # Cull: the own curve stays within v_max·(t − t_s) of p0 (and hovers after the horizon);
         # distances in the separation metric ‖S x‖ <= max(S)·‖x‖.
-        reach = max(1.0, float(scale.max())) * limits.v_max * (np.minimum(b, t_hor) - t_s)
-        reach = reach + limits.d_min
+        reach = speed * (np.minimum(b, t_hor) - t_s) + limits.d_min
         if not bernstein.any_hull_within((q - p0) * scale, reach + 1e-9):
             continue  # culled: it cannot come within d_min during the horizon
         per_nb.append((*_own_pieces(ks, t_s, h, m), q))

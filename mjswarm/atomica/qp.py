@@ -595,15 +595,17 @@ class QPSession:
     def _row_values(self, x: np.ndarray) -> np.ndarray:
         """A x from the structure: polytope rows n·(D z_d), separation rows a·(R A_s z)."""
         zz = x.reshape(self.qshape.nz, 3, order="F")
-        poly = ((self.qshape.d_va @ zz) @ POLY_N.T).ravel()
+        d_va = self.qshape.d_va
         if not self.sub.iv.seg.size:
-            return poly
+            return ((d_va @ zz) @ POLY_N.T).ravel()
         q_lin, a_dir = self.sep.q_lin, self.a_dir
         if bernstein.HAVE_NUMBA and q_lin.flags.c_contiguous and a_dir.flags.c_contiguous:
-            out = np.empty(poly.size + q_lin.shape[0] * NP)
-            out[: poly.size] = poly
-            _separation_values(q_lin, zz, a_dir, out[poly.size :])
+            n_poly = d_va.shape[0] * POLYTOPE_FACETS
+            out = np.empty(n_poly + q_lin.shape[0] * NP)
+            np.matmul(d_va @ zz, POLY_N.T, out=out[:n_poly].reshape(d_va.shape[0], -1))
+            _separation_values(q_lin, zz, a_dir, out[n_poly:])
             return out
+        poly = ((d_va @ zz) @ POLY_N.T).ravel()
         own = np.einsum("qkn,nd->qkd", q_lin, zz)  # numpy: the kernel's reference (tested)
         return np.concatenate((poly, np.einsum("qkd,qd->qk", own, a_dir).ravel()))
 
