@@ -17,9 +17,12 @@ the latency δ_opt between the start of a replan and its publication.
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -125,10 +128,31 @@ def run_mission(
         scenario = scenario.with_options(seed=int(seed))
     drone_params = scenario.resolve_params(params)
     mission = _Mission(scenario, drone_params, record_path, wall_limit, check_invariant, watch)
+    with _collector_frozen():
+        try:
+            return mission.run()
+        except Exception as err:  # noqa: BLE001 - a solver/physics exception is a failed flight
+            return mission.result("error", f"{type(err).__name__}: {err}")
+
+
+@contextmanager
+def _collector_frozen() -> Iterator[None]:
+    """Keep the cyclic garbage collector off the objects that existed before the mission.
+
+    A full collection walks every object of the process (libraries: ~250k objects, ~0.1 s),
+    and a 24-drone mission allocates enough to trigger one. None of those objects is the
+    mission's garbage, so they are set aside (gc.freeze) while it flies and given back after
+    (gc.unfreeze); the mission's own objects are collected as before. A process that froze
+    objects itself keeps its freeze untouched (nothing is done then).
+    """
+    if gc.get_freeze_count():
+        yield
+        return
+    gc.freeze()
     try:
-        return mission.run()
-    except Exception as err:  # noqa: BLE001 - a solver/physics exception is a failed flight
-        return mission.result("error", f"{type(err).__name__}: {err}")
+        yield
+    finally:
+        gc.unfreeze()
 
 
 class _Mission:

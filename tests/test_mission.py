@@ -146,3 +146,30 @@ def test_qp_planner_backend_flies_safely(scenario: Scenario) -> None:
 def test_unknown_planner_backend_is_bad_input() -> None:
     with pytest.raises(ValueError, match="simulation.planner"):
         base_task(0).with_options(planner="simplex")
+
+
+def test_a_mission_sets_the_older_objects_aside_from_the_collector_and_gives_them_back():
+    import gc
+
+    from mjswarm import mission as mission_module
+
+    seen = []
+    orig = mission_module._Mission.run
+
+    def run(self):
+        seen.append(gc.get_freeze_count())
+        return orig(self)
+
+    try:
+        mission_module._Mission.run = run
+        assert gc.get_freeze_count() == 0
+        assert run_mission(base_task(0), DEFAULT_PARAMS).success
+        assert seen[-1] > 0 and gc.get_freeze_count() == 0  # frozen while it flew, then back
+        gc.freeze()  # the caller's own freeze is left as it is
+        mine = gc.get_freeze_count()
+        assert run_mission(base_task(0), DEFAULT_PARAMS).success
+        # not frozen further, not given back (frozen objects that die leave the count)
+        assert 0.99 * mine < seen[-1] <= mine and 0.99 * mine < gc.get_freeze_count() <= mine
+    finally:
+        mission_module._Mission.run = orig
+        gc.unfreeze()
