@@ -58,6 +58,36 @@ def _clip01(x: float) -> float:
     return 1.0 if x > 1.0 else x
 
 
+def _durations(knots: np.ndarray, h: np.ndarray) -> int:
+    """Fill h with knots[1:] − knots[:-1]; 0 if a knot is not finite, 1 if some h <= 0, else 2."""
+    for i in range(knots.shape[0]):
+        if not math.isfinite(knots[i]):
+            return 0
+    increasing = True
+    for i in range(h.shape[0]):
+        h[i] = knots[i + 1] - knots[i]
+        increasing = increasing and h[i] > 0.0
+    return 2 if increasing else 1
+
+
+def _all_finite(x: np.ndarray) -> bool:
+    for v in x:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def _bounds(pts: np.ndarray, out: np.ndarray) -> None:
+    """Fill out (2, 3) with the per-axis min and max of pts (K, 3) (finite: a trajectory's)."""
+    for d in range(3):
+        lo = hi = pts[0, d]
+        for k in range(1, pts.shape[0]):
+            x = pts[k, d]
+            lo = x if x < lo else lo
+            hi = x if x > hi else hi
+        out[0, d], out[1, d] = lo, hi
+
+
 def _locate(
     knots: np.ndarray,
     h: np.ndarray,
@@ -163,6 +193,9 @@ def _assemble_pieces(
 if bernstein.HAVE_NUMBA:
     _clip01 = bernstein.numba.njit(cache=True, nogil=True, inline="always")(_clip01)
     _locate = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_locate)
+    _durations = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_durations)
+    _bounds = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_bounds)
+    _all_finite = bernstein.numba.njit(cache=True, nogil=True)(_all_finite)
     _piece_kinds = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_piece_kinds)
     _assemble_pieces = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(
         _assemble_pieces
@@ -185,14 +218,20 @@ class Trajectory:
         c = np.array(ctrl, dtype=float)
         if k.ndim != 1 or k.size < 2:
             raise ValueError(f"knots: expected a (m+1,) array with m >= 1, got shape {k.shape}")
-        if not np.isfinite(k).all():
+        h = np.empty(k.size - 1)  # (m,) s, segment durations (private: never handed out)
+        if bernstein.HAVE_NUMBA:
+            knots_ok = _durations(k, h)  # np.diff's differences, and the two checks below
+        else:
+            finite = bool(np.isfinite(k).all())
+            h[:] = np.diff(k)
+            knots_ok = 0 if not finite else (1 if (h <= 0).any() else 2)
+        if knots_ok == 0:
             raise ValueError("knots: expected finite times (s)")
-        h = np.diff(k)  # (m,) s, segment durations (private: never handed out)
-        if (h <= 0).any():
+        if knots_ok == 1:
             raise ValueError("knots: expected strictly increasing times (s)")
         if c.shape != (k.size - 1, DEGREE + 1, 3):
             raise ValueError(f"ctrl: expected shape ({k.size - 1}, {DEGREE + 1}, 3), got {c.shape}")
-        if not np.isfinite(c).all():
+        if not (_all_finite(c.reshape(-1)) if bernstein.HAVE_NUMBA else np.isfinite(c).all()):
             raise ValueError("ctrl: expected finite control points (m)")
         k.setflags(write=False)
         c.setflags(write=False)
@@ -272,7 +311,11 @@ class Trajectory:
         """
         if self._box is None:
             pts = self.ctrl.reshape(-1, 3)
-            self._box = np.stack((pts.min(axis=0), pts.max(axis=0)))
+            if bernstein.HAVE_NUMBA:  # min and max are exact: the same box either way
+                self._box = np.empty((2, 3))
+                _bounds(pts, self._box)
+            else:
+                self._box = np.stack((pts.min(axis=0), pts.max(axis=0)))
             self._box.setflags(write=False)
         return self._box[0], self._box[1]
 

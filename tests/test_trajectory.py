@@ -118,9 +118,22 @@ def test_continuity_gap_detects_jumps():
         ([0.0, 1.0], np.full((1, 8, 3), np.inf), "ctrl"),
     ],
 )
-def test_bad_input_raises_naming_the_argument(knots, ctrl, name):
+@pytest.mark.parametrize("compiled", [True, False])
+def test_bad_input_raises_naming_the_argument(monkeypatch, knots, ctrl, name, compiled):
+    monkeypatch.setattr(bernstein, "HAVE_NUMBA", compiled and bernstein.HAVE_NUMBA)
     with pytest.raises(ValueError, match=name):
         Trajectory(knots, ctrl)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_knot_checks_name_their_fault_first_and_keep_the_durations(monkeypatch, compiled):
+    monkeypatch.setattr(bernstein, "HAVE_NUMBA", compiled and bernstein.HAVE_NUMBA)
+    with pytest.raises(ValueError, match="knots: expected finite"):  # before the order
+        Trajectory([0.0, np.inf, 0.5], np.zeros((1, 8, 3)))
+    with pytest.raises(ValueError, match="knots: expected strictly increasing"):  # before ctrl
+        Trajectory([0.0, 1.0, 1.0], np.zeros((1, 8, 3)))
+    knots = np.cumsum(np.random.default_rng(2).uniform(0.1, 1.0, 7))
+    assert Trajectory(knots, np.zeros((6, 8, 3)))._h.tobytes() == np.diff(knots).tobytes()
 
 
 def test_hover_rejects_bad_position_and_duration():
@@ -181,3 +194,17 @@ def test_sample_rejects_non_finite_times_naming_t(monkeypatch, compiled):
     for bad in (np.nan, np.inf, [0.5, -np.inf]):
         with pytest.raises(ValueError, match="^t: expected finite times"):
             traj.sample(bad)
+
+
+def test_the_compiled_box_is_the_numpy_min_and_max(monkeypatch):
+    rng = np.random.default_rng(5)
+    cases = [Trajectory(*random_pieces(rng)) for _ in range(50)]
+    cases.append(Trajectory.hover(np.array([1.0, -2.0, 0.5]), 0.0))
+    boxes = [t.box_array().copy() for t in cases]
+    monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
+    for t, box in zip(cases, boxes, strict=True):
+        fresh = Trajectory(t.knots, t.ctrl)
+        assert fresh.box_array().tobytes() == box.tobytes()
+        assert not fresh.box_array().flags.writeable
+        lo, hi = fresh.box()
+        assert np.array_equal(lo, t.ctrl.reshape(-1, 3).min(axis=0)) and np.array_equal(hi, box[1])
