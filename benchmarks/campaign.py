@@ -14,8 +14,9 @@ Usage: python benchmarks/campaign.py [--evaluations N] [--workers W] [--sizes 10
    again on the same executor with no optimiser.
 
 The baseline is older code (git ``--baseline-ref``, exported with ``git archive`` into a temporary
-folder and run in subprocesses in the same run): its decision at each size (``--baseline-sizes``;
-its own benchmarks/tuning.py measure) and the same campaigns. For issue 23, pass the last commit of
+folder, warmed by one mission so that its compiled kernels are cached, and run in subprocesses in
+the same run): its decision at each size (``--baseline-sizes``; its own benchmarks/tuning.py
+measure) and the same campaigns. For issue 23, pass the last commit of
 the round-by-round loop (``--baseline-ref c0cd859 --baseline-sizes ""``). Prints figures and ends
 with one JSON line.
 """
@@ -130,6 +131,25 @@ def export_baseline(ref: str, into: Path) -> Path:
     into.mkdir(parents=True, exist_ok=True)
     subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
     return into
+
+
+_WARM = (
+    "from mjswarm.mission import run_mission\n"
+    "from mjswarm.scenario import base_task\n"
+    "run_mission(base_task(3))\n"
+)  # one mission of several drones: it compiles every kernel a campaign's missions use
+
+
+def warm_baseline(root: Path) -> None:
+    """Fly one mission from the exported tree, so that its numba kernels are compiled and cached.
+
+    An export is a fresh folder: without this, every campaign worker of the baseline compiles its
+    kernels cold (seconds each) inside its first evaluations, which slows the old code's
+    evaluations and so flatters its worker utilisation.
+    """
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    cmd = [sys.executable, "-c", _WARM]
+    subprocess.run(cmd, cwd=root, env=env, capture_output=True, check=True)
 
 
 def baseline_decisions(root: Path, sizes: list[int]) -> dict[str, float]:
@@ -291,6 +311,7 @@ def main() -> None:
         baseline: dict[str, float] = {}
         if not args.no_baseline:
             old_root = export_baseline(args.baseline_ref, tmp / "baseline")
+            warm_baseline(old_root)
             bsizes = [int(s) for s in args.baseline_sizes.split(",") if s]
             baseline = baseline_decisions(old_root, bsizes)
             for key, s in baseline.items():
