@@ -171,3 +171,15 @@ def test_plans_keep_above_the_floor_where_the_way_down_is_shorter() -> None:
     assert res.trajectory.final_position[2] == pytest.approx(FLOOR_Z, abs=1e-3)
     qp_plan = plan(own, 0.0, np.array([1.0, 0.0, -2.0]), [], params, max_iterations=10)
     assert qp_plan.trajectory.ctrl[..., 2].min() < 0  # the QP, without a floor, goes through it
+
+
+def test_the_cached_objective_pattern_gives_the_dense_constructions_matrix():
+    shape = socp.SOCPShape(3, ())
+    dense = shape.p_snap
+    for weight in (1.0, 0.37, 2.5e3, 1e-310, 0.0, np.inf, np.nan):
+        with np.errstate(invalid="ignore"):  # inf·0: the dense construction's own NaNs
+            want = socp.sparse.csc_matrix(np.triu(np.pad(weight * dense, ((0, 1), (0, 1)))))
+            got = shape.objective_matrix(weight)
+        assert got.shape == want.shape
+        for part in ("data", "indices", "indptr"):
+            assert getattr(got, part).tobytes() == getattr(want, part).tobytes(), (weight, part)

@@ -69,9 +69,24 @@ class SOCPShape:
         self.a_soc = sparse.csc_matrix(soc)
         self.cones = [clarabel.SecondOrderConeT(5), *[clarabel.SecondOrderConeT(4)] * n_va]
         self.p_snap = np.kron(eye3, qs.q_snap)  # (3 nz, 3 nz) per unit of 2·scale·c_snap
+        self.p_upper = sparse.csc_matrix(np.triu(np.pad(self.p_snap, ((0, 1), (0, 1)))))
         # The floor: the altitude of every control point (the curve by its hull) >= FLOOR_Z.
         self.a_floor = np.zeros((NP * m, 3 * nz))
         self.a_floor[:, 2 * nz :] = qs.layout.A
+
+
+    def objective_matrix(self, weight: float) -> sparse.csc_matrix:
+        """The upper triangle of weight·P_snap (padded for t) in CSC: Clarabel's P.
+
+        The entries are weight·p of the cached pattern: the products the dense construction
+        forms, in its order. If one of them is zero where p is not (an underflow), or the weight
+        is not finite (0·inf), the pattern would differ, and the dense construction is used.
+        """
+        upper = self.p_upper
+        data = weight * upper.data if np.isfinite(weight) else None
+        if data is None or np.count_nonzero(data) != data.size:
+            return sparse.csc_matrix(np.triu(np.pad(weight * self.p_snap, ((0, 1), (0, 1)))))
+        return sparse.csc_matrix((data, upper.indices, upper.indptr), shape=upper.shape)
 
 
 class SOCPSession:
@@ -125,7 +140,7 @@ class SOCPSession:
         qs, fixed = shape.qp, sub.fixed
         scale = fixed[8]
         weight = 2.0 * scale * fixed[5]  # 2 · objective scale · c_snap
-        p_mat = sparse.csc_matrix(np.triu(np.pad(weight * shape.p_snap, ((0, 1), (0, 1)))))
+        p_mat = shape.objective_matrix(weight)
         q = np.empty(shape.n_x)
         q[:-1] = (weight * (qs.g_snap @ sub.x_init)).ravel(order="F")
         q[-1] = scale * fixed[3]  # ρ / L
