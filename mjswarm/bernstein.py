@@ -362,6 +362,14 @@ def any_hull_within(points: np.ndarray, bound: np.ndarray) -> bool:
     return bool(_any_within(closest, np.asarray(bound, dtype=float)))
 
 
+def all_finite(x: np.ndarray) -> bool:
+    """True if every element of the 1-D array ``x`` is finite (compiled: no temporary arrays)."""
+    for v in x:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
 def _any_within(closest: np.ndarray, bound: np.ndarray) -> bool:
     for b in range(closest.shape[0]):
         c0, c1, c2 = closest[b, 0], closest[b, 1], closest[b, 2]
@@ -482,6 +490,7 @@ if HAVE_NUMBA:
     _dot3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(_dot3)
     _hull_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_hull_kernel)
     _any_within = numba.njit(cache=True, fastmath=False, nogil=True)(_any_within)
+    all_finite = numba.njit(cache=True, nogil=True)(all_finite)
 
 
 def hull_closest_point(points: np.ndarray) -> np.ndarray:

@@ -312,10 +312,11 @@ class _Mission:
         ``fresh`` (new arrivals), ``alarm``, ``fresh_alarm`` (new excursions), ``err`` and
         ``quiet_counts`` (their numbers). False if a check may fire: nothing has changed then.
         """
+        live = self.live
         ok, self.sep_now, arrivals, excursions = monitor.step_checks(
-            self.live, self.sc.goals, self.ref[0], self.swarm.warning_counters,
-            self.swarm.bad_warnings, self.step_limits, self.best_dist, self.arrived, self.alarm,
-            self.fresh, self.fresh_alarm, self.err,
+            live.pos, live.vel, live.quat, live.omega, self.sc.goals, self.ref[0],
+            self.swarm.warning_counters, self.swarm.bad_warnings, self.step_limits,
+            self.best_dist, self.arrived, self.alarm, self.fresh, self.fresh_alarm, self.err,
         )  # fmt: skip
         self.quiet_counts = (arrivals, excursions)
         return ok

@@ -114,7 +114,7 @@ def excursions(err: np.ndarray, alarm: np.ndarray, threshold: float, fresh: np.n
     return count
 
 
-def _step_checks(
+def step_checks(
     pos: np.ndarray,
     vel: np.ndarray,
     quat: np.ndarray,
@@ -131,7 +131,17 @@ def _step_checks(
     fresh_excursions: np.ndarray,
     err: np.ndarray,
 ) -> tuple[bool, float, int, int]:
-    """One step of every monitor when nothing failed; see :func:`step_checks`."""
+    """The mission's per-step monitors in one pass, when no failure check fires.
+
+    If none of MuJoCo's bad-state ``warnings`` counters (at ``bad_warnings``) is set, the state
+    (pos, vel, quat, omega: (N, 3) or (N, 4), views of the physics state do) is finite, no drone
+    is tilted past ``limits[0]`` (cos) and the smallest pairwise distance is at least
+    ``limits[1]`` m, it does this step's work of :func:`distances`, :func:`arrivals` (radius
+    ``limits[2]`` m, speed ``limits[3]`` m/s) and :func:`excursions` (``limits[4]`` m) in place,
+    with the same values, and returns (True, separation m, new arrivals, new excursions);
+    ``err`` (N,) gets the tracking errors (m).
+    Otherwise it changes nothing and returns (False, ...): the caller takes the full path.
+    """
     for w in range(bad_warnings.shape[0]):
         if warnings[bad_warnings[w]]:
             return False, math.nan, 0, 0
@@ -167,36 +177,6 @@ def _step_checks(
     return True, sep, n_arrivals, n_excursions
 
 
-def step_checks(
-    state: Any,
-    goals: np.ndarray,
-    ref: np.ndarray,
-    warnings: np.ndarray,
-    bad_warnings: np.ndarray,
-    limits: np.ndarray,
-    best: np.ndarray,
-    arrived: np.ndarray,
-    alarm: np.ndarray,
-    fresh_arrivals: np.ndarray,
-    fresh_excursions: np.ndarray,
-    err: np.ndarray,
-) -> tuple[bool, float, int, int]:
-    """The mission's per-step monitors in one pass, when no failure check fires.
-
-    If none of MuJoCo's bad-state ``warnings`` counters (at ``bad_warnings``) is set, the state
-    (pos, vel, quat, omega of ``state``) is finite, no drone is tilted past ``limits[0]`` (cos)
-    and the smallest pairwise distance is at least ``limits[1]`` m, it does this step's work of
-    :func:`distances`, :func:`arrivals` (radius ``limits[2]`` m, speed ``limits[3]`` m/s) and
-    :func:`excursions` (``limits[4]`` m) in place, with the same values, and returns (True,
-    separation m, new arrivals, new excursions); ``err`` (N,) gets the tracking errors (m).
-    Otherwise it changes nothing and returns (False, ...): the caller takes the full path.
-    """
-    return _step_checks(
-        state.pos, state.vel, state.quat, state.omega, goals, ref, warnings, bad_warnings,
-        limits, best, arrived, alarm, fresh_arrivals, fresh_excursions, err,
-    )  # fmt: skip
-
-
 def take_reference(block: np.ndarray, index: np.ndarray, out: np.ndarray) -> None:
     """out[:, i] = block[:, i, index[i]]: every drone's sampled reference at this step (a copy).
 
@@ -224,7 +204,7 @@ if HAVE_NUMBA:
     _distances = numba.njit(cache=True, fastmath=False, nogil=True)(_distances)
     _all_finite = numba.njit(cache=True, nogil=True, inline="always")(_all_finite)
     _health = numba.njit(cache=True, fastmath=False, nogil=True)(_health)
-    _step_checks = numba.njit(cache=True, fastmath=False, nogil=True)(_step_checks)
+    step_checks = numba.njit(cache=True, fastmath=False, nogil=True)(step_checks)
 
 
 def health(state: Any, max_tilt_cos: float) -> tuple[bool, bool, int]:

@@ -93,8 +93,8 @@ class Swarm:
         qpos = self.data.qpos.reshape(n, 7)
         qvel = self.data.qvel.reshape(n, 6)
         self._pos, self._quat = qpos[:, 0:3], qpos[:, 3:7]
-        self._warning_number = self.data.warning.number  # a view: read per step without a lookup
-        self.warning_counters = self._warning_number  # (mjNWARNING,) MuJoCo's, live
+        # (mjNWARNING,) MuJoCo's warning counters, a view: read per step without a lookup
+        self.warning_counters = self.data.warning.number
         self.bad_warnings = np.array(_BAD_STATE_INDEX)  # the counters that mean a bad state
         self._vel, self._omega = qvel[:, 0:3], qvel[:, 3:6]
         # The current state as views of MuJoCo's arrays: every step changes it; state() copies.
@@ -215,7 +215,7 @@ class Swarm:
 
     def flagged(self) -> bool:
         """True if MuJoCo raised one of its bad-state warnings since the start (counters only)."""
-        number = self._warning_number
+        number = self.warning_counters
         return any(number[w] for w in _BAD_STATE_INDEX)  # a few scalar reads, once per step
 
     def warning_messages(self) -> list[str]:

@@ -70,13 +70,6 @@ def _durations(knots: np.ndarray, h: np.ndarray) -> int:
     return 2 if increasing else 1
 
 
-def _all_finite(x: np.ndarray) -> bool:
-    for v in x:
-        if not math.isfinite(v):
-            return False
-    return True
-
-
 def _bounds(pts: np.ndarray, out: np.ndarray) -> None:
     """Fill out (2, 3) with the per-axis min and max of pts (K, 3) (finite: a trajectory's)."""
     for d in range(3):
@@ -195,7 +188,6 @@ if bernstein.HAVE_NUMBA:
     _locate = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_locate)
     _durations = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_durations)
     _bounds = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_bounds)
-    _all_finite = bernstein.numba.njit(cache=True, nogil=True)(_all_finite)
     _piece_kinds = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(_piece_kinds)
     _assemble_pieces = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)(
         _assemble_pieces
@@ -231,7 +223,7 @@ class Trajectory:
             raise ValueError("knots: expected strictly increasing times (s)")
         if c.shape != (k.size - 1, DEGREE + 1, 3):
             raise ValueError(f"ctrl: expected shape ({k.size - 1}, {DEGREE + 1}, 3), got {c.shape}")
-        if not (_all_finite(c.reshape(-1)) if bernstein.HAVE_NUMBA else np.isfinite(c).all()):
+        if not bernstein.all_finite(c.reshape(-1)):
             raise ValueError("ctrl: expected finite control points (m)")
         k.setflags(write=False)
         c.setflags(write=False)

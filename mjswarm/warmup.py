@@ -51,12 +51,10 @@ def warm_kernels() -> None:
     limits = np.array([0.0, 0.1, 0.1, 0.1, 0.3])
     for n in (1, 2):  # the swarm's state is a view of qpos, qvel: C-ordered for one drone only
         qpos, qvel = np.hstack((pos, quat))[:n], np.zeros((n, 6))
-        pos_n, quat_n, vel_n, omega_n = qpos[:, :3], qpos[:, 3:], qvel[:, :3], qvel[:, 3:]
-        live = SimpleNamespace(pos=pos_n, vel=vel_n, quat=quat_n, omega=omega_n)
+        live = (qpos[:, :3], qvel[:, :3], qpos[:, 3:], qvel[:, 3:])  # pos, vel, quat, omega
         ref = Reference(*np.zeros((5, n, 3)), np.zeros(n))
-        SE3Controller(n)(live.pos, live.vel, live.quat, live.omega, ref)
+        SE3Controller(n)(*live, ref)
         flags = np.zeros(n, dtype=bool)
-        monitor.step_checks(live, goals[:n], ref.pos, counters, np.arange(2), limits,
-                            np.ones(n), flags, flags.copy(), flags.copy(), flags.copy(),
-                            np.zeros(n))  # fmt: skip
+        arrays = (np.ones(n), flags, flags.copy(), flags.copy(), flags.copy(), np.zeros(n))
+        monitor.step_checks(*live, goals[:n], ref.pos, counters, np.arange(2), limits, *arrays)
     monitor.take_reference(np.zeros((5, 2, 4, 3)), np.zeros(2, dtype=int), np.zeros((5, 2, 3)))

@@ -128,7 +128,7 @@ def test_the_one_pass_step_checks_do_what_the_separate_monitors_do():
         arrays = [best, arrived, alarm, np.zeros(n, bool), np.zeros(n, bool), np.zeros(n)]
         before = [a.copy() for a in arrays]
         ok, sep, n_arr, n_exc = monitor.step_checks(
-            state, goals, ref, counters, bad, limits, *arrays
+            pos, vel, quat, omega, goals, ref, counters, bad, limits, *arrays
         )
         want_sep, dist, speed, err = monitor.distances(state.pos, state.vel, goals, ref)
         finite, moving, tilted = monitor.health(state, limits[0])

@@ -453,7 +453,7 @@ def qp_working_set(
             work.qp_row_work += float(rows) * x0.size**2
             work.qp_var_work += float(x0.size) ** 3
         z = dense_vector(sol["x"])
-        if idx.size == n_rows or not _all_finite(z):
+        if idx.size == n_rows or not bernstein.all_finite(z):
             return sol
         if not _add_violated(values(z), lba, uba, row_scale, keep):
             return sol
@@ -463,13 +463,6 @@ def qp_working_set(
 def dense_vector(value: ca.DM) -> np.ndarray:
     """A solver output (n, 1) as a numpy vector (n,), every element (3× faster than __array__)."""
     return np.array(value.elements())
-
-
-def _all_finite(x: np.ndarray) -> bool:
-    for v in x:
-        if not math.isfinite(v):
-            return False
-    return True
 
 
 def _working_rows(
@@ -527,7 +520,7 @@ def _add_violated(
 if bernstein.HAVE_NUMBA:
     _compile = bernstein.numba.njit(cache=True, fastmath=False, nogil=True)
     _tight_rows, _add_violated = _compile(_tight_rows), _compile(_add_violated)
-    _working_rows, _all_finite = _compile(_working_rows), _compile(_all_finite)
+    _working_rows = _compile(_working_rows)
 
 
 class QPSession:
