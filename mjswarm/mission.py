@@ -196,8 +196,6 @@ class _Mission:
         self.fresh = np.zeros(self.n, dtype=bool)  # (N,) this step's new arrivals
         self.fresh_alarm = np.zeros(self.n, dtype=bool)  # (N,) this step's new excursions
         self.err = np.zeros(self.n)  # (N,) m, this step's tracking errors (the quiet path's)
-        self.sep_now = math.inf  # m, this step's smallest pairwise distance (the quiet path's)
-        self.quiet_counts = (0, 0)  # the quiet path's new arrivals and excursions this step
         self.profile = resolve_profile(scenario.sim.compute_profile)
         self.profile.check(scenario.sim.planner, scenario.sim.compute)  # before anything flies
         self.plan_options = {
@@ -271,11 +269,11 @@ class _Mission:
             thrusts = self.swarm.step(self.reference)
             step += 1
             self.t = step * self.dt
-            quiet = self.watch is None and self.swarm.data.ncon == 0 and self._quiet_step()
+            quiet, sep_now, arrivals, excursions = self._quiet_step()
             if quiet:  # the same work as below, in one compiled pass (see _quiet_step)
-                self._observe(step, self.live, thrusts, self.sep_now)  # views: this step only
+                self._observe(step, self.live, thrusts, sep_now)  # views: this step only
                 self.last_pos = self.live.pos
-                if self.quiet_counts[0]:
+                if arrivals:
                     self._arrived(self.fresh)
             else:  # something may have failed, or a watch looks on: every check, in order
                 state = self.swarm.state()
@@ -293,7 +291,7 @@ class _Mission:
                 return self.result(None, "all drones reached their goals")
             if not quiet:
                 self._tracking(err)
-            elif self.quiet_counts[1]:
+            elif excursions:
                 self._excursions(self.fresh_alarm, self.err)
             if self._sample_progress():
                 self._standoffs()
@@ -304,22 +302,23 @@ class _Mission:
             if step % WALL_CHECK_STEPS == 0 and self._wall_exceeded():
                 return self.result("wall_limit", f"wall clock exceeded {self.wall_limit:g} s")
 
-    def _quiet_step(self) -> bool:
-        """This step's monitor arrays in one compiled pass, if no failure check fires.
+    def _quiet_step(self) -> tuple[bool, float, int, int]:
+        """This step's monitors in one compiled pass, if no failure check fires and none looks on.
 
         What distances, _failure and the kernels of _arrivals and _tracking do on a sound step,
-        with the same values (:func:`monitor.step_checks`): ``sep_now``, ``best_dist``,
-        ``fresh`` (new arrivals), ``alarm``, ``fresh_alarm`` (new excursions), ``err`` and
-        ``quiet_counts`` (their numbers). False if a check may fire: nothing has changed then.
+        with the same values (:func:`monitor.step_checks`): ``best_dist``, ``fresh`` (new
+        arrivals), ``alarm``, ``fresh_alarm`` (new excursions) and ``err`` in place; returns
+        (True, separation m, new arrivals, new excursions). (False, ...) if a check may fire
+        (a contact in the collision pass among them) or a watch looks on: nothing has changed.
         """
+        if self.watch is not None or self.swarm.data.ncon:
+            return False, math.nan, 0, 0
         live = self.live
-        ok, self.sep_now, arrivals, excursions = monitor.step_checks(
+        return monitor.step_checks(
             live.pos, live.vel, live.quat, live.omega, self.sc.goals, self.ref[0],
             self.swarm.warning_counters, self.swarm.bad_warnings, self.step_limits,
             self.best_dist, self.arrived, self.alarm, self.fresh, self.fresh_alarm, self.err,
         )  # fmt: skip
-        self.quiet_counts = (arrivals, excursions)
-        return ok
 
     def _observe(self, step: int, state: Any, thrusts: np.ndarray, sep_now: float) -> None:
         """Track the minimum separation (this step's: ``sep_now`` m) and feed the recording."""
