@@ -417,8 +417,12 @@ def _hull_closest_numpy(pts: np.ndarray, edges: np.ndarray, tris: np.ndarray) ->
     return best
 
 
-def _dot3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:
-    """a·b summed in the order of numpy's two-lane einsum over 3 (what the numpy path computes)."""
+def einsum_dot3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:
+    """a·b as np.einsum sums a unit-stride 3-vector dot in numpy's baseline build (two lanes).
+
+    Lane 0 gets a₀b₀ then a₂b₂, lane 1 a₁b₁ and a padding 0, each from 0, and the output (itself
+    zeroed) gets lane 0 + lane 1: (a₀b₀ + a₂b₂) + a₁b₁, down to the sign of an exact zero.
+    """
     return 0.0 + (((0.0 + a0 * b0) + a2 * b2) + ((0.0 + a1 * b1) + 0.0))
 
 
@@ -434,21 +438,21 @@ def _hull_kernel(pts: np.ndarray, edges: np.ndarray, tris: np.ndarray, out: np.n
         c0 = c1 = c2 = 0.0
         for k in range(p.shape[0]):
             x0, x1, x2 = p[k, 0], p[k, 1], p[k, 2]
-            nn = _dot3(x0, x1, x2, x0, x1, x2)
+            nn = einsum_dot3(x0, x1, x2, x0, x1, x2)
             if nn < best:
                 best, c0, c1, c2 = nn, x0, x1, x2
         for q in range(edges.shape[0]):
             i, j = edges[q, 0], edges[q, 1]
             a0, a1, a2 = p[i, 0], p[i, 1], p[i, 2]
             e0, e1, e2 = p[j, 0] - a0, p[j, 1] - a1, p[j, 2] - a2
-            ee = _dot3(e0, e1, e2, e0, e1, e2)
-            t = -_dot3(a0, a1, a2, e0, e1, e2) / (ee if ee > 0 else 1.0)
+            ee = einsum_dot3(e0, e1, e2, e0, e1, e2)
+            t = -einsum_dot3(a0, a1, a2, e0, e1, e2) / (ee if ee > 0 else 1.0)
             if t < 0.0:
                 t = 0.0
             elif t > 1.0:
                 t = 1.0
             x0, x1, x2 = a0 + t * e0, a1 + t * e1, a2 + t * e2
-            nn = _dot3(x0, x1, x2, x0, x1, x2)
+            nn = einsum_dot3(x0, x1, x2, x0, x1, x2)
             if nn < best:
                 best, c0, c1, c2 = nn, x0, x1, x2
         for q in range(tris.shape[0]):
@@ -456,11 +460,11 @@ def _hull_kernel(pts: np.ndarray, edges: np.ndarray, tris: np.ndarray, out: np.n
             a0, a1, a2 = p[i, 0], p[i, 1], p[i, 2]
             u0, u1, u2 = p[j, 0] - a0, p[j, 1] - a1, p[j, 2] - a2
             v0, v1, v2 = p[k, 0] - a0, p[k, 1] - a1, p[k, 2] - a2
-            g11 = _dot3(u0, u1, u2, u0, u1, u2)
-            g12 = _dot3(u0, u1, u2, v0, v1, v2)
-            g22 = _dot3(v0, v1, v2, v0, v1, v2)
-            r1 = -_dot3(a0, a1, a2, u0, u1, u2)
-            r2 = -_dot3(a0, a1, a2, v0, v1, v2)
+            g11 = einsum_dot3(u0, u1, u2, u0, u1, u2)
+            g12 = einsum_dot3(u0, u1, u2, v0, v1, v2)
+            g22 = einsum_dot3(v0, v1, v2, v0, v1, v2)
+            r1 = -einsum_dot3(a0, a1, a2, u0, u1, u2)
+            r2 = -einsum_dot3(a0, a1, a2, v0, v1, v2)
             det = g11 * g22 - g12 * g12
             gg = g11 * g22
             if not det > 1e-12 * (gg if gg > 1e-300 else 1e-300):
@@ -472,13 +476,13 @@ def _hull_kernel(pts: np.ndarray, edges: np.ndarray, tris: np.ndarray, out: np.n
             x0 = (a0 + s * u0) + w * v0
             x1 = (a1 + s * u1) + w * v1
             x2 = (a2 + s * u2) + w * v2
-            nn = _dot3(x0, x1, x2, x0, x1, x2)
+            nn = einsum_dot3(x0, x1, x2, x0, x1, x2)
             if nn < best:
                 best, c0, c1, c2 = nn, x0, x1, x2
-        bb = _dot3(c0, c1, c2, c0, c1, c2)
+        bb = einsum_dot3(c0, c1, c2, c0, c1, c2)
         support = np.inf
         for k in range(p.shape[0]):
-            support = min(support, _dot3(p[k, 0], p[k, 1], p[k, 2], c0, c1, c2))
+            support = min(support, einsum_dot3(p[k, 0], p[k, 1], p[k, 2], c0, c1, c2))
         if support < bb - 1e-9 * (bb if bb > 1e-12 else 1e-12) - 1e-15:
             c0 = c1 = c2 = 0.0
         out[b, 0], out[b, 1], out[b, 2] = c0, c1, c2
@@ -487,7 +491,7 @@ def _hull_kernel(pts: np.ndarray, edges: np.ndarray, tris: np.ndarray, out: np.n
 if HAVE_NUMBA:
     _derivative_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_derivative_kernel)
     _restriction_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_restriction_kernel)
-    _dot3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(_dot3)
+    einsum_dot3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(einsum_dot3)
     _hull_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_hull_kernel)
     _any_within = numba.njit(cache=True, fastmath=False, nogil=True)(_any_within)
     all_finite = numba.njit(cache=True, nogil=True)(all_finite)

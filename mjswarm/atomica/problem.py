@@ -378,10 +378,10 @@ def _relative(
 
 
 def _support(rel: np.ndarray, q: int, a0: float, a1: float, a2: float) -> float:
-    """min_k rel[q, k]·a, each dot as np.einsum sums it here ((x₀a₀ + x₂a₂) + x₁a₁); NaN wins."""
-    low = (rel[q, 0, 0] * a0 + rel[q, 0, 2] * a2) + rel[q, 0, 1] * a1
+    """min_k rel[q, k]·a, each dot as np.einsum sums it here (bernstein.einsum_dot3); NaN wins."""
+    low = bernstein.einsum_dot3(rel[q, 0, 0], rel[q, 0, 1], rel[q, 0, 2], a0, a1, a2)
     for k in range(1, rel.shape[1]):
-        v = (rel[q, k, 0] * a0 + rel[q, k, 2] * a2) + rel[q, k, 1] * a1
+        v = bernstein.einsum_dot3(rel[q, k, 0], rel[q, k, 1], rel[q, k, 2], a0, a1, a2)
         if low == low and (v != v or v < low):
             low = v
     return low

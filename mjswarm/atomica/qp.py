@@ -325,13 +325,15 @@ def _row_bounds(
 ) -> None:
     """out[8q + k] = (bound[q] + nb_rel[q, k]·a) − q_off[q, k]·a for a = a_dir[q].
 
-    Each 3-vector dot as np.einsum("qkd,qd->qk") sums C-ordered operands: (x₀a₀ + x₂a₂) + x₁a₁.
+    Each 3-vector dot as np.einsum("qkd,qd->qk") sums C-ordered operands
+    (:func:`bernstein.einsum_dot3`).
     """
     for q in range(nb_rel.shape[0]):
         a0, a1, a2 = a_dir[q, 0], a_dir[q, 1], a_dir[q, 2]
         for k in range(nb_rel.shape[1]):
-            nb = (nb_rel[q, k, 0] * a0 + nb_rel[q, k, 2] * a2) + nb_rel[q, k, 1] * a1
-            off = (q_off[q, k, 0] * a0 + q_off[q, k, 2] * a2) + q_off[q, k, 1] * a1
+            x, y = nb_rel[q, k], q_off[q, k]
+            nb = bernstein.einsum_dot3(x[0], x[1], x[2], a0, a1, a2)
+            off = bernstein.einsum_dot3(y[0], y[1], y[2], a0, a1, a2)
             out[q * nb_rel.shape[1] + k] = (bound[q] + nb) - off
 
 
@@ -368,7 +370,7 @@ def _separation_values(
     """out[8q + k] = a_dir[q]·(q_lin[q, k] @ zz), as _row_values' two einsums sum it.
 
     ``zz`` (nz, 3) must have unit stride along nz (the F-ordered view of x); the 3-vector dot is
-    (o₀a₀ + o₂a₂) + o₁a₁, and each o_d = 0 + Σ_n (the einsum's zeroed output).
+    :func:`bernstein.einsum_dot3`, and each o_d = 0 + Σ_n (the einsum's zeroed output).
     """
     for q in range(q_lin.shape[0]):
         a0, a1, a2 = a_dir[q, 0], a_dir[q, 1], a_dir[q, 2]
@@ -377,7 +379,7 @@ def _separation_values(
             o0 = _einsum_dot(row, zz[:, 0]) + 0.0
             o1 = _einsum_dot(row, zz[:, 1]) + 0.0
             o2 = _einsum_dot(row, zz[:, 2]) + 0.0
-            out[q * q_lin.shape[1] + k] = (o0 * a0 + o2 * a2) + o1 * a1
+            out[q * q_lin.shape[1] + k] = bernstein.einsum_dot3(o0, o1, o2, a0, a1, a2)
 
 
 if bernstein.HAVE_NUMBA:
