@@ -19,7 +19,16 @@ from tuning.campaign.executor import EXECUTORS, make_executor
 from tuning.campaign.settings import CONFIRM_CANDIDATES, compute_profile_spec
 from tuning.cli.common import add_compute_flags
 from tuning.paper import sweep as sw
-from tuning.paper.plans import CAMPAIGNS, SCALES, evaluation_path, report_path, study_path
+from tuning.paper.plans import (
+    DEFAULT_SEEDS,
+    MAX_SEEDS,
+    SCALES,
+    evaluation_path,
+    parse_seeds,
+    plans_at,
+    report_path,
+    study_path,
+)
 from tuning.paper.reproduce import PROG, Progress, Reproduction, checkpoint, hold_lock
 
 
@@ -54,6 +63,13 @@ def parser() -> argparse.ArgumentParser:
                    help="candidates flown to confirm each campaign's recommendation "
                    f"(default: {CONFIRM_CANDIDATES}; tiny scale {SCALES['tiny'].confirm}; "
                    "0: none)")  # fmt: skip
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--replicates", type=int, metavar="K",
+                       help="run every campaign at campaign seeds 0..K-1 (replicates; seed 0 is "
+                       "the one-seed reproduction's), all flown on the same evaluation missions "
+                       "(default: 1)")  # fmt: skip
+    seeds.add_argument("--seeds", metavar="SPEC",
+                       help="the campaign seeds instead: 0-9, 0,3,5 or 0-4,7")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--verify", type=int, metavar="N",
                    help="re-fly N stored missions of --out as they were flown and report "
@@ -72,7 +88,7 @@ def verify_main(args: argparse.Namespace) -> int:
         return bad_input(PROG, f"--workers: expected ≥ 1, got {args.workers}")
     if not args.out.is_dir():
         return bad_input(PROG, f"--out {args.out}: no such folder")
-    studies = [study_path(args.out, plan.name) for plan in CAMPAIGNS]
+    studies = [study_path(args.out, plan.name) for plan in plans_at(args.seed_list)]
     executor = make_executor(args.executor, args.workers, args.address)
     try:
         summary = verify(evaluation_path(args.out), studies, args.verify, executor.run)
@@ -84,9 +100,31 @@ def verify_main(args: argparse.Namespace) -> int:
     return 0
 
 
+def seeds_of(args: argparse.Namespace) -> tuple[int, ...]:
+    """The campaign seeds of ``--replicates`` / ``--seeds`` (default: seed 0 alone).
+
+    Raises:
+        ConfigError: a count out of range or a bad seed list.
+    """
+    if args.replicates is not None:
+        if not 1 <= args.replicates <= MAX_SEEDS:
+            raise ConfigError(f"--replicates: expected 1..{MAX_SEEDS}, got {args.replicates}")
+        return tuple(range(args.replicates))
+    return DEFAULT_SEEDS if args.seeds is None else parse_seeds(args.seeds)
+
+
+def seed_flags(seeds: tuple[int, ...]) -> list[str]:
+    """``--seeds`` flags that give ``seeds`` back (none for the default)."""
+    return [] if seeds == DEFAULT_SEEDS else ["--seeds", ",".join(map(str, seeds))]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m tuning.reproduce``: bad input → one line, exit status 2, before any flight."""
     args = parser().parse_args(argv)
+    try:
+        args.seed_list = seeds_of(args)
+    except ConfigError as err:
+        return bad_input(PROG, str(err))
     if args.sweep:
         return sweep_main(args)
     if args.speeds is not None:
@@ -102,7 +140,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError("--address: only with --executor ray")
         scale = SCALES[args.scale]
         profile = compute_profile_spec(args.compute_profile)
-        repro = Reproduction(args.out, scale, args.compute, profile, args.confirm)
+        repro = Reproduction(args.out, scale, args.compute, profile, args.confirm,
+                             args.seed_list)  # fmt: skip
     except (ConfigError, ValueError) as err:
         return bad_input(PROG, str(err).splitlines()[0])
 
@@ -112,7 +151,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         if run_id is not None:
             repro.evaluation.end_stage(run_id, stage)
-        for plan in CAMPAIGNS:
+        for plan in repro.plans:
             checkpoint(study_path(repro.out, plan.name))
         repro.evaluation.checkpoint()
         appendix: list[str] = []
@@ -168,7 +207,8 @@ def sweep_main(args: argparse.Namespace) -> int:
         speeds = sw.DEFAULT_SPEEDS if args.speeds is None else sw.parse_speeds(args.speeds)
         check_outputs(files=[("report", report_path(out)), ("figure", out / "sweep.png")],
                       dirs=[("--out", out)])  # fmt: skip
-        repros = [sw.open_speed(out, s, scale, args.confirm) for s in speeds]  # files checked
+        repros = [sw.open_speed(out, s, scale, args.confirm, args.seed_list)
+                  for s in speeds]  # files checked  # fmt: skip
         done = [sw.is_complete(r) for r in repros]
         for r in repros:
             r.evaluation.close()
@@ -178,6 +218,7 @@ def sweep_main(args: argparse.Namespace) -> int:
     common += ["--address", args.address] if args.address else []
     common += ["--quiet"] if args.quiet else []
     common += ["--confirm", str(args.confirm)] if args.confirm is not None else []
+    common += seed_flags(args.seed_list)
     lock = None
     try:
         if not args.report_only:
@@ -197,7 +238,7 @@ def sweep_main(args: argparse.Namespace) -> int:
             if status:
                 return status  # the sub-run said why (one line), e.g. 130 after Ctrl-C
             if not only or k == len(speeds):
-                path = write_sweep_report(out, speeds, scale, args.confirm)
+                path = write_sweep_report(out, speeds, scale, args.confirm, args.seed_list)
                 if not args.quiet:
                     sys.stderr.write(f"sweep: report {path} written\n")
     except KeyboardInterrupt:

@@ -10,7 +10,7 @@ import numpy as np
 
 from mjswarm.params import N_BASE_TASKS
 from tuning.campaign.store import StoredEval, Study
-from tuning.paper.plans import CAMPAIGNS, CampaignPlan, study_path
+from tuning.paper.plans import CampaignPlan, study_path
 
 if TYPE_CHECKING:
     from tuning.paper.reproduce import Reproduction
@@ -79,10 +79,15 @@ class CampaignData:
         return np.array(count), np.array(cpu), np.array(mean_best)
 
 
-def load_campaigns(repro: Reproduction) -> list[CampaignData]:
-    """Every campaign of the reproduction as stored (studies opened with their settings)."""
+def load_campaigns(repro: Reproduction, seed: int | None = None) -> list[CampaignData]:
+    """The reproduction's campaigns as stored (studies opened with their settings).
+
+    ``seed``: those of this campaign seed only (None: of every seed, seed by seed).
+    """
     out = []
-    for plan in CAMPAIGNS:
+    for plan in repro.plans:
+        if seed is not None and plan.seed != seed:
+            continue
         settings = repro.settings[plan.name]
         study = Study(study_path(repro.out, plan.name), plan.name, plan.approach,
                       settings.identity())  # fmt: skip

@@ -1,16 +1,25 @@
 """What the reproduction runs and where it keeps it: scales, campaign plans, seeds, file paths.
 
+A reproduction runs every campaign plan at one or more campaign seeds (replicates): the plan at
+seed 0 keeps its own name (``average``, its study ``average.db``, its evaluation set ``average``),
+at seed k ≥ 1 it is named ``<name>-s<k>`` (``average-s3.db``, set ``average-s3``). Every seed's
+sets are flown on the same evaluation missions (one ``evaluation.db``), so the per-seed results
+pair across seeds.
+
 Shared by the pipeline (:mod:`tuning.paper.reproduce`), its report and the sweep, which read the
 plans and paths without importing the pipeline.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from mjswarm.compute import resolve_profile
+from mjswarm.errors import ConfigError
 from mjswarm.params import DEFAULT_BACKEND
 from tuning.campaign.settings import CONFIRM_CANDIDATES, Settings
 from tuning.paper import evaluate as ev
@@ -47,6 +56,54 @@ class CampaignPlan:
     approach: str  # average | single | random
     model: str  # mtgp | independent (unused by random)
     label: str  # how the report names it
+    seed: int = 0  # campaign seed: initial design, torch and mission seeds
+    base: str = ""  # the plan's name at seed 0 ("": ``name``, a seed-0 plan)
+
+    @property
+    def key(self) -> str:
+        """The plan's name at seed 0: what it is whatever its seed (``average``, ``single``)."""
+        return self.base or self.name
+
+
+def seed_name(key: str, seed: int) -> str:
+    """The study and set name of plan ``key`` at campaign seed ``seed`` (``average-s3``)."""
+    if seed < 0:
+        raise ValueError(f"campaign seed: expected ≥ 0, got {seed}")
+    return key if seed == 0 else f"{key}-s{seed}"
+
+
+def at_seed(plan: CampaignPlan, seed: int) -> CampaignPlan:
+    """``plan`` at campaign seed ``seed``: named ``<name>-s<seed>`` unless the seed is 0."""
+    return dataclasses.replace(plan, name=seed_name(plan.key, seed), seed=seed, base=plan.key)
+
+
+def plans_at(seeds: Sequence[int]) -> tuple[CampaignPlan, ...]:
+    """Every campaign plan at every seed, seed by seed (the order the pipeline flies them)."""
+    return tuple(at_seed(plan, seed) for seed in seeds for plan in CAMPAIGNS)
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``--seeds``: ``0-9``, ``0,2,5`` or a mix (``0-4,7``): distinct seeds ≥ 0, sorted.
+
+    Raises:
+        ConfigError: naming the first bad item.
+    """
+    seeds: set[int] = set()
+    for item in (t.strip() for t in text.split(",")):
+        lo, sep, hi = item.partition("-")
+        try:
+            first, last = int(lo), int(hi if sep else lo)
+        except ValueError:
+            raise ConfigError(f"--seeds: {item!r}: expected a seed or a range such as 0-9"
+                              ) from None
+        if first < 0 or last < first:
+            raise ConfigError(f"--seeds: {item!r}: expected seeds ≥ 0, a range low-high")
+        if last - first >= MAX_SEEDS:
+            raise ConfigError(f"--seeds: {item!r}: more than {MAX_SEEDS} seeds")
+        seeds.update(range(first, last + 1))
+    if len(seeds) > MAX_SEEDS:
+        raise ConfigError(f"--seeds: more than {MAX_SEEDS} seeds")
+    return tuple(sorted(seeds))
 
 
 CAMPAIGNS: tuple[CampaignPlan, ...] = (
@@ -56,7 +113,8 @@ CAMPAIGNS: tuple[CampaignPlan, ...] = (
     CampaignPlan("independent", "average", "independent", "average, independent GPs"),
 )
 FIXED_SETS: dict[str, Path] = dict(ev.DEFAULT_SETS)  # hand-tuned and the paper's Table 1 sets
-CAMPAIGN_SEED = 0  # one seed for every campaign: average, single and independent share a design
+DEFAULT_SEEDS = (0,)  # one-seed reproduction; at a seed average, single, independent share a design
+MAX_SEEDS = 100  # campaign seeds of one reproduction, at most
 EVALUATION_SEED = 0  # fixes the evaluation's circle scenarios and mission seeds
 BATCH = 2  # average approach: points decided per round (fixed: decisions independent of --workers)
 EVAL_TIMEOUT = 900.0  # s of wall clock per campaign evaluation: a safety net, never reached here
@@ -93,7 +151,7 @@ def settings_of(
     return Settings(
         approach=plan.approach,
         init_per_task=scale.init_per_task,
-        seed=CAMPAIGN_SEED,
+        seed=plan.seed,
         batch=BATCH,
         model=plan.model,
         recommend="average",

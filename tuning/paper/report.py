@@ -236,7 +236,7 @@ def _cpus_of(results: list[dict[str, Any] | None]) -> str:
 
 def setup_differences(repro: Reproduction) -> list[str]:
     """What the reproduction does differently from the paper, from the code's own settings."""
-    avg, single = repro.settings["average"], repro.settings["single"]
+    avg, single = repro.first('average'), repro.first('single')
     from mjswarm.scene import TIMESTEP
 
     profile = resolve_profile(repro.compute_profile)
@@ -273,7 +273,7 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
     """
     out = repro.out
     out.mkdir(parents=True, exist_ok=True)
-    campaigns = load_campaigns(repro)
+    campaigns = load_campaigns(repro, repro.seeds[0])
     missions = repro.evaluation.missions()
     sets = repro.evaluation.sets()
     runs = repro.evaluation.runs()
@@ -298,9 +298,10 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
     write_figures(out, repro, campaigns, cells, names, comparisons)
 
     per_set = len(scale.sizes) * scale.scenarios * scale.trials
-    expected = per_set * (len(FIXED_SETS) + len(campaigns))
-    done_campaigns = sum(c.complete for c in campaigns)
-    complete = done_campaigns == len(campaigns) and len(missions) >= expected
+    expected = per_set * (len(FIXED_SETS) + len(repro.plans))
+    every = load_campaigns(repro) if len(repro.seeds) > 1 else campaigns
+    done_campaigns = sum(c.complete for c in every)
+    complete = done_campaigns == len(every) and len(missions) >= expected
     wall = sum((r["ended"] or r["started"]) - r["started"] for r in runs)
     eval_cpu = sum(m.cpu_s for m in missions)
     versions = sorted({r["code_version"] for r in runs if r["code_version"]})
@@ -327,9 +328,9 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
         "",
         "## What was run",
         "",
-        f"- Campaigns (seed {repro.settings['average'].seed}, the six base tasks, "
+        f"- Campaigns (seed {repro.first('average').seed}, the six base tasks, "
         f"{scale.init_per_task} initial points per task, N_max = {scale.iterations}; the "
-        f"average approaches decide {repro.settings['average'].batch} points per round):",
+        f"average approaches decide {repro.first('average').batch} points per round):",
     ]
     for c in campaigns:
         lines.append(f"  - {c.plan.label} (`{c.plan.name}.db`): {len(c.finished)} of {c.total} "

@@ -6,10 +6,12 @@ runs, each stage resumable from its SQLite file in ``--out``:
 1. the campaigns (:data:`CAMPAIGNS`), one study file each: the average approach (18 initial points
    per task, N_max = 350: 458 evaluations), the single-task approach (350 rounds of 6: 2,208), and
    at the average approach's evaluation count the baselines random search and the average approach
-   with one independent GP per task;
+   with one independent GP per task — at every campaign seed of ``--seeds`` (``--replicates K``:
+   0..K−1), seed by seed, each seed's studies named as :func:`tuning.paper.plans.at_seed` says;
 2. after each campaign, the evaluation (``evaluation.db``, :mod:`tuning.paper.evalstore`) of every
    set that is ready — the hand-tuned baseline and the paper's Table 1 sets at once, each campaign's
-   recommendation when it is complete — on the same random circle scenarios and mission seeds;
+   recommendation when it is complete — on the same random circle scenarios and mission seeds, for
+   every campaign seed (one store: the seeds' results pair mission by mission);
 3. the report (``<out>.md`` and the figures in ``--out``, :mod:`tuning.paper.report`), rewritten
    after every stage from the stored data only.
 
@@ -40,7 +42,7 @@ from tuning.campaign.progress import ProgressLine
 from tuning.paper import evaluate as ev
 from tuning.paper.evalstore import EvaluationStore, StoredMission
 from tuning.paper.plans import (
-    CAMPAIGNS,
+    DEFAULT_SEEDS,
     EVALUATION_SEED,
     FIXED_SETS,
     MISSION_WALL_LIMIT,
@@ -48,8 +50,10 @@ from tuning.paper.plans import (
     Scale,
     evaluation_meta,
     evaluation_path,
+    plans_at,
     report_path,
     rule_set_name,
+    seed_name,
     settings_of,
     study_path,
 )
@@ -57,6 +61,7 @@ from tuning.paper.plans import (
 if TYPE_CHECKING:  # the campaign machinery (torch) is imported once the command line is checked
     from tuning.approaches.base import Approach
     from tuning.campaign.loop import Campaign
+    from tuning.campaign.settings import Settings
 
 PROG = "python -m tuning.reproduce"
 
@@ -212,6 +217,7 @@ class Reproduction:
         compute: compute mode of every mission.
         compute_profile: compute profile name or file (None: the shipped default).
         confirm: candidates of each campaign's confirmation flights (None: the scale's; 0: none).
+        seeds: campaign seeds (replicates): every campaign plan runs at each, seed by seed.
 
     Raises:
         ConfigError: an output that cannot be written, or a stored file of other settings.
@@ -222,10 +228,15 @@ class Reproduction:
     compute: str = "modelled"
     compute_profile: str | None = None
     confirm: int | None = None
+    seeds: tuple[int, ...] = DEFAULT_SEEDS
 
     def __post_init__(self) -> None:
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise ConfigError(f"--seeds: expected distinct campaign seeds, got {self.seeds}")
+        self.seeds = tuple(sorted(self.seeds))
+        self.plans = plans_at(self.seeds)
         files = [("report", report_path(self.out))]
-        files += [(f"study {p.name}", study_path(self.out, p.name)) for p in CAMPAIGNS]
+        files += [(f"study {p.name}", study_path(self.out, p.name)) for p in self.plans]
         files += [("evaluation", evaluation_path(self.out))]
         check_outputs(files=files, dirs=[("--out", self.out)])
         from tuning.campaign.store import Study, stored_settings
@@ -233,11 +244,11 @@ class Reproduction:
         self.settings = {  # a stored study keeps the fit and overlap it was decided with
             p.name: settings_of(p, self.scale, self.compute, self.compute_profile, self.confirm)
             .for_stored(stored_settings(study_path(self.out, p.name), p.name))
-            for p in CAMPAIGNS
+            for p in self.plans
         }
 
         self.stored: dict[str, int] = {}  # finished evaluations per campaign when opened
-        for plan in CAMPAIGNS:  # refuses a bad file or other settings (Study), before any flight
+        for plan in self.plans:  # refuses a bad file or other settings (Study), before any flight
             s = self.settings[plan.name]
             study = Study(study_path(self.out, plan.name), plan.name, plan.approach, s.identity())
             self.stored[plan.name] = sum(e.record is not None for e in study.evaluations())
@@ -246,6 +257,10 @@ class Reproduction:
         self.evaluation = EvaluationStore(evaluation_path(self.out), meta)
         for name, path in FIXED_SETS.items():
             self.evaluation.add_set(name, set_dict(load_param_file(path)))
+
+    def first(self, key: str) -> Settings:
+        """The settings of plan ``key`` (``average``...) at the first campaign seed."""
+        return self.settings[seed_name(key, self.seeds[0])]
 
     def campaign(self, plan: CampaignPlan, executor: Executor) -> Campaign:
         """The campaign of ``plan`` on ``executor`` (no progress lines of its own)."""
@@ -284,13 +299,13 @@ class Reproduction:
         """Every stage in order, resuming; ``on_stage(name)`` after each (writes the report)."""
         studies_done = self.stored
         progress.campaign_left = sum(
-            self.campaign_total(p) - studies_done[p.name] for p in CAMPAIGNS
+            self.campaign_total(p) - studies_done[p.name] for p in self.plans
         )
         per_set = sum(self.scale.sizes) * self.scale.scenarios * self.scale.trials
         flown = sum(r.size for r in self.evaluation.missions())
-        n_sets = len(FIXED_SETS) + len(CAMPAIGNS)
+        n_sets = len(FIXED_SETS) + len(self.plans)
         progress.mission_drones_left = max(0.0, per_set * n_sets - flown)
-        for plan in CAMPAIGNS:
+        for plan in self.plans:
             total = self.campaign_total(plan)
             if studies_done[plan.name] < total:
                 progress.note(f"{plan.name}: {studies_done[plan.name]}/{total} evaluations stored")
@@ -314,7 +329,7 @@ class Reproduction:
     def is_complete(self) -> bool:
         """Every campaign finished and confirmed, and every mission of its sets flown."""
         sets = self.evaluation.sets()
-        for plan in CAMPAIGNS:
+        for plan in self.plans:
             total = self.campaign_total(plan)
             if self.stored[plan.name] < total or plan.name not in sets:
                 return False

@@ -133,7 +133,11 @@ def ensure_profile(out: Path, speed: float) -> Path:
 
 
 def open_speed(
-    out: Path, speed: float, scale_name: str, confirm: int | None = None
+    out: Path,
+    speed: float,
+    scale_name: str,
+    confirm: int | None = None,
+    seeds: tuple[int, ...] = plans.DEFAULT_SEEDS,
 ) -> rr.Reproduction:
     """The reproduction of ``speed`` (its profile written if new, stored files checked; no flight).
 
@@ -142,13 +146,13 @@ def open_speed(
     """
     spec = compute_profile_spec(str(ensure_profile(out, speed)))
     return rr.Reproduction(speed_dir(out, speed), plans.SCALES[scale_name], "modelled", spec,
-                           confirm)  # fmt: skip
+                           confirm, seeds)  # fmt: skip
 
 
 def expected_missions(repro: rr.Reproduction) -> int:
     """Evaluation missions of a complete reproduction (every set on the whole grid)."""
     s = repro.scale
-    return len(s.sizes) * s.scenarios * s.trials * (len(plans.FIXED_SETS) + len(plans.CAMPAIGNS))
+    return len(s.sizes) * s.scenarios * s.trials * (len(plans.FIXED_SETS) + len(repro.plans))
 
 
 def is_complete(repro: rr.Reproduction) -> bool:

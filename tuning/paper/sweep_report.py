@@ -82,7 +82,7 @@ class SpeedData:
 
 def load_speed(repro: rr.Reproduction, speed: float) -> SpeedData:
     """What the report shows of one speed, from its databases."""
-    campaigns = load_campaigns(repro)
+    campaigns = load_campaigns(repro, repro.seeds[0])
     missions: list[StoredMission] = repro.evaluation.missions()
     sets = repro.evaluation.sets()
     sizes = repro.scale.sizes
@@ -235,15 +235,20 @@ def plot_sweep(path: Path, data: Sequence[SpeedData], labels: dict[str, str], sp
 
 
 def write_sweep_report(
-    out: Path, speeds: Sequence[float], scale: str, confirm: int | None = None
+    out: Path,
+    speeds: Sequence[float],
+    scale: str,
+    confirm: int | None = None,
+    seeds: tuple[int, ...] = plans.DEFAULT_SEEDS,
 ) -> Path:
     """Write ``<out>.md`` and ``<out>/sweep.png`` from the stored databases; the report path.
 
     ``confirm``: the sweep's ``--confirm`` (None: the scale's), which completeness depends on.
+    ``seeds``: the campaign seeds of every speed.
     """
     data = []
     for speed in speeds:
-        repro = sw.open_speed(out, speed, scale, confirm)
+        repro = sw.open_speed(out, speed, scale, confirm, seeds)
         try:
             data.append(load_speed(repro, speed))
         finally:
