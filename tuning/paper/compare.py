@@ -128,6 +128,16 @@ def _significance(s: Stat, first: str = "first", second: str = "second") -> str:
     return "no"
 
 
+def one_campaign(s: Stat, first: str = "first", second: str = "second") -> str:
+    """What one campaign's interval over missions says, labelled as one campaign's (no verdict)."""
+    sig = _significance(s, first, second)
+    if sig == "—":
+        return sig
+    if sig == "no":
+        return "interval spans 0"
+    return f"{sig.removeprefix('yes: ')} in this campaign"
+
+
 def _percent(part: float, whole: float) -> str:
     return f"{100 * part / whole:.1f} %" if whole else "—"
 
@@ -143,7 +153,7 @@ COMPARISONS: tuple[tuple[str, str], ...] = (  # paired (a, b): T_m(a) − T_m(b)
 
 
 def pair_summary(per: dict[int, Stat], a: str, b: str) -> str:
-    """Where ``a`` or ``b`` is significantly faster (95 % interval of a − b excludes 0)."""
+    """Where one campaign's 95 % interval of a − b over missions excludes 0 (no verdict)."""
     faster = [n for n, v in sorted(per.items()) if _significance(v) == "yes: first faster"]
     slower = [n for n, v in sorted(per.items()) if _significance(v) == "yes: second faster"]
     tied = [n for n in sorted(per) if n not in faster and n not in slower]
@@ -153,5 +163,5 @@ def pair_summary(per: dict[int, Stat], a: str, b: str) -> str:
     if slower:
         parts.append(f"{b} faster at {', '.join(map(str, slower))} drones")
     if tied:
-        parts.append(f"no significant difference at {', '.join(map(str, tied))}")
-    return "; ".join(parts)
+        parts.append(f"the interval spans 0 at {', '.join(map(str, tied))}")
+    return "in this campaign's missions: " + "; ".join(parts)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import sqlite3
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -197,9 +198,7 @@ class EvaluationStore:
             "LEFT JOIN sets s ON s.name = m.set_name "
             "ORDER BY s.rowid, size, scenario, trial"
         ).fetchall()
-        return [
-            StoredMission(*r[:9], None if r[9] is None else json.loads(r[9]), *r[10:]) for r in rows
-        ]
+        return [_mission(r) for r in rows]
 
     def done_keys(self) -> set[tuple[str, int, int, int]]:
         """(set, size, scenario, trial) of the stored missions."""
@@ -263,6 +262,28 @@ def _restore(params: dict[str, Any]) -> dict[str, Any]:
 def _short(value: Any, limit: int = 120) -> str:
     text = json.dumps(value, sort_keys=True)
     return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def read_missions(path: Path) -> list[StoredMission]:
+    """Every mission of the evaluation database ``path``, read-only (none if unreadable)."""
+    try:
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            rows = db.execute(
+                "SELECT set_name, size, scenario, trial, scenario_seed, seed, status, reason, "
+                "mission_time, result, cpu_s, wall_s, finished FROM missions "
+                "ORDER BY set_name, size, scenario, trial"
+            ).fetchall()
+        finally:
+            db.close()
+    except sqlite3.DatabaseError:
+        return []
+    return [_mission(r) for r in rows]
+
+
+def _mission(row: Sequence[Any]) -> StoredMission:
+    """A :class:`StoredMission` from a row of the ``missions`` columns (the result as JSON)."""
+    return StoredMission(*row[:9], None if row[9] is None else json.loads(row[9]), *row[10:])
 
 
 def read_meta(path: Path) -> dict[str, Any] | None:

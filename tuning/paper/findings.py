@@ -123,15 +123,30 @@ def _paper_diffs(paper: dict[str, dict[int, float]], sizes: Sequence[int]) -> st
     )
 
 
+def _verdict(across: Any | None) -> str:
+    """The across-seed sentence of a finding, or why there is no verdict."""
+    if across is None or across.n < 2:
+        return ("No verdict: one campaign seed (`--replicates K` runs the comparison across "
+                "seeds).")  # fmt: skip
+    return f"Across campaign seeds: {across.text()}."
+
+
 def findings(
     campaigns: Sequence[CampaignData],
     sets: dict[str, dict[str, Any]],
     cells: dict[tuple[str, int], Stat],
     comparisons: dict[tuple[str, str], dict[int, Stat]],
     sizes: Sequence[int],
+    across: dict[tuple[str, str, str], Any] | None = None,
 ) -> list[str]:
-    """The point-by-point comparison with the paper, as sentences computed from the data."""
+    """The point-by-point comparison with the paper, as sentences computed from the data.
+
+    The per-size intervals are one campaign's (over its evaluation missions); a verdict is only
+    drawn from ``across`` ((a, b, span) → :class:`tuning.paper.replicates.Across`), the
+    statistics over campaign seeds, when it holds two seeds or more.
+    """
     paper = paper_table2()
+    across = across or {}
     pairs = comparisons.get(("single", "average"), {})
     transfer = comparisons.get(("average", "independent"), {})
     out: list[str] = table1_findings(sets)
@@ -140,38 +155,38 @@ def findings(
     if small:
         text = ", ".join(f"{_signed(pairs[s])} s at {s}" for s in small)
         sig = [s for s in small if _significance(pairs[s]).startswith("yes")]
-        verdict = (
-            "agrees (no size with a 95 % interval excluding 0)"
-            if not sig
-            else f"differs at {', '.join(map(str, sig))} drones (interval excludes 0)"
-        )
+        one = ("its interval spans 0 at every size" if not sig
+               else f"its interval excludes 0 at {', '.join(map(str, sig))} drones")  # fmt: skip
         out.append(
             "**Small swarms (2–4 drones).** The paper: comparable, a slight advantage for the "
             f"average set (single − average {_paper_diffs(paper, small)}). "
-            f"Here single − average is {text}: {verdict}."
+            f"Here, in one campaign, single − average is {text} ({one}). "
+            + _verdict(across.get(("single", "average", "small")))
         )
     if large:
         text = ", ".join(f"{_signed(pairs[s])} s at {s}" for s in large)
         faster = [s for s in large if _significance(pairs[s]) == "yes: first faster"]
         slower = [s for s in large if _significance(pairs[s]) == "yes: second faster"]
-        means = [pairs[s].mean for s in large]
-        growing = all(b <= a for a, b in zip(means, means[1:], strict=False))
-        if len(faster) == len(large):
-            verdict = "agrees: the single-task set is faster at every size, significantly"
-        elif slower:
-            verdict = (f"does not agree: the average set is significantly faster at "
-                       f"{', '.join(map(str, slower))} drones")  # fmt: skip
-        elif faster:
-            verdict = (f"agrees in part: significant at {', '.join(map(str, faster))} drones, "
-                       "within the noise elsewhere")  # fmt: skip
+        parts = []
+        if faster:
+            parts.append(f"single faster at {', '.join(map(str, faster))} drones")
+        if slower:
+            parts.append(f"average faster at {', '.join(map(str, slower))} drones")
+        one = "; ".join(parts) or "its interval spans 0 at every size"
+        res = across.get(("single", "average", "large"))
+        if res is not None and res.n >= 2:
+            claim = {"single faster": "agrees: the single-task set is faster",
+                     "average faster": "does not agree: the average set is faster",
+                     }.get(res.verdict, "not shown: no difference across seeds")  # fmt: skip
+            claim = f" The paper's claim {claim}."
         else:
-            verdict = "not reproduced: no size with a 95 % interval excluding 0"
-        gap = "the gap grows with the swarm" if growing else "the gap does not grow monotonically"
+            claim = ""
         out.append(
             "**Large swarms (8–12 drones).** The paper: the single-task set is consistently faster "
             "and the gap grows with the swarm "
             f"({_paper_diffs(paper, large)}). "
-            f"Here single − average is {text}: {verdict}; {gap}."
+            f"Here, in one campaign, single − average is {text} ({one}). "
+            + _verdict(res) + claim
         )
     by = {c.plan.name: c for c in campaigns}
     if "average" in by and "single" in by and by["average"].finished and by["single"].finished:
@@ -188,16 +203,11 @@ def findings(
         )
     if transfer:
         text = ", ".join(f"{_signed(v)} s at {k}" for k, v in sorted(transfer.items()))
-        sig = [k for k, v in transfer.items() if _significance(v).startswith("yes")]
         out.append(
             "**Transfer of the multi-task GP** (not in the paper). The same average approach with "
             "one independent GP per task, at the same number of evaluations: MTGP − independent "
-            f"is {text}: {pair_summary(transfer, 'the multi-task GP', 'independent GPs')}"
-            + (
-                " — at this budget the task covariance buys no measurable mission time."
-                if not sig
-                else "."
-            )
+            f"is {text}, {pair_summary(transfer, 'the multi-task GP', 'independent GPs')}. "
+            + _verdict(across.get(("average", "independent", "all")))
         )
     ours = [(n, cells[("average", n)].mean) for n in sizes if ("average", n) in cells]
     ours = [(n, t) for n, t in ours if t is not None]
@@ -212,7 +222,9 @@ def findings(
     for (a, b), per in comparisons.items():
         if (a, b) in (("single", "average"), ("average", "independent")) or not per:
             continue
-        out.append(f"**{a} vs {b}** (paired, same missions): {pair_summary(per, a, b)}.")
+        res = across.get((a, b, "all"))
+        tail = f" Across campaign seeds (all sizes): {res.text()}." if res and res.n >= 2 else ""
+        out.append(f"**{a} vs {b}** (paired, same missions), {pair_summary(per, a, b)}.{tail}")
     for c in campaigns:
         count, _, best = c.cumulative()
         if len(best) and np.isfinite(best[-1]):

@@ -136,6 +136,36 @@ def evaluation_path(out: Path) -> Path:
     return out / "evaluation.db"
 
 
+def large_sizes(sizes: Sequence[int]) -> tuple[int, ...]:
+    """The larger half of the evaluation's swarm sizes (8, 10, 12 of 2..12)."""
+    ordered = sorted(sizes)
+    return tuple(ordered[len(ordered) // 2 :]) or tuple(ordered)
+
+
+def stored_seeds(out: Path) -> tuple[int, ...]:
+    """The campaign seeds whose average study is stored in ``out`` (``average.db``: 0)."""
+    seeds = set()
+    for path in out.glob("average*.db"):
+        tail = path.stem.removeprefix("average")
+        if tail == "":
+            seeds.add(0)
+        elif tail.startswith("-s") and tail[2:].isdigit():
+            seeds.add(int(tail[2:]))
+    return tuple(sorted(seeds)) or DEFAULT_SEEDS
+
+
+def replicates_of(out: Path) -> Path:
+    """The folder of the replicated reproduction beside the one-seed reproduction ``out``.
+
+    ``docs/results`` → ``docs/replicates``, ``docs/results-desktop`` → ``docs/replicates-desktop``
+    (a folder not named ``results…`` gets ``<name>-replicates``).
+    """
+    name = out.name
+    if name.startswith("results"):
+        return out.parent / ("replicates" + name.removeprefix("results"))
+    return out.parent / f"{name}-replicates"
+
+
 def report_path(out: Path) -> Path:
     """The report: ``<out>.md`` beside the folder (``docs/results`` → ``docs/results.md``)."""
     return out.with_name(out.name + ".md")

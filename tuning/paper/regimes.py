@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 from mjswarm.compute import resolve_profile, shipped_profiles
 from mjswarm.params import DEFAULT_BACKEND
-from tuning.paper import compare
+from tuning.paper import compare, plans, replicates_report
+from tuning.paper import replicates as rp
 from tuning.paper import sweep_report as sr
 from tuning.paper.evalstore import read_meta
 
@@ -60,14 +61,15 @@ def siblings(repro: Reproduction) -> tuple[list[Reproduction], list[str]]:
             continue
         if folder.name not in (base, f"{base}-{name}"):
             continue
-        found.append(Reproduction(folder, repro.scale, meta.get("compute", "modelled"), name))
+        found.append(Reproduction(folder, repro.scale, meta.get("compute", "modelled"), name,
+                                  seeds=plans.stored_seeds(folder)))  # fmt: skip
     return found, notes
 
 
 def _cell(s: compare.Stat, a: str, b: str) -> str:
     if s.mean is None:
         return "—"
-    return f"{compare._signed(s)} ({s.n}/{s.flown}; {compare._significance(s, a, b)})"
+    return f"{compare._signed(s)} ({s.n}/{s.flown}; {compare.one_campaign(s, a, b)})"
 
 
 def _theta(raw: dict[str, Any] | None, name: str) -> str:
@@ -88,7 +90,7 @@ def section(repro: Reproduction) -> list[str]:
     profiles = [resolve_profile(r.compute_profile) for r in regimes]
     data = [sr.load_speed(r, p.speedup) for r, p in zip(regimes, profiles, strict=True)]
     sizes = repro.scale.sizes
-    large = sr.large_sizes(sizes)
+    large = plans.large_sizes(sizes)
     heads = [f"`{p.name}` ({p.speedup:g}×, [{r.out.name}/]({r.out.name}/))"
              for r, p in zip(regimes, profiles, strict=True)]  # fmt: skip
     lines = [
@@ -138,15 +140,29 @@ def section(repro: Reproduction) -> list[str]:
             missions = r.evaluation.missions()
             cells.append(_cell(compare.paired_over(missions, a, b, chosen), a, b))
         where = sr.span_text(chosen) + " drones"
-        row(f"{a} − {b}, {where} [s]", cells)
+        row(f"{a} − {b}, {where}, seed {regimes[0].seeds[0]}'s campaign [s]", cells)
+        if any(len(r.seeds) > 1 for r in regimes):
+            row(f"{a} − {b}, {where}, across campaign seeds",
+                [_across(r, a, b, chosen).text() for r in regimes])  # fmt: skip
     lines += ["", *[f"- {text}" for text in changes(regimes, sizes, large)]]
     lines += [f"- Skipped: {n}." for n in notes]
     return lines
 
 
+def _across(repro: Reproduction, a: str, b: str, sizes: Sequence[int]) -> rp.Across:
+    """The difference a − b across the seeds of ``repro`` whose sets are all flown."""
+    missions = repro.evaluation.missions()
+    seeds = replicates_report.seeds_in(missions)
+    return rp.across(missions, a, b, seeds, replicates_report.KEYS, sizes)
+
+
 def changes(regimes: Sequence[Reproduction], sizes: Sequence[int], large: Sequence[int]
             ) -> list[str]:  # fmt: skip
-    """Sentences on what changed between the first regime and each other one."""
+    """Sentences on what changed between the first regime and each other one.
+
+    A verdict per regime comes from its campaign seeds only (:mod:`tuning.paper.replicates`);
+    with one seed in a regime the sentence gives the difference and draws no verdict.
+    """
     out = []
     first = regimes[0]
     name0 = resolve_profile(first.compute_profile).name
@@ -154,15 +170,19 @@ def changes(regimes: Sequence[Reproduction], sizes: Sequence[int], large: Sequen
         name1 = resolve_profile(other.compute_profile).name
         for a, b, span in POINTS:
             chosen = large if span == "large" else sizes
-            s0 = compare.paired_over(first.evaluation.missions(), a, b, chosen)
-            s1 = compare.paired_over(other.evaluation.missions(), a, b, chosen)
-            if s0.mean is None or s1.mean is None:
+            r0, r1 = _across(first, a, b, chosen), _across(other, a, b, chosen)
+            if not r0.n or not r1.n:
                 continue
-            v0, v1 = compare._significance(s0, a, b), compare._significance(s1, a, b)
-            verdict = "the same verdict" if v0 == v1 else f"{v1} on `{name1}`, {v0} here"
+            if r0.n < 2 or r1.n < 2:
+                verdict = ("no verdict: one campaign seed in a regime, and one campaign is one "
+                           "draw")  # fmt: skip
+            elif r0.verdict == r1.verdict:
+                verdict = f"across seeds the same verdict on both ({r0.verdict})"
+            else:
+                verdict = f"across seeds {r1.verdict} on `{name1}`, {r0.verdict} on `{name0}`"
             out.append(
-                f"{a} − {b} ({sr.span_text(chosen)} drones): {s0.mean:+.2f} s on `{name0}` "
-                f"against {s1.mean:+.2f} s on `{name1}` ({s0.mean - s1.mean:+.2f} s); "
-                f"{verdict}."
+                f"{a} − {b} ({sr.span_text(chosen)} drones): {r0.mean:+.2f} s on `{name0}` "
+                f"({r0.n} seed{'s' * (r0.n > 1)}) against {r1.mean:+.2f} s on `{name1}` "
+                f"({r1.n} seed{'s' * (r1.n > 1)}); {verdict}."
             )
     return out

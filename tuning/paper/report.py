@@ -28,7 +28,7 @@ from mjswarm.params import (
     parse_param_set,
     write_param_file,
 )
-from tuning.paper import confirm_report
+from tuning.paper import confirm_report, replicates_report
 from tuning.paper import evaluate as ev
 from tuning.paper.campaigns import CampaignData, load_campaigns
 from tuning.paper.compare import (
@@ -37,8 +37,8 @@ from tuning.paper.compare import (
     Stat,
     _percent,
     _signed,
-    _significance,
     _theta_of,
+    one_campaign,
     paired,
     paper_table2,
     table2,
@@ -46,7 +46,7 @@ from tuning.paper.compare import (
 from tuning.paper.evalstore import StoredMission
 from tuning.paper.figures import write_figures
 from tuning.paper.findings import budget_findings, findings
-from tuning.paper.plans import FIXED_SETS, report_path
+from tuning.paper.plans import FIXED_SETS, evaluation_path, replicates_of, report_path
 
 if TYPE_CHECKING:
     from tuning.paper.reproduce import Reproduction
@@ -134,7 +134,7 @@ def _num(value: float | None, digits: int = 2) -> str:
 def _rows_paired(pairs: dict[int, Stat], sizes: Sequence[int]) -> list[str]:
     paper = paper_table2()
     lines = [
-        "| size | pairs (both succeeded / flown) | single − average [s] | significant | "
+        "| size | pairs (both succeeded / flown) | single − average [s] | this campaign | "
         "paper: single − average [s] |",
         "|---:|---:|---:|---|---:|",
     ]
@@ -148,7 +148,7 @@ def _rows_paired(pairs: dict[int, Stat], sizes: Sequence[int]) -> list[str]:
                 f"| {size} | not flown | | | {'' if p_diff is None else f'{p_diff:+.2f}'} |"
             )
             continue
-        verdict = _significance(s, "single", "average")
+        verdict = one_campaign(s, "single", "average")
         lines.append(
             f"| {size} | {s.n}/{s.flown} | {_signed(s)} | {verdict} | "
             f"{'' if p_diff is None else f'{p_diff:+.2f}'} |"
@@ -284,6 +284,12 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
     cells = table2(missions)
     comparisons = {(a, b): paired(missions, a, b) for a, b in COMPARISONS}
     pairs = comparisons[("single", "average")]
+    seeds_section = _seeds_section(repro, missions)
+    across = (
+        replicates_report.comparisons_across(
+            missions, replicates_report.seeds_in(missions), scale.sizes)
+        if len(repro.seeds) > 1 else None
+    )  # fmt: skip
     write_csv(out / "results.csv", missions)
     for c in campaigns:
         if c.plan.name in sets:
@@ -349,6 +355,8 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
         f"{_when(runs[0]['started'] if runs else None)} and "
         f"{_when(max((r['ended'] or r['started']) for r in runs) if runs else None)}, "
         f"{wall / 3600:.2f} h of wall clock in all; code {', '.join(versions) or '—'}.",
+        "",
+        *seeds_section,
         "",
         "## Where this setup differs from the paper's",
         "",
@@ -420,7 +428,8 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
         "## Compared with the paper, point by point",
         "",
     ]
-    lines += [f"- {text}" for text in findings(campaigns, sets, cells, comparisons, scale.sizes)]
+    lines += [f"- {text}" for text in findings(campaigns, sets, cells, comparisons, scale.sizes,
+                                                  across)]
     lines += [f"- {text}" for text in budget_findings(sets, missions)]
     failures = [m for m in missions if not m.success]
     if failures:
@@ -436,6 +445,15 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
     path = report_path(out)
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def _seeds_section(repro: Reproduction, missions: Sequence[StoredMission]) -> list[str]:
+    """Across campaign seeds (several seeds), or the one-seed note and where the seed falls."""
+    if len(repro.seeds) > 1:
+        return replicates_report.section(repro, missions)
+    folder = replicates_of(repro.out)
+    link = f"{folder.name}.md" if folder.parent == repro.out.parent else _rel(folder) + ".md"
+    return replicates_report.one_seed_note(repro, missions, evaluation_path(folder), link)
 
 
 def _rel(path: Path) -> str:

@@ -7,7 +7,8 @@ Per onboard speed (:mod:`tuning.paper.sweep`), from that speed's study and evalu
   details section);
 - single − average on the larger half of the evaluation's swarm sizes (8–12 drones at reduced and
   paper scale), paired over the same (size, scenario, trial), mean ± 95 % Student-t half-width
-  (:func:`tuning.paper.report.paired_over`), significant when the interval excludes 0;
+  (:func:`tuning.paper.report.paired_over`): one campaign's interval, with K ≥ 2 campaign seeds
+  per speed the across-seed interval and verdict (:mod:`tuning.paper.replicates`);
 - multi-task − independent: the average set of the multi-task GP against the one of independent
   GPs, paired the same way over every size;
 - the success rate of the paper's Table 1 sets and the hand-tuned set over all their missions,
@@ -34,6 +35,7 @@ from tuning.paper import reproduce as rr
 from tuning.paper import sweep as sw
 from tuning.paper.campaigns import CampaignData, load_campaigns
 from tuning.paper.evalstore import StoredMission, read_meta
+from tuning.paper.plans import large_sizes
 
 THETA_KEYS = (("m", "m", "{:.0f}"), ("T", "T [s]", "{:.3f}"), ("delta_opt", "δ_opt [s]", "{:.3f}"))
 FIXED = ("paper_average", "paper_single", "hand_tuned")  # sets whose success rate is tabled
@@ -58,12 +60,6 @@ def theta_of(raw: dict[str, Any], name: str) -> Theta:
     return Theta({k: float(np.mean(v)) for k, v in pick.items()},
                  {k: min(v) for k, v in pick.items()}, {k: max(v) for k, v in pick.items()},
                  per)  # fmt: skip
-
-
-def large_sizes(sizes: Sequence[int]) -> tuple[int, ...]:
-    """The larger half of the evaluation's swarm sizes (8, 10, 12 of 2..12)."""
-    ordered = sorted(sizes)
-    return tuple(ordered[len(ordered) // 2 :]) or tuple(ordered)
 
 
 @dataclass(frozen=True)
@@ -146,13 +142,13 @@ def _rows_per_task(data: Sequence[SpeedData]) -> list[str]:
 
 
 def _pair_cells(s: compare.Stat, a: str, b: str) -> list[str]:
-    return [compare._signed(s), f"{s.n}/{s.flown}", compare._significance(s, a, b)]
+    return [compare._signed(s), f"{s.n}/{s.flown}", compare.one_campaign(s, a, b)]
 
 
 def _rows_comparisons(data: Sequence[SpeedData], large: Sequence[int], labels: dict[str, str]
                       ) -> list[str]:  # fmt: skip
-    cols = [f"single − average, {span_text(large)} drones [s]", "pairs", "significant",
-            "multi-task − independent [s]", "pairs", "significant",
+    cols = [f"single − average, {span_text(large)} drones [s]", "pairs", "this campaign",
+            "multi-task − independent [s]", "pairs", "this campaign",
             *[f"success: {labels[n]}" for n in FIXED]]  # fmt: skip
     lines = ["| speed | " + " | ".join(cols) + " |", "|---:|" + "---:|---:|---|" * 2 + "---:|" * 3]
     for d in data:
