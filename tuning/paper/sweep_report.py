@@ -29,7 +29,7 @@ import numpy as np
 from mjswarm.compute import load_profile, resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import parse_param_set
-from tuning.paper import compare, plans
+from tuning.paper import compare, plans, replicates
 from tuning.paper import report as rp
 from tuning.paper import reproduce as rr
 from tuning.paper import sweep as sw
@@ -74,6 +74,8 @@ class SpeedData:
     transfer: compare.Stat  # average − independent over every size
     success: dict[str, tuple[int, int]]  # set → (successful, flown)
     large_time: dict[str, compare.Stat]  # set → T_m on the large sizes
+    single_average_seeds: replicates.Across  # across campaign seeds, on the large sizes
+    transfer_seeds: replicates.Across  # across campaign seeds, over every size
 
 
 def load_speed(repro: rr.Reproduction, speed: float) -> SpeedData:
@@ -83,6 +85,9 @@ def load_speed(repro: rr.Reproduction, speed: float) -> SpeedData:
     sets = repro.evaluation.sets()
     sizes = repro.scale.sizes
     large = large_sizes(sizes)
+    keys = [p.key for p in plans.CAMPAIGNS]
+    seeds = [s for s in repro.seeds
+             if all(plans.seed_name(k, s) in sets for k in keys)]  # fmt: skip
     success = {}
     for name in FIXED:
         mine = [m for m in missions if m.set_name == name]
@@ -101,6 +106,8 @@ def load_speed(repro: rr.Reproduction, speed: float) -> SpeedData:
         transfer=compare.paired_over(missions, "average", "independent", sizes),
         success=success,
         large_time=large_time,
+        single_average_seeds=replicates.across(missions, "single", "average", seeds, keys, large),
+        transfer_seeds=replicates.across(missions, "average", "independent", seeds, keys, sizes),
     )
 
 
@@ -141,19 +148,29 @@ def _rows_per_task(data: Sequence[SpeedData]) -> list[str]:
     return lines
 
 
-def _pair_cells(s: compare.Stat, a: str, b: str) -> list[str]:
-    return [compare._signed(s), f"{s.n}/{s.flown}", compare.one_campaign(s, a, b)]
+def _pair_cells(s: compare.Stat, seeds: replicates.Across, a: str, b: str) -> list[str]:
+    one = f"{compare._signed(s)} ({s.n}/{s.flown}; {compare.one_campaign(s, a, b)})"
+    return [one, _across_cell(seeds)]
+
+
+def _across_cell(res: replicates.Across) -> str:
+    """Across seeds: mean ± 95 % half-width over K seeds and the verdict (none with one seed)."""
+    if res.n < 2:
+        return "one seed: no verdict" if res.n else "—"
+    tail = f", detectable ≥ {res.detectable:.2f}" if res.verdict == "no difference shown" else ""
+    return f"{res.mean:+.2f} ± {res.half_width:.2f} (K = {res.n}): **{res.verdict}**{tail}"
 
 
 def _rows_comparisons(data: Sequence[SpeedData], large: Sequence[int], labels: dict[str, str]
                       ) -> list[str]:  # fmt: skip
-    cols = [f"single − average, {span_text(large)} drones [s]", "pairs", "this campaign",
-            "multi-task − independent [s]", "pairs", "this campaign",
-            *[f"success: {labels[n]}" for n in FIXED]]  # fmt: skip
-    lines = ["| speed | " + " | ".join(cols) + " |", "|---:|" + "---:|---:|---|" * 2 + "---:|" * 3]
+    cols = [f"single − average, {span_text(large)} drones, seed 0's campaign [s]",
+            "across campaign seeds [s]", "multi-task − independent, seed 0's campaign [s]",
+            "across campaign seeds [s]", *[f"success: {labels[n]}" for n in FIXED]]  # fmt: skip
+    lines = ["| speed | " + " | ".join(cols) + " |", "|---:|" + "---|---|" * 2 + "---:|" * 3]
     for d in data:
-        row = [sw.label(d.speed), *_pair_cells(d.single_average, "single", "average"),
-               *_pair_cells(d.transfer, "multi-task", "independent"),
+        row = [sw.label(d.speed),
+               *_pair_cells(d.single_average, d.single_average_seeds, "single", "average"),
+               *_pair_cells(d.transfer, d.transfer_seeds, "multi-task", "independent"),
                *[_rate(d.success[n]) for n in FIXED]]  # fmt: skip
         lines.append("| " + " | ".join(row) + " |")
     return lines
@@ -295,8 +312,12 @@ def write_sweep_report(
         f"Paired differences of T_m on the same (size, scenario, trial), both successful, mean ± "
         f"95 % t half-width (pairs both succeeded / flown; negative: the first is faster): "
         f"single − average over {span} drones, multi-task − independent (the average approach's "
-        f"sets) over every size ({', '.join(map(str, sizes))}). Success rate over every size of "
-        "the paper's Table 1 sets and the hand-tuned set (successful / flown).",
+        f"sets) over every size ({', '.join(map(str, sizes))}), seed 0's campaign: one campaign's "
+        "interval over its missions, no verdict. Across campaign seeds: the mean of the per-seed "
+        "differences ± its 95 % t half-width over the K seeds of the speed and the verdict it "
+        "supports (for \"no difference shown\", the difference K seeds detect with 80 % power). "
+        "Success rate over every size of the paper's Table 1 sets and the hand-tuned set "
+        "(successful / flown).",
         "",
         *_rows_comparisons(data, large, labels),
         "",
@@ -347,11 +368,12 @@ def section(report_out: Path) -> list[str]:
         return []
     speeds, scale = found
     data, counts = [], []  # a speed is complete when every set of its evaluation is flown
-    sets = {*plans.FIXED_SETS, *(plan.name for plan in plans.CAMPAIGNS)}
     for speed in speeds:
-        repro = sw.open_speed(folder, speed, scale)
+        seeds = plans.stored_seeds(sw.speed_dir(folder, speed))
+        repro = sw.open_speed(folder, speed, scale, seeds=seeds)
         try:
             data.append(load_speed(repro, speed))
+            sets = {*plans.FIXED_SETS, *(plan.name for plan in repro.plans)}
             flown = sum(m.set_name in sets for m in repro.evaluation.missions())
             counts.append((flown, sw.expected_missions(repro)))
         finally:
