@@ -172,9 +172,10 @@ def test_comparisons_table_equals_values_recomputed_from_the_databases(sweep):
     for speed, row in zip(SPEEDS, rows, strict=True):
         _, missions = _stored(sw.speed_dir(out, speed))
         assert row[1:3] == _paired_cells(missions, "single", "average", LARGE)
-        assert row[4:6] == _paired_cells(missions, "average", "independent", SMOKE.sizes)
-        pairs += int(row[5].split("/")[1])
-        for name, cell in zip(("paper_average", "paper_single", "hand_tuned"), row[7:10],
+        assert row[4] == "one seed: no verdict"  # one campaign seed per speed
+        assert row[5:7] == _paired_cells(missions, "average", "independent", SMOKE.sizes)
+        pairs += int(row[6].split("/")[1])
+        for name, cell in zip(("paper_average", "paper_single", "hand_tuned"), row[9:12],
                               strict=True):  # fmt: skip
             mine = [st for (n, *_), (st, _) in missions.items() if n == name]
             ok = sum(st == "ok" for st in mine)

@@ -149,8 +149,8 @@ def _rows_per_task(data: Sequence[SpeedData]) -> list[str]:
 
 
 def _pair_cells(s: compare.Stat, seeds: replicates.Across, a: str, b: str) -> list[str]:
-    one = f"{compare._signed(s)} ({s.n}/{s.flown}; {compare.one_campaign(s, a, b)})"
-    return [one, _across_cell(seeds)]
+    return [compare._signed(s), f"{s.n}/{s.flown}", compare.one_campaign(s, a, b),
+            _across_cell(seeds)]  # fmt: skip
 
 
 def _across_cell(res: replicates.Across) -> str:
@@ -163,10 +163,12 @@ def _across_cell(res: replicates.Across) -> str:
 
 def _rows_comparisons(data: Sequence[SpeedData], large: Sequence[int], labels: dict[str, str]
                       ) -> list[str]:  # fmt: skip
-    cols = [f"single − average, {span_text(large)} drones, seed 0's campaign [s]",
-            "across campaign seeds [s]", "multi-task − independent, seed 0's campaign [s]",
-            "across campaign seeds [s]", *[f"success: {labels[n]}" for n in FIXED]]  # fmt: skip
-    lines = ["| speed | " + " | ".join(cols) + " |", "|---:|" + "---|---|" * 2 + "---:|" * 3]
+    cols = [f"single − average, {span_text(large)} drones [s]", "pairs", "seed 0's campaign",
+            "across campaign seeds [s]", "multi-task − independent [s]", "pairs",
+            "seed 0's campaign", "across campaign seeds [s]",
+            *[f"success: {labels[n]}" for n in FIXED]]  # fmt: skip
+    lines = ["| speed | " + " | ".join(cols) + " |",
+             "|---:|" + "---:|---:|---|---|" * 2 + "---:|" * 3]  # fmt: skip
     for d in data:
         row = [sw.label(d.speed),
                *_pair_cells(d.single_average, d.single_average_seeds, "single", "average"),
