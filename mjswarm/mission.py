@@ -21,7 +21,7 @@ import gc
 import logging
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -61,6 +61,10 @@ MAX_TILT_COS = 0.0  # cos of the tilt beyond which the drone has crashed (90°)
 REFERENCE_BLOCK = 250  # physics steps of reference sampled at once per drone (0.5 s)
 PLAN_POINTS = 24  # samples of each plan kept for the recording
 WALL_CHECK_STEPS = 250  # physics steps between wall-clock checks
+
+# Told of every commit as it is published: (drone, sim time s, t_s s from which it differs from
+# the drone's previous commit, the commit). The first commits (hovers) come at time 0.
+CommitHook = Callable[[int, float, float, Trajectory], None]
 
 
 @dataclass
@@ -107,6 +111,7 @@ def run_mission(
     wall_limit: float | None = None,
     check_invariant: bool = False,
     watch: Watch | None = None,
+    on_commit: CommitHook | None = None,
 ) -> MissionResult:
     """Fly one mission and return its outcome; never raises for a failed flight.
 
@@ -120,6 +125,8 @@ def run_mission(
             (sampled every 5 ms); violations are counted in the result.
         watch: a live view (:mod:`mjswarm.live`) shown the mission as it flies; it only reads,
             and its time is not counted against the wall limit, so the result is the same.
+        on_commit: told of every commit published (:data:`CommitHook`): the references the
+            drones flew (:mod:`mjswarm.export.reference`); it only reads, the result is the same.
 
     Raises:
         ConfigError: bad input (e.g. a per-task parameter set without a drone's task).
@@ -128,6 +135,10 @@ def run_mission(
         scenario = scenario.with_options(seed=int(seed))
     drone_params = scenario.resolve_params(params)
     mission = _Mission(scenario, drone_params, record_path, wall_limit, check_invariant, watch)
+    if on_commit is not None:
+        mission.on_commit = on_commit
+        for i, d in enumerate(mission.drones):
+            on_commit(i, 0.0, d.commit.t_start, d.commit)
     with _collector_frozen():
         try:
             return mission.run()
@@ -225,6 +236,7 @@ class _Mission:
         self.trace: TraceBuffer | None = None
         self.watch = watch
         self.watch_wall = 0.0  # s of wall clock spent in the watch (not held against the limit)
+        self.on_commit: CommitHook | None = None  # told of every commit (run_mission's)
         if self.record_path is not None or watch is not None:
             self.trace = TraceBuffer(
                 scenario.name,
@@ -447,6 +459,8 @@ class _Mission:
             self.ref_fresh_until = -1
             if self.check_invariant:
                 self._check_invariant(i)
+            if self.on_commit is not None:
+                self.on_commit(i, self.t, pend.t_s, d.commit)
 
     def _check_invariant(self, i: int) -> None:
         """Count commit pairs (i, j) closer than d_min at any sampled t ≥ now."""
