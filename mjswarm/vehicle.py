@@ -48,6 +48,8 @@ _FIELDS = (
     "yaw_signs",
     "motor_tau",
     "collision_half_size",
+    "speed_max",
+    "accel_max",
 )
 
 
@@ -67,6 +69,8 @@ class VehicleParams:
     yaw_signs: tuple[int, int, int, int]  # sign of each rotor's yaw torque on the body
     motor_tau: float  # s, first-order motor lag time constant
     collision_half_size: tuple[float, float, float]  # m, collision box half-extents
+    speed_max: float  # m/s, fastest a trajectory sent to the vehicle may command
+    accel_max: float  # m/s², largest acceleration a trajectory sent to the vehicle may command
     _cache: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -75,6 +79,8 @@ class VehicleParams:
         _positive(self.arm, f"{where}: arm")
         _positive(self.motor_tau, f"{where}: motor_tau")
         _positive(self.yaw_torque_coeff, f"{where}: yaw_torque_coeff")
+        _positive(self.speed_max, f"{where}: speed_max")
+        _positive(self.accel_max, f"{where}: accel_max")
         _finite(self.rotor_z, f"{where}: rotor_z")
         for label, vec in (
             ("inertia", self.inertia),
@@ -195,6 +201,8 @@ def parse_vehicle(raw: Any, where: str) -> VehicleParams:
             yaw_signs=tuple(raw["yaw_signs"]),
             motor_tau=raw["motor_tau"],
             collision_half_size=tuple(raw["collision_half_size"]),
+            speed_max=raw["speed_max"],
+            accel_max=raw["accel_max"],
         )
     except ConfigError as err:
         raise ConfigError(f"{where}: {err}") from None

@@ -9,6 +9,7 @@
 #   [B] Bitcraze crazyflie-firmware, power_distribution_quadrotor.c (arm length, thrust-to-torque,
 #       motor mixing signs) and the Crazyflie 2.1 datasheet (take-off weight, max thrust).
 #   [D] mjswarm DESIGN §2 (the rounded values used here).
+#   [E] chosen for the export: the planner's default limits (2 m/s, 3 m/s²) with room for the refit.
 
 name: cf2
 mass: 0.034                                 # kg, take-off mass with battery [F, D]
@@ -22,3 +23,6 @@ motor_order: [front_right, back_right, back_left, front_left]   # M1..M4 [B]
 yaw_signs: [-1, 1, -1, 1]                   # sign of each rotor's yaw torque on the body, M1..M4 [B]
 motor_tau: 0.03                             # s, first-order motor lag time constant (optional) [F, D]
 collision_half_size: [0.05, 0.05, 0.015]    # m, half-extents of the collision box (frame + props)
+# Flight envelope of a trajectory sent to the vehicle (python -m mjswarm.export checks against it).
+speed_max: 3.0                              # m/s, a chosen envelope, not a measured top speed [E]
+accel_max: 6.0                              # m/s², needs ‖a + g‖·mass = 0.39 N of 4 × 0.15 N [E]
