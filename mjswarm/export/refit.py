@@ -35,6 +35,7 @@ CHECK_DT = 0.001  # s, spacing of the samples the errors are measured on
 VEL_WEIGHT = 0.05  # s, weight of the velocity residual (m per m/s)
 ACC_WEIGHT = 0.05**2  # s², weight of the acceleration residual (m per m/s²)
 SNAP_WEIGHT = 1e-12  # regularisation by the snap energy (keeps the QP strictly convex)
+EQ_TOL = 1e-7  # largest residual of a continuity row accepted, relative to its right-hand side
 CONTINUITY = 3  # derivatives continuous at joints and matched at the ends: 0..3 (C³)
 QP_OPTS: dict[str, Any] = {
     "daqp": {"primal_tol": 1e-12},
@@ -146,7 +147,8 @@ def fit_pieces(reference: Trajectory, knots: np.ndarray) -> np.ndarray:
             raise RefitError(f"QP solver {QP_SOLVER} failed: {solver.stats()['return_status']}")
         z = np.asarray(sol["x"]).ravel()
         residual = np.max(np.abs(a_eq @ z - b_eq[:, d]), initial=0.0)
-        if not (np.all(np.isfinite(z)) and residual <= 1e-7):
+        scale = max(1.0, float(np.max(np.abs(b_eq[:, d]), initial=0.0)))
+        if not (np.all(np.isfinite(z)) and residual <= EQ_TOL * scale):
             raise RefitError(f"QP solver {QP_SOLVER}: continuity residual {residual:.2e}")
         out[:, :, d] = z.reshape(h.size, NP)
     return out
