@@ -51,6 +51,35 @@ def test_keeping_the_commits_leaves_the_mission_unchanged():
     assert all(len(c) >= 2 for c in log.commits.values())  # the start hover and plans
 
 
+class _KeepTrace:
+    """A watch (mjswarm.trace.Watch) that keeps the mission's trace: what the drones tracked."""
+
+    trace = None
+
+    def started(self, trace, swarm) -> None:
+        pass
+
+    def stepped(self, t: float) -> None:
+        pass
+
+    def finished(self, trace, result) -> None:
+        self.trace = trace
+
+
+def test_flown_reference_is_what_the_controller_tracked():
+    sc = load_scenario("task4")
+    log, watch = CommitLog(), _KeepTrace()
+    run_mission(sc, on_commit=log, watch=watch)
+    tr = watch.trace
+    assert tr is not None and tr.time.size > 100
+    # A sample at step k holds the reference the step before it was controlled on (k − 1).
+    dt = tr.time[-1] / tr.step[-1]  # s, the physics step
+    t = np.maximum(tr.step - 1, 0) * dt
+    for i, ref in enumerate(log.references()):
+        np.testing.assert_allclose(ref.sample(t, 0)[0], tr.ref_pos[:, i], atol=1e-9)
+    assert sum(len(c) for c in log.commits.values()) > 4 * sc.n_drones  # it did replan
+
+
 def test_export_command_writes_the_files_and_reports_the_flyback(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert cli.main(["task2", "--out", "out"]) == 0
