@@ -26,6 +26,7 @@ from mjswarm.export.checks import (
     refusals,
 )
 from mjswarm.export.firmware import MAX_PIECES, MEMORY_BYTES, PIECE_BYTES, PIECE_FLOATS
+from mjswarm.export.pipeline import export_references
 from mjswarm.export.poly import (
     bernstein_to_power,
     evaluate32,
@@ -155,6 +156,14 @@ def test_refit_is_c3_at_its_joints_and_matches_the_ends():
     ends = tr.sample(np.array([0.0, 6.3]), 3)
     np.testing.assert_allclose(ends[0], [[-4, 0, 1.5], [4, 1, 1.5]], atol=1e-9)
     np.testing.assert_allclose(ends[1:], 0.0, atol=1e-6)
+
+
+def test_a_drone_that_never_moves_exports_two_hover_pieces():
+    ref = Trajectory.hover(np.array([1.0, 2.0, 1.5]), 0.0, 3.0)
+    (d,) = export_references([ref], np.array([[1.0, 2.0, 1.5]]), LIMITS)
+    assert d.figures.pieces == 2 and d.figures.pos_error < 1e-9 and d.figures.speed < 1e-9
+    np.testing.assert_allclose(evaluate32(d.rows, np.array([0.0, 0.7, 5.0]), 0)[0],
+                               [[1.0, 2.0, 1.5]] * 3, atol=1e-6)  # fmt: skip
 
 
 def test_refit_halves_pieces_until_the_bound_holds():

@@ -23,7 +23,7 @@ from mjswarm.export.firmware import REFIT_BOUND, SEPARATION_MARGIN
 from mjswarm.export.flyback import Flyback, fly_back
 from mjswarm.export.poly import poly4d_pieces
 from mjswarm.export.reference import CommitLog, active_span
-from mjswarm.export.refit import Refit, refit
+from mjswarm.export.refit import Refit, RefitError, refit
 from mjswarm.mission import run_mission
 from mjswarm.params import ParamSet, PlannerParams
 from mjswarm.result import MissionResult
@@ -32,6 +32,7 @@ from mjswarm.trajectory import Trajectory
 from mjswarm.vehicle import default_vehicle
 
 SUMMARY_FILE = "export.json"
+HOVER_SPAN = 1.0  # s, exported for a drone that never moves (it hovers at its start)
 
 
 class ExportRefused(ConfigError):
@@ -92,16 +93,20 @@ def export_references(
     """Refit, convert and check every drone's flown reference from mission time 0.
 
     Raises:
-        ExportRefused: any check refused (all refusals listed).
+        ExportRefused: any check refused or a refit failed (all listed).
     """
-    drones = []
+    drones, failed = [], []
     for i, ref in enumerate(references):
         t0, t1 = active_span(ref, 0.0)
-        t1 = max(t1, t0 + 1.0)  # a drone that never moves still gets its (hover) pieces
-        fit = refit(ref, t0, t1, limits.bound)
+        t1 = max(t1, t0 + HOVER_SPAN)  # a drone that never moves still gets its (hover) pieces
+        try:
+            fit = refit(ref, t0, t1, limits.bound)
+        except RefitError as err:
+            failed.append(f"drone {i}: {err}")
+            continue
         rows = poly4d_pieces(fit.trajectory)
         drones.append(DroneExport(measure(i, fit, rows), rows, starts[i].copy(), fit))
-    lines = refusals([d.figures for d in drones], limits)
+    lines = failed + refusals([d.figures for d in drones], limits)
     if lines:
         raise ExportRefused(lines)
     return tuple(drones)
