@@ -11,12 +11,23 @@ from mjswarm.export import cli
 from mjswarm.export.checks import refusals
 from mjswarm.export.crazyswarm import read_csv
 from mjswarm.export.firmware import MAX_PIECES, MIN_PIECES, REFIT_BOUND, SEPARATION_MARGIN
+from mjswarm.export.flyback import fly_back, warnings
 from mjswarm.export.pipeline import export_mission
+from mjswarm.export.poly import poly4d_pieces
 from mjswarm.export.reference import CommitLog
 from mjswarm.mission import ARRIVAL_RADIUS, run_mission
 from mjswarm.scenario import load_scenario
+from mjswarm.trajectory import Trajectory
 
 pytestmark = pytest.mark.slow
+
+
+def _legs(points, h: float) -> Trajectory:
+    """Rest-to-rest legs through ``points`` (m), ``h`` s each."""
+    pts = np.asarray(points, dtype=float)
+    ctrl = np.stack([np.array([a] * 4 + [b] * 4) for a, b in zip(pts[:-1], pts[1:], strict=True)])
+    return Trajectory(np.arange(len(pts)) * h, ctrl)
+
 
 MISSIONS = ["task0", "task1", "task2", "task3", "task4", "task5", "circle12"]
 
@@ -123,3 +134,37 @@ def test_export_command_bad_input_is_one_line_and_exit_2(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0]
     assert not (tmp_path / "exports").exists()
+
+
+def test_flyback_flags_separation_below_d_min_minus_the_margin(tmp_path):
+    # Drone 1 swerves to 0.3 m of drone 0 (d_min 0.4 m) on the way: exported as it is, flown back.
+    path = tmp_path / "close.yaml"
+    path.write_text(
+        "name: close\ndrones:\n"
+        "  - {start: [0.0, 0.0, 1.5], goal: [3.0, 0.0, 1.5]}\n"
+        "  - {start: [0.0, 0.6, 1.5], goal: [3.0, 0.6, 1.5]}\n"
+    )
+    sc = load_scenario(path)
+    straight = _legs([[0, 0, 1.5], [1.5, 0, 1.5], [3, 0, 1.5]], h=2.0)
+    swerve = _legs([[0, 0.6, 1.5], [1.5, 0.3, 1.5], [3, 0.6, 1.5]], h=2.0)
+    fb = fly_back(sc, [poly4d_pieces(straight), poly4d_pieces(swerve)])
+    assert fb.failure is None and fb.all_arrived
+    assert 0.25 < fb.min_separation < sc.limits.d_min - SEPARATION_MARGIN
+    assert fb.below_margin
+    (line,) = warnings(fb)
+    assert line.startswith("WARNING: separation 0.") and "do not fly" in line
+
+
+def test_flyback_of_a_clean_pass_has_no_warning(tmp_path):
+    path = tmp_path / "apart.yaml"
+    path.write_text(
+        "name: apart\ndrones:\n"
+        "  - {start: [0.0, 0.0, 1.5], goal: [3.0, 0.0, 1.5]}\n"
+        "  - {start: [0.0, 0.6, 1.5], goal: [3.0, 0.6, 1.5]}\n"
+    )
+    sc = load_scenario(path)
+    pairs = zip(sc.starts, sc.goals, strict=True)
+    rows = [poly4d_pieces(_legs([s, (s + g) / 2, g], h=2.0)) for s, g in pairs]
+    fb = fly_back(sc, rows)
+    assert fb.all_arrived and not fb.below_margin and warnings(fb) == []
+    assert abs(fb.min_separation - 0.6) < 0.02

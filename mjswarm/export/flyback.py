@@ -23,7 +23,7 @@ from mjswarm.export.firmware import COMMANDER_PERIOD, SEPARATION_MARGIN
 from mjswarm.export.poly import evaluate32
 from mjswarm.mission import ARRIVAL_RADIUS, ARRIVAL_SPEED, MAX_TILT_COS
 from mjswarm.scenario import Scenario
-from mjswarm.sim import Swarm
+from mjswarm.sim import Swarm, SwarmState
 
 SETTLE_TIME = 2.0  # s flown after the longest trajectory ends (the drones hold their ends)
 
@@ -60,6 +60,23 @@ class Flyback:
         out["below_margin"] = self.below_margin
         out["all_arrived"] = self.all_arrived
         return out
+
+
+def warnings(fb: Flyback) -> list[str]:
+    """One WARNING line per reason not to fly the export as it is (empty: none)."""
+    out = []
+    if fb.failure is not None:
+        out.append(f"WARNING: the fly-back failed: {fb.failure}")
+    if fb.below_margin:
+        out.append(
+            f"WARNING: separation {fb.min_separation:.3f} m fell below d_min − "
+            f"{SEPARATION_MARGIN * 100:g} cm = {fb.d_min - SEPARATION_MARGIN:.3f} m: "
+            "do not fly this export as it is"
+        )
+    missed = [i for i, a in enumerate(fb.arrivals) if a is None]
+    if missed:
+        out.append(f"WARNING: drone(s) {missed} did not reach their goals in the fly-back")
+    return out
 
 
 def commander_reference(rows: Sequence[np.ndarray], duration: float) -> np.ndarray:
@@ -122,7 +139,7 @@ def fly_back(
     )
 
 
-def _failure(swarm: Swarm, state, t: float) -> str | None:
+def _failure(swarm: Swarm, state: SwarmState, t: float) -> str | None:
     """What ended the flight at ``t`` s (contact, crash, instability), else None."""
     finite, moving, tilted = monitor.health(state, MAX_TILT_COS)
     if not finite or not moving or swarm.flagged():

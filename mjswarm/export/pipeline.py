@@ -19,8 +19,8 @@ import numpy as np
 from mjswarm.errors import ConfigError
 from mjswarm.export import crazyswarm
 from mjswarm.export.checks import Figures, Limits, measure, refusals
-from mjswarm.export.firmware import REFIT_BOUND, SEPARATION_MARGIN
-from mjswarm.export.flyback import Flyback, fly_back
+from mjswarm.export.firmware import REFIT_BOUND
+from mjswarm.export.flyback import Flyback, fly_back, warnings
 from mjswarm.export.poly import poly4d_pieces
 from mjswarm.export.reference import CommitLog, active_span
 from mjswarm.export.refit import Refit, RefitError, refit
@@ -178,15 +178,5 @@ def summary_text(export: Export) -> str:
         f"fly-back: min separation {sep} (d_min {fb.d_min:g} m), goals reached "
         f"{arrived}/{len(fb.arrivals)}, worst tracking error {fb.max_tracking_error * 100:.1f} cm"
     )
-    if fb.failure is not None:
-        lines.append(f"WARNING: the fly-back failed: {fb.failure}")
-    if fb.below_margin:
-        lines.append(
-            f"WARNING: separation {fb.min_separation:.3f} m fell below d_min − "
-            f"{SEPARATION_MARGIN * 100:g} cm = {fb.d_min - SEPARATION_MARGIN:.3f} m: "
-            "do not fly this export as it is"
-        )
-    if arrived < len(fb.arrivals):
-        missed = [i for i, a in enumerate(fb.arrivals) if a is None]
-        lines.append(f"WARNING: drone(s) {missed} did not reach their goals in the fly-back")
+    lines += warnings(fb)
     return "\n".join(lines)
