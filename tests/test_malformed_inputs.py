@@ -122,6 +122,7 @@ SCEN = "mjswarm.scenario"
 AVG = "tuning.average"
 SINGLE = "tuning.single"
 EVAL = "tuning.evaluate"
+EXPORT = "mjswarm.export"
 RUN = "--deterministic 1 --no-record"
 STUDY = "--study s --objective synthetic --iterations 0 --init-per-task 1 --tasks 0 --rank 1 " + (
     "--executor inprocess --quiet"
@@ -260,6 +261,11 @@ CASES = [
     ("bundled scenario name unknown", PLAY, f"nosuchscenario {RUN}", "bundled: circle12"),
     ("bundled environment name unknown", PLAY, f"task0 --environment nosuchenv {RUN}",
      "no bundled one"),
+    ("export: binary scenario", EXPORT, "IN/binary.yaml", "binary"),
+    ("export: bundled name unknown", EXPORT, "nosuchscenario", "bundled: circle12"),
+    ("export: --bound 0", EXPORT, "task1 --bound 0", "--bound"),
+    ("export: --out is a file", EXPORT, "task1 --out afile", "not a folder"),
+    ("export: --out where no folder can be made", EXPORT, f"task1 --out {NOWHERE}/x", "--out"),
 ]  # fmt: skip
 
 
@@ -287,7 +293,7 @@ def _args(text: str, inputs: Path) -> list[str]:
 def test_corpus_has_at_least_40_cases_over_every_cli() -> None:
     assert len(CASES) >= 40
     assert len({c[0] for c in CASES}) == len(CASES)
-    assert {c[1] for c in CASES} == {PLAY, SCEN, AVG, SINGLE, EVAL}
+    assert {c[1] for c in CASES} == {PLAY, SCEN, AVG, SINGLE, EVAL, EXPORT}
 
 
 @pytest.mark.parametrize(("case", "module", "args", "needle"), CASES, ids=[c[0] for c in CASES])
@@ -335,7 +341,7 @@ def test_the_fork_server_reports_a_crash_as_a_traceback(cli, tmp_path: Path) -> 
     assert "FileNotFoundError" in crash["stderr"]
 
 
-@pytest.mark.parametrize("module", [AVG, SINGLE, EVAL, PLAY])
+@pytest.mark.parametrize("module", [AVG, SINGLE, EVAL, PLAY, EXPORT])
 def test_help_names_each_default_once(cli, tmp_path: Path, module: str) -> None:
     out = cli(module, ["--help"], tmp_path)
     assert out["status"] == 0, out["stderr"]
