@@ -81,7 +81,9 @@ class Spread:
         """``mean ± SE (median, IQR q1–q3, range lo–hi)`` as the report prints it."""
         if not self.values:
             return "—"
-        head = f"{self.mean:.2f}" if self.n < 2 else f"{self.mean:.2f} ± {self.se:.2f}"
+        if self.n < 2:
+            return f"{self.mean:.2f}"
+        head = f"{self.mean:.2f} ± {self.se:.2f}"
         (q1, q3), (lo, hi) = self.quartiles, self.range
         return f"{head} (median {self.median:.2f}, IQR {q1:.2f}–{q3:.2f}, {lo:.2f}–{hi:.2f})"
 

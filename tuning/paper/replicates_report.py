@@ -142,15 +142,35 @@ def _final_best(campaigns: Sequence[CampaignData], key: str) -> rp.Spread:
     return rp.Spread(tuple(values))
 
 
+def _recommended_on_base(repro: Reproduction, campaigns: Sequence[CampaignData],
+                         key: str) -> rp.Spread:  # fmt: skip
+    """Over seeds, the base-task mean T_m of campaign ``key``'s recommendation (s).
+
+    From its confirmation flights: the chosen candidates on the base tasks; a seed with a failed
+    flight or no finished confirmation is left out.
+    """
+    from tuning.paper.confirm_report import flown
+
+    values = []
+    for c in campaigns:
+        if c.plan.key != key:
+            continue
+        shortlist = flown(c, repro)
+        times = [t for f in shortlist or () if f.chosen for t in f.mission_times]
+        if times and not any(math.isnan(t) for t in times):
+            values.append(float(np.mean(times)))
+    return rp.Spread(tuple(values))
+
+
 def section(repro: Reproduction, missions: Sequence[StoredMission]) -> list[str]:
     """The section "Across campaign seeds" for a reproduction of several seeds."""
     seeds, sizes = repro.seeds, repro.scale.sizes
     sets = repro.evaluation.sets()
     by_set = rp.by_set(missions)
-    campaigns = load_campaigns(repro)
-    _plot_band(repro.out / FIGURE, campaigns)
     versions = code_versions(repro)
     flown = [s for s in seeds if all(seed_name(k, s) in by_set for k in KEYS)]
+    campaigns = [c for c in load_campaigns(repro) if c.plan.seed in flown]  # whole seeds only
+    _plot_band(repro.out / FIGURE, campaigns)
     lines = [
         f"## Across campaign seeds ({len(seeds)} seeds: {_seed_text(seeds)})",
         "",
@@ -180,9 +200,10 @@ def section(repro: Reproduction, missions: Sequence[StoredMission]) -> list[str]
     for name in [*KEYS, "hand_tuned", "paper_average", "paper_single"]:
         if not any(rp.set_at(name, s, KEYS) in by_set for s in seeds):
             continue
-        cols = [rp.approach_spread(by_set, name, flown, KEYS, span_sizes(sp, sizes)).text()
+        at = flown if name in KEYS else flown[:1]  # a fixed θ is one set, whatever the seed
+        cols = [rp.approach_spread(by_set, name, at, KEYS, span_sizes(sp, sizes)).text()
                 for sp in SPANS]  # fmt: skip
-        ok = rp.success_spread(by_set, name, flown, KEYS, sizes)
+        ok = rp.success_spread(by_set, name, at, KEYS, sizes)
         fixed = "" if name in KEYS else " (fixed θ)"
         rate = "—" if not ok.n else f"{ok.mean:.0%}"
         lines.append(f"| {name}{fixed} | " + " | ".join(cols) + f" | {rate} |")
@@ -213,18 +234,25 @@ def section(repro: Reproduction, missions: Sequence[StoredMission]) -> list[str]
             lines.append(f"- **{a} − {b}, {span_label(span, sizes)}**: {res.text()} "
                          f"(per seed: {per_seed}).")  # fmt: skip
     best = {k: _final_best(campaigns, k) for k in KEYS}
+    on_base = {k: _recommended_on_base(repro, campaigns, k) for k in KEYS}
     recommended = {k: rp.approach_spread(by_set, k, flown, KEYS, sizes) for k in KEYS}
     lines += [
         "",
         "### Convergence over seeds",
         "",
-        "Per approach, mean ± SE over seeds: the task-mean best T_m flown during the campaign "
-        "(the best point found, over its own missions) and the mean T_m of the θ it recommends on "
-        "the evaluation (all sizes).",
+        "Per approach, mean ± SE over seeds, on the base tasks: the task-mean best T_m flown "
+        "during the campaign (the best point found, the *oracle* value; the figure draws it "
+        "against evaluations) and the mean T_m of the θ the campaign recommends, from its "
+        "confirmation flights on the same tasks (the *inference* value); and that θ on the "
+        "evaluation's circles (all sizes).",
         "",
-        "| approach | best flown [s] | recommended, evaluated [s] |",
-        "|---|---|---|",
-        *[f"| {k} | {best[k].text()} | {recommended[k].text()} |" for k in KEYS],
+        "| approach | best flown, base tasks [s] | recommended, base tasks [s] | "
+        "recommended, evaluation [s] |",
+        "|---|---|---|---|",
+        *[
+            f"| {k} | {best[k].text()} | {on_base[k].text()} | {recommended[k].text()} |"
+            for k in KEYS
+        ],  # fmt: skip
         "",
         f"![convergence over seeds]({repro.out.name}/{FIGURE})",
         "",
