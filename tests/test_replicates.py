@@ -174,3 +174,16 @@ def test_bad_replicate_flags_are_refused_in_one_line(tmp_path, flags):
     assert res.returncode == 2, res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_stored_seeds_are_read_from_the_study_files(tmp_path):
+    assert plans.stored_seeds(tmp_path) == plans.DEFAULT_SEEDS  # nothing stored: seed 0
+    for name in ("average.db", "average-s3.db", "average-s12.db", "average-sx.db", "single-s5.db"):
+        (tmp_path / name).touch()
+    assert plans.stored_seeds(tmp_path) == (0, 3, 12)
+
+
+def test_a_one_seed_reproduction_finds_its_replicates_beside_it(tmp_path):
+    assert plans.replicates_of(tmp_path / "results") == tmp_path / "replicates"
+    assert plans.replicates_of(tmp_path / "results-desktop") == tmp_path / "replicates-desktop"
+    assert plans.replicates_of(tmp_path / "mine") == tmp_path / "mine-replicates"
