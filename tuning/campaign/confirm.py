@@ -29,7 +29,7 @@ import numpy as np
 
 from mjswarm.params import ParamSet
 from tuning.campaign.objective import EvalRecord, reward
-from tuning.campaign.store import StoredEval, Study
+from tuning.campaign.store import StoredEval, Study, StudyObserver
 from tuning.space import decode, encode
 
 SAME_THETA = 1e-9  # encoded θ closer than this (max-norm) are one candidate
@@ -109,14 +109,20 @@ def shortlist(
 
 
 def open_study(
-    path: Path, study: str, approach: str, identity: dict[str, Any], evaluations: int
+    path: Path,
+    study: str,
+    approach: str,
+    identity: dict[str, Any],
+    evaluations: int,
+    observers: Sequence[StudyObserver] = (),
 ) -> Study:
     """The confirmation study of ``study`` after ``evaluations`` (opened, or created empty).
 
-    Its settings are the campaign's (``identity``) plus which study and budget it confirms.
+    Its settings are the campaign's (``identity``) plus which study and budget it confirms;
+    ``observers`` watch it (:class:`~tuning.campaign.store.StudyObserver`).
     """
     settings = {**identity, "confirms": study, "after": evaluations}
-    return Study(path, study_name(study, evaluations), approach, settings)
+    return Study(path, study_name(study, evaluations), approach, settings, observers)
 
 
 def flights(candidates: Sequence[Candidate]) -> list[tuple[int, int]]:

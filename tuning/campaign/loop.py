@@ -59,8 +59,10 @@ from tuning.campaign import confirm
 from tuning.campaign.executor import Executor, Feed, noting
 from tuning.campaign.objective import EvalRecord, EvalSpec, penalty_from, reward
 from tuning.campaign.plot import plot_convergence
+from tuning.campaign.progress import finished_line
+from tuning.campaign.progress import fmt_theta as _fmt_theta  # noqa: F401 (re-exported)
 from tuning.campaign.settings import APPROACHES, STUDIES_DIR, Settings  # noqa: F401 (re-exported)
-from tuning.campaign.store import StoredEval, Study, stored_settings
+from tuning.campaign.store import StoredEval, Study, StudyObserver, stored_settings
 from tuning.core.model import GPModel, make_model
 from tuning.space import DIM, decode, encode
 
@@ -222,10 +224,6 @@ def _decide(
     return points, len(data), refit, state
 
 
-def _fmt_theta(p: dict[str, float]) -> str:
-    return f"m={int(p['m'])} T={p['T']:.3f} δ={p['delta_opt']:.3f}"
-
-
 class _Background:
     """A decision run on a thread while the main thread flies a round (exceptions re-raised)."""
 
@@ -326,6 +324,7 @@ class Campaign:
         record_dir: folder for .rrd recordings, or None.
         progress: report every finished evaluation on stderr (a live bar on a terminal, one
             complete line each otherwise: :class:`tuning.campaign.progress.ProgressLine`).
+        observers: watchers of the study and its confirmation (:mod:`tuning.watch`).
     """
 
     approach: Approach
@@ -336,6 +335,7 @@ class Campaign:
     executor: Executor
     record_dir: Path | None = None
     progress: bool = True
+    observers: Sequence[StudyObserver] = ()
     _progress: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
@@ -344,7 +344,8 @@ class Campaign:
         if self.approach.name != self.settings.approach:
             raise ValueError("approach: does not match settings.approach")
         self.settings = self.settings.for_stored(stored_settings(self.storage, self.study))
-        self.db = Study(self.storage, self.study, self.approach.name, self.settings.identity())
+        identity = self.settings.identity()
+        self.db = Study(self.storage, self.study, self.approach.name, identity, self.observers)
         if self.progress:
             from tuning.campaign.progress import ProgressLine
 
@@ -397,34 +398,10 @@ class Campaign:
         if after != penalty or not record.success:
             self.db.set_failure_reward(after)
         self._done_here += 1
-        if self._progress is None:
-            return
-        evals = self.db.evaluations()
-        finished = [e for e in evals if e.record is not None]
-        spec = spec_of[record.index]
-        best = max(
-            (
-                -e.record.mission_time
-                for e in finished
-                if e.record.success and e.spec.task == spec.task
-            ),
-            default=None,
-        )
-        elapsed = time.perf_counter() - self._t0
-        remaining = max(0, self._total() - len(finished))
-        eta = elapsed / self._done_here * remaining
-        if record.success:
-            outcome = f"{record.mission_time:.3f} s"
-        else:  # a failed or crashed evaluation has no mission time
-            outcome = f"{record.status} ({record.reason})"
-        best_text = "—" if best is None else f"{-best:.3f} s"
-        self._progress.update(
-            len(finished),
-            self._total(),
-            f"[{len(finished)}/{self._total()}] task {spec.task} {_fmt_theta(spec.params)} → "
-            f"{outcome} | best on task {best_text} | ETA {eta:.0f} s",
-            stage=self.study,
-        )
+        if self._progress is not None:
+            elapsed = time.perf_counter() - self._t0
+            finished_line(self._progress, self.db.evaluations(), spec_of[record.index], record,
+                          self._total(), elapsed / self._done_here, self.study)  # fmt: skip
 
     def _execute(self, specs: Sequence[EvalSpec], feed: Feed) -> None:
         spec_of = {s.index: s for s in specs}
@@ -469,8 +446,8 @@ class Campaign:
 
     def _confirmation(self, n_evals: int) -> Study:
         """The confirmation study after ``n_evals`` evaluations (opened or created empty)."""
-        identity = self.settings.identity()
-        return confirm.open_study(self.storage, self.study, self.approach.name, identity, n_evals)
+        return confirm.open_study(self.storage, self.study, self.approach.name,
+                                  self.settings.identity(), n_evals, self.observers)  # fmt: skip
 
     def _confirm(self) -> None:
         """Fly the shortlist of the finished budget (the stored one when resuming)."""

@@ -8,7 +8,12 @@ written as is, never wrapped or cut, so that a log reads and greps line by line.
 from __future__ import annotations
 
 import sys
-from typing import IO, Any
+from collections.abc import Sequence
+from typing import IO, TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from tuning.campaign.objective import EvalRecord, EvalSpec
+    from tuning.campaign.store import StoredEval
 
 
 class ProgressLine:
@@ -89,3 +94,48 @@ class ProgressLine:
         if self._bar is not None:
             self._bar.stop()
             self._bar = None
+
+
+def fmt_theta(p: dict[str, float]) -> str:
+    """θ in one short text: ``m=3 T=0.800 δ=0.050``."""
+    return f"m={int(p['m'])} T={p['T']:.3f} δ={p['delta_opt']:.3f}"
+
+
+def finished_line(
+    progress: ProgressLine,
+    evals: Sequence[StoredEval],
+    spec: EvalSpec,
+    record: EvalRecord,
+    total: int,
+    per_eval_s: float,
+    stage: str,
+) -> None:
+    """Report a campaign's finished evaluation: outcome, best on its task so far and ETA.
+
+    Args:
+        progress: where to report.
+        evals: the study's evaluations as stored (with this one finished).
+        spec: the evaluation's spec.
+        record: its record.
+        total: evaluations of the budget.
+        per_eval_s: s of wall clock per evaluation finished so far in this process.
+        stage: the study's name.
+    """
+    finished = [e for e in evals if e.record is not None]
+    best = min(
+        (e.record.mission_time for e in finished if e.record.success and e.spec.task == spec.task),
+        default=None,
+    )
+    eta = per_eval_s * max(0, total - len(finished))
+    if record.success:
+        outcome = f"{record.mission_time:.3f} s"
+    else:  # a failed or crashed evaluation has no mission time
+        outcome = f"{record.status} ({record.reason})"
+    best_text = "—" if best is None else f"{best:.3f} s"
+    progress.update(
+        len(finished),
+        total,
+        f"[{len(finished)}/{total}] task {spec.task} {fmt_theta(spec.params)} → "
+        f"{outcome} | best on task {best_text} | ETA {eta:.0f} s",
+        stage=stage,
+    )

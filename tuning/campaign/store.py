@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from mjswarm.errors import ConfigError
 from mjswarm.resources import source_root
@@ -190,6 +190,18 @@ class StoredEval:
     reward: float | None  # reward with the penalty known when it finished
 
 
+class StudyObserver(Protocol):
+    """Told after every write of a study (a round stored, an evaluation finished): a watcher.
+
+    Watchers (:mod:`tuning.watch`: the Optuna mirror, the Rerun campaign recording) read what
+    they show from the study, so the store stays the source of truth; they never write to it.
+    """
+
+    def changed(self, study: Study) -> None:
+        """``study`` was written: show what is new in it."""
+        ...
+
+
 class Study:
     """A named study in an SQLite file; see the module docstring.
 
@@ -198,12 +210,21 @@ class Study:
         name: study name.
         approach: "average" or "single".
         settings: JSON-serialisable settings that fix the study (compared on reopening).
+        observers: told after every write (:class:`StudyObserver`), and once when opened.
     """
 
-    def __init__(self, path: str | Path, name: str, approach: str, settings: dict[str, Any]):
+    def __init__(
+        self,
+        path: str | Path,
+        name: str,
+        approach: str,
+        settings: dict[str, Any],
+        observers: Sequence[StudyObserver] = (),
+    ):
         if not name or not isinstance(name, str):
             raise ConfigError(f"study: expected a non-empty name, got {name!r}")
         self.path, self.name, self.approach = Path(path), name, approach
+        self.observers = tuple(observers)
         self.settings = json.loads(json.dumps(settings))
         check_storage(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -247,6 +268,11 @@ class Study:
                     f"study {name!r} in {self.path} exists with different settings ({parts}); "
                     "use another --study name or the stored settings"
                 )
+        self._notify()  # a resumed study's watchers catch up with what is stored
+
+    def _notify(self) -> None:
+        for observer in self.observers:
+            observer.changed(self)
 
     def close(self) -> None:
         """Close the connection."""
@@ -292,6 +318,7 @@ class Study:
                     for s in specs
                 ],
             )
+        self._notify()
 
     def finish(self, record: EvalRecord, reward: float | None) -> None:
         """Store the outcome of a finished evaluation."""
@@ -313,6 +340,7 @@ class Study:
             )
         if cur.rowcount != 1:
             raise RuntimeError(f"evaluation {record.index} of study {self.name!r} is not stored")
+        self._notify()
 
     def set_failure_reward(self, penalty: float | None) -> None:
         """Set the stored reward of every failed evaluation (the penalty is fixed by the design)."""
@@ -373,6 +401,13 @@ class Study:
                 StoredEval(spec=spec, round=rnd, status=status, record=record, reward=reward)
             )
         return out
+
+    def times(self) -> dict[int, tuple[float | None, float | None]]:
+        """Evaluation index → (stored as running, finished), epoch s (None if not known)."""
+        rows = self.db.execute(
+            "SELECT idx, created, finished FROM evaluations WHERE study = ?", (self.name,)
+        ).fetchall()
+        return {idx: (created, finished) for idx, created, finished in rows}
 
     def rounds(self) -> list[dict[str, Any]]:
         """All decision rounds in order: round, n_obs, refit, optimiser_cpu_s (no model state)."""
