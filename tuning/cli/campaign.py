@@ -37,10 +37,11 @@ from tuning.campaign.settings import (
     compute_profile_spec,
 )
 from tuning.campaign.store import check_storage
-from tuning.cli.common import add_compute_flags
+from tuning.cli.common import add_compute_flags, add_watch_flags, watch_from_args
 
 if TYPE_CHECKING:
     from tuning.approaches.base import Approach
+
 
 def _tasks(text: str) -> tuple[int, ...]:
     try:
@@ -139,6 +140,7 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--environment", type=Path, help="environment block file to tune under")
     add_compute_flags(p)
+    add_watch_flags(p)
     return p
 
 
@@ -155,7 +157,7 @@ def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -
     name = approach if isinstance(approach, str) else approach.name
     prog = f"python -m tuning.{name}"
     args = campaign_parser(prog, name).parse_args(argv)
-    executor = None
+    executor, watchers = None, []
     try:
         if args.workers < 1:
             raise ConfigError(f"--workers: expected ≥ 1, got {args.workers}")
@@ -191,16 +193,21 @@ def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -
             raise ConfigError("--study: expected a name, got an empty one")
         storage = args.storage or STUDIES_DIR / f"{study}.db"
         out = args.out or storage.parent / f"{study}.yaml"
+        watch = watch_from_args(args)
+        rrd = watch.recording(storage, study)
         check_outputs(
-            files=[("--storage", storage), ("--out", out), ("plot", out.with_suffix(".png"))],
+            files=[("--storage", storage), ("--out", out), ("plot", out.with_suffix(".png"))]
+            + ([("--record-campaign", rrd)] if rrd is not None else []),
             dirs=[("--record-dir", args.record_dir)],
         )
         check_storage(storage)
         if isinstance(approach, str):
             approach = make_approach(approach)
         from tuning.campaign.loop import Campaign
+        from tuning.watch.observers import finish, observers
 
         executor = make_executor(args.executor, args.workers, args.address)
+        watchers = observers(watch, storage, study)
         campaign = Campaign(
             approach,
             settings,
@@ -210,13 +217,18 @@ def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -
             executor,
             record_dir=args.record_dir,
             progress=not args.quiet,
+            observers=watchers,
         )
         summary = campaign.run()
+        finish(watchers, summary)
+        watchers = []
     except (ConfigError, ValueError) as err:
         return bad_input(prog, str(err).splitlines()[0])
     finally:
         if executor is not None:
             executor.close()
+        for w in watchers:  # a campaign that stopped: what it showed so far stays
+            w.close()
     status = 0
     try:
         png = campaign.write_outputs(summary, out)
@@ -256,5 +268,3 @@ def _print_table(summary: dict[str, Any]) -> None:
     )
     if summary["parameter_file"] is not None:
         console.print(f"parameter file {summary['parameter_file']}, plot {summary['plot']}")
-
-
