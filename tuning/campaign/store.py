@@ -88,7 +88,7 @@ def sqlite_tables(path: Path, where: str) -> tuple[dict[str, list[str]], int] | 
     if head != _SQLITE_MAGIC:
         raise ConfigError(f"{where}: not an SQLite database")
     try:
-        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        db = sqlite3.connect(_read_only_uri(path), uri=True)
         try:
             return _columns(db), int(db.execute("PRAGMA user_version").fetchone()[0])
         finally:
@@ -125,6 +125,36 @@ def check_storage(path: str | Path) -> None:
             )
 
 
+def _read_only_uri(path: Path) -> str:
+    """SQLite URI reading ``path`` without writing beside it.
+
+    A file with no ``-wal`` beside it has no writer: it is opened immutable, which leaves no
+    ``-wal``/``-shm`` files next to a committed study. Otherwise it is read like a live study.
+    """
+    uri = f"{path.resolve().as_uri()}?mode=ro"
+    return uri if path.with_name(path.name + "-wal").exists() else uri + "&immutable=1"
+
+
+def study_names(path: str | Path) -> list[str]:
+    """Names of the studies stored in ``path`` (read-only), in creation order; [] if none.
+
+    Raises:
+        ConfigError: ``path`` is not a study database of this schema (:func:`check_storage`).
+    """
+    path = Path(path)
+    check_storage(path)
+    if sqlite_tables(path, f"storage {path}") is None:
+        return []
+    db = sqlite3.connect(_read_only_uri(path), uri=True)
+    try:
+        rows = db.execute("SELECT name FROM studies ORDER BY created, name").fetchall()
+    except sqlite3.DatabaseError:
+        return []
+    finally:
+        db.close()
+    return [name for (name,) in rows]
+
+
 def stored_settings(path: str | Path, name: str) -> dict[str, Any] | None:
     """The settings stored for study ``name`` in ``path`` (read-only), or None if it has none.
 
@@ -135,7 +165,7 @@ def stored_settings(path: str | Path, name: str) -> dict[str, Any] | None:
     check_storage(path)
     if sqlite_tables(path, f"storage {path}") is None:
         return None
-    db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+    db = sqlite3.connect(_read_only_uri(path), uri=True)
     try:
         row = db.execute("SELECT settings FROM studies WHERE name = ?", (name,)).fetchone()
     except sqlite3.DatabaseError:
@@ -269,6 +299,33 @@ class Study:
                     "use another --study name or the stored settings"
                 )
         self._notify()  # a resumed study's watchers catch up with what is stored
+
+    @classmethod
+    def reader(cls, path: str | Path, name: str) -> Study:
+        """Study ``name`` of ``path`` opened read-only, without watchers (nothing is written).
+
+        Raises:
+            ConfigError: ``path`` is not a study database of this schema, or has no study ``name``.
+        """
+        path = Path(path)
+        if sqlite_tables(path, f"storage {path}") is None:
+            raise ConfigError(f"storage {path}: no such study file")
+        check_storage(path)
+        db = sqlite3.connect(_read_only_uri(path), uri=True, timeout=30.0)
+        try:
+            row = db.execute(
+                "SELECT approach, settings FROM studies WHERE name = ?", (name,)
+            ).fetchone()
+        except sqlite3.DatabaseError as err:
+            db.close()
+            raise ConfigError(f"storage {path}: not a usable study file ({err})") from None
+        if row is None:
+            db.close()
+            raise ConfigError(f"storage {path}: no study {name!r}")
+        self = cls.__new__(cls)
+        self.path, self.name, self.approach = path, name, row[0]
+        self.observers, self.settings, self.db, self.created = (), json.loads(row[1]), db, False
+        return self
 
     def _notify(self) -> None:
         for observer in self.observers:

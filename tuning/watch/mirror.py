@@ -293,3 +293,25 @@ class MirrorObserver:
         """Release the mirror's storage."""
         if self.mirror is not None:
             self.mirror.close()
+
+
+def rebuild(storage: str | Path, url: str, names: Sequence[str] | None = None) -> dict[str, int]:
+    """Mirror the studies ``names`` (default: all) of study file ``storage`` into ``url``.
+
+    The study file is only read. Trials already mirrored are kept (each evaluation once), so a
+    rebuild into an existing mirror adds only what it lacks. Returns study name → trials written.
+
+    Raises:
+        ConfigError: ``storage`` is not a study file, or has no study of one of ``names``.
+    """
+    from tuning.campaign.store import Study, study_names
+
+    names = list(names) if names else study_names(storage)
+    studies = [Study.reader(storage, n) for n in names]
+    mirror = OptunaMirror(url)
+    try:
+        return {s.name: mirror.sync_study(s) for s in studies}
+    finally:
+        mirror.close()
+        for s in studies:
+            s.close()

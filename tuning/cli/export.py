@@ -1,0 +1,85 @@
+"""Command line of ``python -m tuning.export``: a study file's Optuna mirror and θ importance.
+
+Parsing and reporting only (:func:`tuning.watch.mirror.rebuild`,
+:func:`tuning.watch.importance.study_importance`). The study file is only read. Bad input is one
+line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input
+from mjswarm.errors import ConfigError
+
+PROG = "python -m tuning.export"
+
+
+def parser() -> argparse.ArgumentParser:
+    """The command's flags."""
+    p = OneLineParser(
+        prog=PROG,
+        description="Mirror the studies of a study file into an Optuna storage (for "
+        "optuna-dashboard), or print the importance of m, T and δ_opt in one of them.",
+        formatter_class=DefaultsHelpFormatter,
+    )
+    p.add_argument("storage", type=Path, metavar="STUDY.db", help="the study file (read only)")
+    p.add_argument(
+        "--optuna",
+        metavar="URL",
+        help="Optuna storage to write (default: <STUDY>.optuna.db beside the study file)",
+    )
+    p.add_argument("--study", action="append", metavar="NAME", help="only this study (repeatable)")
+    p.add_argument(
+        "--importance",
+        action="store_true",
+        help="print the PED-ANOVA importance of m, T, δ_opt per task as JSON instead",
+    )
+    p.add_argument("--quiet", action="store_true", help="no summary line")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line."""
+    args = parser().parse_args(argv)
+    from tuning.campaign.store import study_names
+    from tuning.watch.mirror import mirror_path, mirror_url
+    from tuning.watch.observers import has_optuna
+
+    try:
+        if not args.storage.is_file():
+            raise ConfigError(f"{args.storage}: no such study file")
+        names = study_names(args.storage)
+        if not names:
+            raise ConfigError(f"{args.storage}: holds no study")
+        for name in args.study or []:
+            if name not in names:
+                raise ConfigError(f"--study {name}: not in {args.storage} ({', '.join(names)})")
+        if args.optuna is not None and "://" not in args.optuna:
+            raise ConfigError(f"--optuna {args.optuna}: expected a URL like sqlite:///file.db")
+        if not has_optuna():
+            raise ConfigError("optuna is not installed (pip install 'mjswarm[dashboard]')")
+        if args.importance:
+            if args.optuna is not None:
+                raise ConfigError("--importance: not with --optuna")
+            if len(args.study or names) != 1:
+                raise ConfigError("--importance: name one study with --study")
+            from tuning.watch.importance import study_importance
+
+            name = (args.study or names)[0]
+            print(json.dumps({name: study_importance(args.storage, name)}, indent=1))
+            return 0
+        url = args.optuna or mirror_url(mirror_path(args.storage))
+        from tuning.watch.mirror import rebuild
+
+        written = rebuild(args.storage, url, args.study)
+    except ConfigError as err:
+        return bad_input(PROG, str(err).splitlines()[0])
+    if not args.quiet:
+        parts = ", ".join(f"{n}: {k}" for n, k in written.items())
+        print(f"{url}: trials written per study ({parts})", file=sys.stderr)
+    return 0

@@ -1,0 +1,17 @@
+"""``python -m tuning.export STUDY.db``: rebuild a study file's Optuna mirror (tuning.watch)."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+from tuning.cli.export import main as _main
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line (:mod:`tuning.cli.export`)."""
+    return _main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
