@@ -21,6 +21,7 @@ from tuning.campaign.executor import InProcessExecutor, LocalExecutor
 from tuning.campaign.loop import Campaign, Settings
 from tuning.space import random_params
 from tuning.synthetic import average_optimum, optimum, true_time
+from tuning.watch.observers import has_optuna
 
 REPO = Path(__file__).resolve().parent.parent
 CHEAP = dict(fit_maxiter=20, polish=1)
@@ -461,9 +462,10 @@ def test_a_campaign_without_study_writes_studies_approach_db_where_it_runs_and_r
             "--executor", "inprocess", "--quiet", "--json"]  # fmt: skip
     first = _command("tuning.average", *tiny, "--iterations", "1", cwd=tmp_path)
     assert first.returncode == 0, first.stderr
-    assert sorted(p.name for p in (tmp_path / "studies").iterdir()) == [
-        "average.db", "average.png", "average.yaml"
-    ]
+    mirror = ["average.optuna.db"] if has_optuna() else []  # the dashboard extra's mirror
+    assert sorted(p.name for p in (tmp_path / "studies").iterdir()) == sorted(
+        ["average.db", "average.png", "average.yaml", *mirror]
+    )
     assert json.loads(first.stdout)["evaluations"] == 3
     second = _command("tuning.average", *tiny, "--iterations", "2", cwd=tmp_path)
     assert second.returncode == 0, second.stderr
