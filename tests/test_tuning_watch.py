@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import signal
 import socket
 import sqlite3
@@ -15,6 +16,7 @@ import sys
 import time
 import urllib.request
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -52,9 +54,9 @@ def _env() -> dict[str, str]:
     return env
 
 
-def _campaign_cmd(storage: Path, *flags: str) -> list[str]:
+def _campaign_cmd(storage: Path, *flags: str, module: str = "tuning.average") -> list[str]:
     return [
-        sys.executable, "-m", "tuning.average", "--study", "w", "--storage", str(storage),
+        sys.executable, "-m", module, "--study", "w", "--storage", str(storage),
         "--out", str(storage.with_suffix(".yaml")), "--tasks", "0,1", "--init-per-task", "2",
         "--executor", "inprocess", "--workers", "1", "--fit-maxiter", "20", "--polish", "1",
         "--confirm", "2", "--quiet", "--json", *flags,
@@ -240,49 +242,113 @@ def _get(url: str) -> dict:
         return json.loads(r.read())
 
 
-def test_the_dashboard_lists_the_study_with_its_trials_while_the_campaign_writes(tmp_path):
-    storage, mirror = tmp_path / "d.db", tmp_path / "d.optuna.db"
+@pytest.fixture
+def dashboard(tmp_path: Path):
+    """optuna-dashboard serving an empty mirror file: (mirror file, base URL of its API)."""
+    mirror = tmp_path / "d.optuna.db"
     OptunaMirror(mirror_url(mirror)).close()  # the dashboard opens the file before it is written
     port = _free_port()
     dash = subprocess.Popen(
         [DASHBOARD, mirror_url(mirror), "--host", "127.0.0.1", "--port", str(port)],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )  # fmt: skip
-    base, camp = f"http://127.0.0.1:{port}/api/studies", None
-    seen: list[tuple[int, int, int]] = []  # (store rows before, dashboard trials, rows after)
+    base = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
+        while True:
             try:
-                assert _get(base)["study_summaries"] == []
+                assert _get(f"{base}/api/studies")["study_summaries"] == []
                 break
             except OSError:
                 assert dash.poll() is None, "optuna-dashboard stopped"
+                assert time.monotonic() < deadline, "optuna-dashboard did not start"
                 time.sleep(0.2)  # not listening yet
-        cmd = _campaign_cmd(storage, "--objective", "tuning.synthetic:slow", "--iterations", "10")
-        camp = subprocess.Popen(cmd, env=_env(), cwd=tmp_path, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True)  # fmt: skip
-        while camp.poll() is None and time.monotonic() < deadline + 120:
+        yield mirror, base
+    finally:
+        os.killpg(dash.pid, signal.SIGTERM)
+        dash.wait(timeout=30)
+
+
+def _study_id(base: str, name: str) -> int | None:
+    ids = {s["study_name"]: s["study_id"] for s in _get(f"{base}/api/studies")["study_summaries"]}
+    return ids.get(name)
+
+
+def _start_campaign(storage: Path, mirror: Path, iterations: int, module: str = "tuning.average"
+                    ) -> Any:  # fmt: skip
+    """A campaign of 0.2 s evaluations (tuning.synthetic:slow) in another process."""
+    cmd = _campaign_cmd(storage, "--objective", "tuning.synthetic:slow", "--iterations",
+                        str(iterations), "--optuna", mirror_url(mirror), module=module)  # fmt: skip
+    return subprocess.Popen(cmd, env=_env(), cwd=storage.parent, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+
+
+def test_the_dashboard_lists_the_study_with_its_trials_while_the_campaign_writes(
+    dashboard, tmp_path
+):
+    storage, (mirror, base) = tmp_path / "d.db", dashboard
+    seen: list[tuple[int, int, int]] = []  # (store rows before, dashboard trials, rows after)
+    camp = _start_campaign(storage, mirror, 10)
+    try:
+        deadline = time.monotonic() + 240
+        while camp.poll() is None and time.monotonic() < deadline:
             before = _stored_count(storage)
-            ids = {s["study_name"]: s["study_id"] for s in _get(base)["study_summaries"]}
-            if "w" in ids:
-                n = len(_get(f"{base}/{ids['w']}?after=0")["trials"])
+            study_id = _study_id(base, "w")
+            if study_id is not None:
+                n = len(_get(f"{base}/api/studies/{study_id}?after=0")["trials"])
                 seen.append((before, n, _stored_count(storage)))
             time.sleep(0.2)
         assert camp.wait(timeout=120) == 0, camp.stderr.read()
-        live = [s for s in seen if s[0] == s[2]]
-        assert len({n for _, n, _ in seen}) >= 2, f"no trials appeared while it ran: {seen}"
-        assert any(n == rows for rows, n, _ in live), f"count never matched the store: {seen}"
-        assert all(n <= after for _, n, after in seen), seen
-        ids = {s["study_name"]: s["study_id"] for s in _get(base)["study_summaries"]}
-        final = _get(f"{base}/{ids['w']}?after=0")["trials"]
-        assert len(final) == _stored_count(storage) == 14
-        assert {t["state"] for t in final} == {"Complete"}
     finally:
-        if camp is not None and camp.poll() is None:
+        if camp.poll() is None:
             camp.kill()
-        os.killpg(dash.pid, signal.SIGTERM)
-        dash.wait(timeout=30)
+    live = [s for s in seen if s[0] == s[2]]
+    assert len({n for _, n, _ in seen}) >= 2, f"no trials appeared while it ran: {seen}"
+    assert any(n == rows for rows, n, _ in live), f"count never matched the store: {seen}"
+    assert all(n <= after for _, n, after in seen), seen
+    final = _get(f"{base}/api/studies/{_study_id(base, 'w')}?after=0")["trials"]
+    assert len(final) == _stored_count(storage) == 14
+    assert {t["state"] for t in final} == {"Complete"}
+
+
+def _chromium() -> str | None:
+    return (
+        os.environ.get("CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
+    )
+
+
+def test_a_headless_browser_shows_a_running_campaign_s_trials_on_the_history_chart(
+    dashboard, tmp_path
+):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    if _chromium() is None:
+        pytest.skip("no Chromium (set CHROMIUM to its executable)")
+    storage, (mirror, base) = tmp_path / "b.db", dashboard
+    camp = _start_campaign(
+        storage, mirror, 200, "tuning.random"
+    )  # ≥ 40 s: the page reloads every 10 s
+    try:
+        deadline = time.monotonic() + 120
+        while (study_id := _study_id(base, "w")) is None:
+            assert camp.poll() is None and time.monotonic() < deadline, "no study in the mirror"
+            time.sleep(0.2)
+        with sync_api.sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=_chromium(), args=["--no-sandbox"])
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.goto(f"{base}/dashboard/studies/{study_id}", wait_until="networkidle")
+            points = page.locator(".js-plotly-plot").first.locator(".scatterlayer .point")
+            points.first.wait_for(timeout=90_000)  # the history chart rendered trials
+            first = points.count()
+            while points.count() <= first:  # the page polls the mirror: more trials appear
+                assert camp.poll() is None, "the campaign ended before the chart grew"
+                page.wait_for_timeout(500)
+            assert page.locator(".js-plotly-plot").first.get_by_text(METRIC).count() > 0
+            page.screenshot(path=str(tmp_path / "dashboard.png"))
+            browser.close()
+    finally:
+        if camp.poll() is None:
+            camp.kill()
+    assert (tmp_path / "dashboard.png").stat().st_size > 10_000
 
 
 def test_importance_finds_the_only_parameter_that_changes_the_mission_time():
