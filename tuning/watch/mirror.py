@@ -152,6 +152,11 @@ def trial_of(e: StoredEval, tasks: Sequence[int] | None, times: tuple[Any, Any])
     return trial
 
 
+def _no_fsync_per_commit(connection: Any, _record: Any) -> None:
+    """SQLite ``synchronous=NORMAL`` (WAL: durable at checkpoints): the mirror can be rebuilt."""
+    connection.execute("PRAGMA synchronous=NORMAL")
+
+
 class OptunaMirror:
     """An Optuna storage holding the mirror of one or more store studies (see the module).
 
@@ -166,12 +171,20 @@ class OptunaMirror:
         if url.startswith("sqlite:///"):
             path = Path(url.removeprefix("sqlite:///"))
             path.parent.mkdir(parents=True, exist_ok=True)
-            with sqlite3.connect(path) as db:  # readers (the dashboard) never block the writer
+            db = sqlite3.connect(path)  # WAL: readers (the dashboard) never block the writer
+            try:
                 db.execute("PRAGMA journal_mode=WAL")
+            finally:
+                db.close()
         self.url = url
         self.storage = optuna.storages.RDBStorage(
             url, engine_kwargs={"connect_args": {"timeout": 30}} if "sqlite" in url else None
         )
+        if url.startswith("sqlite"):
+            from sqlalchemy import event
+
+            event.listen(self.storage.engine, "connect", _no_fsync_per_commit)
+            self.storage.engine.dispose()  # connections made before the listener are dropped
         self._known: dict[str, tuple[int, dict[int, tuple[int, bool]]]] = {}
 
     def _study(self, name: str) -> tuple[int, dict[int, tuple[int, bool]]]:
@@ -238,23 +251,35 @@ class OptunaMirror:
         return self.sync(study.name, tasks, evals, study.times())
 
     def _complete(self, trial_id: int, trial: FrozenTrial) -> None:
-        """A RUNNING trial finished: its attributes, value and state, then its real times."""
-        for key, value in trial.user_attrs.items():
-            self.storage.set_trial_user_attr(trial_id, key, value)
+        """A RUNNING trial finished: attributes, value, state and the store's times, at once.
+
+        One transaction through the RDB storage's own steps (a reader never sees a COMPLETE
+        trial without its attributes, and one commit instead of one per attribute); with
+        another Optuna's internals, the public calls (Optuna's clock then stamps completion).
+        """
         values = None if trial.value is None else [trial.value]
-        self.storage.set_trial_state_values(trial_id, trial.state, values)
-        try:  # Optuna stamps completion with its own clock: the store's times instead
-            from optuna.storages._rdb.models import TrialModel
+        try:
+            from optuna.storages._rdb import models
             from optuna.storages._rdb.storage import _create_scoped_session
 
-            with _create_scoped_session(self.storage.scoped_session) as session:
-                row = TrialModel.find_or_raise_by_id(trial_id, session)
+            with _create_scoped_session(self.storage.scoped_session, True) as session:
+                for key, value in trial.user_attrs.items():
+                    self.storage._set_trial_attr_without_commit(
+                        session, models.TrialUserAttributeModel, trial_id, key, value
+                    )
+                row = models.TrialModel.find_or_raise_by_id(trial_id, session, for_update=True)
+                for objective, value in enumerate(values or []):
+                    self.storage._set_trial_value_without_commit(session, row, objective, value)
+                row.state = trial.state
                 row.datetime_start, row.datetime_complete = (
                     trial.datetime_start,
                     trial.datetime_complete,
                 )
-        except (ImportError, AttributeError) as err:  # another Optuna: its clock's times stay
-            LOG.debug("optuna mirror: trial times not set (%s)", err)
+        except (ImportError, AttributeError) as err:
+            LOG.debug("optuna mirror: public calls, Optuna's completion times (%s)", err)
+            for key, value in trial.user_attrs.items():
+                self.storage.set_trial_user_attr(trial_id, key, value)
+            self.storage.set_trial_state_values(trial_id, trial.state, values)
 
     def close(self) -> None:
         """Release the storage's connections."""
