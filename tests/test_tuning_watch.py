@@ -283,29 +283,34 @@ def _start_campaign(storage: Path, mirror: Path, iterations: int, module: str = 
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
 
 
+CACHE_S = 2.0  # optuna-dashboard 0.21 answers from its cache of a study's trials (< 100 trials)
+
+
 def test_the_dashboard_lists_the_study_with_its_trials_while_the_campaign_writes(
     dashboard, tmp_path
 ):
     storage, (mirror, base) = tmp_path / "d.db", dashboard
-    seen: list[tuple[int, int, int]] = []  # (store rows before, dashboard trials, rows after)
+    rows: list[tuple[float, int]] = []  # (time s, store rows) sampled before every request
+    seen: list[tuple[float, int, int]] = []  # (time s, dashboard trials, store rows after)
     camp = _start_campaign(storage, mirror, 10)
     try:
         deadline = time.monotonic() + 240
         while camp.poll() is None and time.monotonic() < deadline:
-            before = _stored_count(storage)
+            rows.append((time.monotonic(), _stored_count(storage)))
             study_id = _study_id(base, "w")
             if study_id is not None:
                 n = len(_get(f"{base}/api/studies/{study_id}?after=0")["trials"])
-                seen.append((before, n, _stored_count(storage)))
+                seen.append((rows[-1][0], n, _stored_count(storage)))
             time.sleep(0.2)
         assert camp.wait(timeout=120) == 0, camp.stderr.read()
     finally:
         if camp.poll() is None:
             camp.kill()
-    live = [s for s in seen if s[0] == s[2]]
-    assert len({n for _, n, _ in seen}) >= 2, f"no trials appeared while it ran: {seen}"
-    assert any(n == rows for rows, n, _ in live), f"count never matched the store: {seen}"
-    assert all(n <= after for _, n, after in seen), seen
+    assert len({n for _, n, _ in seen if n > 0}) >= 2, f"no trials appeared while it ran: {seen}"
+    for t, n, after in seen:  # never more than stored, never older than the dashboard's cache
+        floor = max((r for u, r in rows if u <= t - CACHE_S - 0.5), default=0)
+        assert floor <= n <= after, (t, n, after, floor)
+    time.sleep(CACHE_S + 0.5)
     final = _get(f"{base}/api/studies/{_study_id(base, 'w')}?after=0")["trials"]
     assert len(final) == _stored_count(storage) == 14
     assert {t["state"] for t in final} == {"Complete"}
