@@ -17,7 +17,7 @@ from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_o
 from mjswarm.errors import ConfigError
 from tuning.campaign.executor import EXECUTORS, make_executor
 from tuning.campaign.settings import CONFIRM_CANDIDATES, compute_profile_spec
-from tuning.cli.common import add_compute_flags
+from tuning.cli.common import add_compute_flags, add_watch_flags, watch_from_args
 from tuning.paper import sweep as sw
 from tuning.paper.plans import CAMPAIGNS, SCALES, evaluation_path, report_path, study_path
 from tuning.paper.reproduce import PROG, Progress, Reproduction, checkpoint, hold_lock
@@ -37,11 +37,17 @@ def parser() -> argparse.ArgumentParser:
         help="folder of the studies, evaluation and figures; the report is <out>.md "
         "(default: docs/results; with --sweep docs/sweep)",
     )
-    p.add_argument("--scale", choices=SCALES,
-                   help="paper, reduced (~1/10), tiny, smoke (default: paper; --sweep: reduced)")
-    p.add_argument("--sweep", action="store_true",
-                   help="the compute sweep: the reproduction at several onboard speeds "
-                   "(tuning.sweep), in <out>/speed-<s>/, and its report <out>.md")
+    p.add_argument(
+        "--scale",
+        choices=SCALES,
+        help="paper, reduced (~1/10), tiny, smoke (default: paper; --sweep: reduced)",
+    )
+    p.add_argument(
+        "--sweep",
+        action="store_true",
+        help="the compute sweep: the reproduction at several onboard speeds "
+        "(tuning.sweep), in <out>/speed-<s>/, and its report <out>.md",
+    )
     p.add_argument("--speeds", metavar="S,S,...",
                    help="with --sweep: onboard speedups over the calibration machine "
                    "(default: 0.1,0.25,0.64,1.73,3)")  # fmt: skip
@@ -59,6 +65,7 @@ def parser() -> argparse.ArgumentParser:
                    help="re-fly N stored missions of --out as they were flown and report "
                    "the drift (identical outcomes, success flips, T_m drift, CPUs)")  # fmt: skip
     add_compute_flags(p)
+    add_watch_flags(p, campaign=False)
     return p
 
 
@@ -102,7 +109,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError("--address: only with --executor ray")
         scale = SCALES[args.scale]
         profile = compute_profile_spec(args.compute_profile)
-        repro = Reproduction(args.out, scale, args.compute, profile, args.confirm)
+        watch = watch_from_args(args)
+        repro = Reproduction(args.out, scale, args.compute, profile, args.confirm, watch)
     except (ConfigError, ValueError) as err:
         return bad_input(PROG, str(err).splitlines()[0])
 

@@ -212,6 +212,7 @@ class Reproduction:
         compute: compute mode of every mission.
         compute_profile: compute profile name or file (None: the shipped default).
         confirm: candidates of each campaign's confirmation flights (None: the scale's; 0: none).
+        watch: how each campaign is watched (:class:`tuning.watch.observers.Watch`; None: not).
 
     Raises:
         ConfigError: an output that cannot be written, or a stored file of other settings.
@@ -222,6 +223,7 @@ class Reproduction:
     compute: str = "modelled"
     compute_profile: str | None = None
     confirm: int | None = None
+    watch: Any = None
 
     def __post_init__(self) -> None:
         files = [("report", report_path(self.out))]
@@ -231,8 +233,9 @@ class Reproduction:
         from tuning.campaign.store import Study, stored_settings
 
         self.settings = {  # a stored study keeps the fit and overlap it was decided with
-            p.name: settings_of(p, self.scale, self.compute, self.compute_profile, self.confirm)
-            .for_stored(stored_settings(study_path(self.out, p.name), p.name))
+            p.name: settings_of(
+                p, self.scale, self.compute, self.compute_profile, self.confirm
+            ).for_stored(stored_settings(study_path(self.out, p.name), p.name))
             for p in CAMPAIGNS
         }
 
@@ -251,6 +254,11 @@ class Reproduction:
         """The campaign of ``plan`` on ``executor`` (no progress lines of its own)."""
         from tuning.campaign.loop import Campaign
 
+        watchers: list[Any] = []
+        if self.watch is not None:
+            from tuning.watch.observers import observers
+
+            watchers = observers(self.watch, study_path(self.out, plan.name), plan.name)
         return Campaign(
             approach_of(plan),
             self.settings[plan.name],
@@ -259,6 +267,7 @@ class Reproduction:
             self.scale.iterations,
             executor,
             progress=False,
+            observers=watchers,
         )
 
     def campaign_total(self, plan: CampaignPlan) -> int:
@@ -301,7 +310,11 @@ class Reproduction:
             ):
                 counted = _Counted(executor, progress, plan.name, total, studies_done[plan.name])
                 campaign = self.campaign(plan, counted)  # type: ignore[arg-type]
-                summary = campaign.run()  # a finished study: only the final fit and recommendation
+                try:
+                    summary = campaign.run()  # a finished study: the final fit and recommendation
+                finally:
+                    for watcher in campaign.observers:
+                        watcher.close()
                 campaign.db.close()
                 self.add_campaign_set(plan, summary)
                 on_stage(plan.name)
