@@ -29,7 +29,12 @@ from tuning.approaches.average import AverageApproach  # noqa: E402
 from tuning.campaign.executor import InProcessExecutor  # noqa: E402
 from tuning.campaign.loop import Campaign, Settings  # noqa: E402
 from tuning.campaign.store import Study, study_names  # noqa: E402
-from tuning.watch.importance import importance, landscape_importance  # noqa: E402
+from tuning.watch.importance import (  # noqa: E402
+    importance,
+    landscape_importance,
+    report_lines,
+    shares_text,
+)
 from tuning.watch.mirror import (  # noqa: E402
     KEY,
     METRIC,
@@ -384,3 +389,10 @@ def test_landscape_importance_is_given_per_onboard_computer(tmp_path):
     shares = landscape_importance(path)
     assert max(shares["slow"], key=shares["slow"].get) == "delta_opt"
     assert max(shares["fast"], key=shares["fast"].get) == "m"
+
+
+def test_the_report_names_each_campaign_s_importance_or_too_few_points(in_process):
+    evals = in_process["camp"].db.evaluations()  # 4 successes: too few for the best 10 %
+    (line,) = report_lines([("small", evals)])
+    assert "small: —" in line
+    assert shares_text({"m": 0.2, "T": 0.7, "delta_opt": 0.1}) == "m 0.20, T 0.70, δ_opt 0.10"

@@ -18,6 +18,8 @@ from mjswarm.params import DEFAULT_BACKEND
 from tuning.paper import compare
 from tuning.paper import sweep_report as sr
 from tuning.paper.evalstore import read_meta
+from tuning.watch.importance import evaluations_importance, shares_text
+from tuning.watch.observers import has_optuna
 
 if TYPE_CHECKING:
     from tuning.paper.reproduce import Reproduction
@@ -112,6 +114,10 @@ def section(repro: Reproduction) -> list[str]:
         ", ".join(f"{c.plan.name} " + ("confirmed" if r.confirmed(c.plan, c.total) else "rule's")
                   for c in d.campaigns if c.complete) or "—"
         for d, r in zip(data, regimes, strict=True)])  # fmt: skip
+    if has_optuna():  # the dashboard extra
+        for k, plan in enumerate(data[0].campaigns):
+            cells = [shares_text(evaluations_importance(d.campaigns[k].finished)) for d in data]
+            row(f"importance m, T, δ_opt (PED-ANOVA): {plan.plan.label}", cells)
     for plan in data[0].campaigns:
         name = plan.plan.name
         row(f"Table 1: {plan.plan.label}",

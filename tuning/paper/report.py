@@ -224,6 +224,14 @@ def _when(t: float | None) -> str:
     return dt.datetime.fromtimestamp(t, tz=dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
 
 
+def _importance(campaigns: Sequence[CampaignData]) -> list[str]:
+    """The importance paragraph and its blank line (none without the dashboard extra)."""
+    from tuning.watch.importance import report_lines
+
+    lines = report_lines([(c.plan.label, c.finished) for c in campaigns])
+    return [*lines, ""] if lines else []
+
+
 def _cpus_of(results: list[dict[str, Any] | None]) -> str:
     """The CPUs (model, SIMD level, BLAS kernel) that flew the stored missions, with counts."""
     counts: dict[str, int] = {}
@@ -366,6 +374,7 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
         + ". Average-type campaigns recommend one θ for every drone, the single-task campaign "
         "one θ per base task (each drone loads the θ of the base task its path crossings give it).",
         "",
+        *_importance(campaigns),
         "## Mission time by swarm size (the paper's Table 2 layout)",
         "",
         "Mean T_m over successful missions ± 95 % Student-t half-width (successful / flown "

@@ -120,3 +120,32 @@ def study_importance(
         mine = [points[e.spec.index] for e in evals if e.spec.task == task]
         out[f"task{task}"] = importance(mine, target_quantile)
     return out
+
+
+def shares_text(shares: dict[str, float]) -> str:
+    """``m 0.18, T 0.76, δ_opt 0.06`` (``—`` when there were too few points)."""
+    if any(math.isnan(v) for v in shares.values()):
+        return "—"
+    return ", ".join(f"{'δ_opt' if p == 'delta_opt' else p} {shares[p]:.2f}" for p in PARAMS)
+
+
+def evaluations_importance(evals: Iterable[Any]) -> dict[str, float]:
+    """:func:`importance` of the finished ones of store evaluations ``evals`` (StoredEval)."""
+    return importance((e.spec.params, e.record.mission_time) for e in evals if e.record)
+
+
+def report_lines(campaigns: Sequence[tuple[str, Sequence[Any]]]) -> list[str]:
+    """Report lines on which part of θ mattered in each campaign: (label, its evaluations).
+
+    Empty without optuna (the ``dashboard`` extra), so the report is written without it.
+    """
+    from tuning.watch.observers import has_optuna
+
+    if not has_optuna() or not campaigns:
+        return []
+    parts = [f"{label}: {shares_text(evaluations_importance(evals))}" for label, evals in campaigns]
+    return [
+        "Which part of θ separated each campaign's good evaluations from its others (PED-ANOVA "
+        "importance over its successful evaluations, best 10 % against all, "
+        "`tuning.watch.importance`; docs/watching.md): " + "; ".join(parts) + ".",
+    ]
