@@ -29,6 +29,8 @@ from tuning.approaches.average import AverageApproach  # noqa: E402
 from tuning.campaign.executor import InProcessExecutor  # noqa: E402
 from tuning.campaign.loop import Campaign, Settings  # noqa: E402
 from tuning.campaign.store import Study, study_names  # noqa: E402
+from tuning.paper.evalstore import EvaluationStore, StoredMission  # noqa: E402
+from tuning.watch.evaluation import EvaluationMirrorObserver  # noqa: E402
 from tuning.watch.importance import (  # noqa: E402
     importance,
     landscape_importance,
@@ -396,3 +398,62 @@ def test_the_report_names_each_campaign_s_importance_or_too_few_points(in_proces
     (line,) = report_lines([("small", evals)])
     assert "small: —" in line
     assert shares_text({"m": 0.2, "T": 0.7, "delta_opt": 0.1}) == "m 0.20, T 0.70, δ_opt 0.10"
+
+
+def _mission(set_name: str, size: int, trial: int, ok: bool) -> StoredMission:
+    return StoredMission(
+        set_name=set_name,
+        size=size,
+        scenario=0,
+        trial=trial,
+        scenario_seed=7,
+        seed=trial,
+        status="ok" if ok else "failed",
+        reason=None if ok else "collision",
+        mission_time=9.0 + trial if ok else None,
+        result=None,
+        cpu_s=1.0,
+        wall_s=2.0,
+        finished=time.time(),
+    )
+
+
+def test_an_evaluation_is_mirrored_per_set_as_it_is_stored_and_once_after_reopening(tmp_path):
+    meta = {"sizes": [2, 4], "scenarios": 1, "trials": 3}
+    url = mirror_url(tmp_path / "evaluation.optuna.db")
+    store = EvaluationStore(tmp_path / "evaluation.db", meta, [EvaluationMirrorObserver(url)])
+    store.add_set("a", {"params": {"m": 3, "T": 1.0, "delta_opt": 0.1}})
+    for trial in range(3):
+        store.add_mission(_mission("a", 2, trial, ok=trial != 1))
+    store.close()
+    store = EvaluationStore(tmp_path / "evaluation.db", meta, [EvaluationMirrorObserver(url)])
+    store.add_mission(_mission("a", 4, 0, ok=True))  # resumed: one more
+    store.close()
+    study = optuna.load_study(study_name="evaluation/a", storage=url)
+    assert study.user_attrs["params"] == {"params": {"m": 3, "T": 1.0, "delta_opt": 0.1}}
+    got = sorted((t.params["size"], t.params["trial"], t.state.name, t.value) for t in study.trials)
+    assert got == [(2, 0, "COMPLETE", 9.0), (2, 1, "FAIL", None), (2, 2, "COMPLETE", 11.0),
+                   (4, 0, "COMPLETE", 9.0)]  # fmt: skip
+    assert [t.user_attrs.get("reason") for t in study.trials if t.state.name == "FAIL"] == [
+        "collision"
+    ]
+
+
+def test_the_committed_evaluation_is_rebuilt_read_only_with_every_mission_once(tmp_path):
+    path = REPO / "docs" / "results" / "evaluation.db"
+    before = sorted(p.name for p in path.parent.iterdir())
+    url = mirror_url(tmp_path / "e.optuna.db")
+    res = subprocess.run([sys.executable, "-m", "tuning.export", str(path), "--optuna", url],
+                         env=_env(), capture_output=True, text=True)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert sorted(p.name for p in path.parent.iterdir()) == before, "nothing written beside it"
+    store = EvaluationStore.reader(path)
+    missions = store.missions()
+    store.db.close()
+    for name in {m.set_name for m in missions}:
+        trials = optuna.load_study(study_name=f"evaluation/{name}", storage=url).trials
+        mine = {(m.size, m.scenario, m.trial): m for m in missions if m.set_name == name}
+        assert len(trials) == len(mine)
+        for t in trials:
+            m = mine[(t.params["size"], t.params["scenario"], t.params["trial"])]
+            assert (t.state.name == "COMPLETE") == m.success and t.value == m.mission_time

@@ -88,7 +88,7 @@ def sqlite_tables(path: Path, where: str) -> tuple[dict[str, list[str]], int] | 
     if head != _SQLITE_MAGIC:
         raise ConfigError(f"{where}: not an SQLite database")
     try:
-        db = sqlite3.connect(_read_only_uri(path), uri=True)
+        db = sqlite3.connect(read_only_uri(path), uri=True)
         try:
             return _columns(db), int(db.execute("PRAGMA user_version").fetchone()[0])
         finally:
@@ -125,7 +125,7 @@ def check_storage(path: str | Path) -> None:
             )
 
 
-def _read_only_uri(path: Path) -> str:
+def read_only_uri(path: Path) -> str:
     """SQLite URI reading ``path`` without writing beside it.
 
     A file with no ``-wal`` beside it has no writer: it is opened immutable, which leaves no
@@ -145,7 +145,7 @@ def study_names(path: str | Path) -> list[str]:
     check_storage(path)
     if sqlite_tables(path, f"storage {path}") is None:
         return []
-    db = sqlite3.connect(_read_only_uri(path), uri=True)
+    db = sqlite3.connect(read_only_uri(path), uri=True)
     try:
         rows = db.execute("SELECT name FROM studies ORDER BY created, name").fetchall()
     except sqlite3.DatabaseError:
@@ -165,7 +165,7 @@ def stored_settings(path: str | Path, name: str) -> dict[str, Any] | None:
     check_storage(path)
     if sqlite_tables(path, f"storage {path}") is None:
         return None
-    db = sqlite3.connect(_read_only_uri(path), uri=True)
+    db = sqlite3.connect(read_only_uri(path), uri=True)
     try:
         row = db.execute("SELECT settings FROM studies WHERE name = ?", (name,)).fetchone()
     except sqlite3.DatabaseError:
@@ -311,7 +311,7 @@ class Study:
         if sqlite_tables(path, f"storage {path}") is None:
             raise ConfigError(f"storage {path}: no such study file")
         check_storage(path)
-        db = sqlite3.connect(_read_only_uri(path), uri=True, timeout=30.0)
+        db = sqlite3.connect(read_only_uri(path), uri=True, timeout=30.0)
         try:
             row = db.execute(
                 "SELECT approach, settings FROM studies WHERE name = ?", (name,)

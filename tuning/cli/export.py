@@ -1,4 +1,4 @@
-"""Command line of ``python -m tuning.export``: a study file's Optuna mirror and θ importance.
+"""Command line of ``python -m tuning.export``: the Optuna mirror of a study or evaluation file.
 
 Parsing and reporting only (:func:`tuning.watch.mirror.rebuild`,
 :func:`tuning.watch.importance.study_importance`). The study file is only read. Bad input is one
@@ -43,6 +43,34 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def is_evaluation(path: Path) -> bool:
+    """True if ``path`` is an evaluation database (:mod:`tuning.paper.evalstore`)."""
+    from tuning.campaign.store import sqlite_tables
+    from tuning.paper.evalstore import TABLES
+
+    info = sqlite_tables(path, f"{path}")
+    return info is not None and set(info[0]) == TABLES
+
+
+def _evaluation(args: argparse.Namespace) -> int:
+    """Mirror an evaluation database (no --study, no --importance: those are a campaign's)."""
+    from tuning.watch.evaluation import rebuild_evaluation
+    from tuning.watch.mirror import mirror_path, mirror_url
+    from tuning.watch.observers import has_optuna
+
+    if args.study or args.importance:
+        raise ConfigError(f"{'--study' if args.study else '--importance'}: not for an evaluation")
+    if args.optuna is not None and "://" not in args.optuna:
+        raise ConfigError(f"--optuna {args.optuna}: expected a URL like sqlite:///file.db")
+    if not has_optuna():
+        raise ConfigError("optuna is not installed (pip install 'mjswarm[dashboard]')")
+    url = args.optuna or mirror_url(mirror_path(args.storage))
+    written = rebuild_evaluation(args.storage, url)
+    if not args.quiet:
+        print(f"{url}: {written} mission trials written", file=sys.stderr)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line."""
     args = parser().parse_args(argv)
@@ -53,6 +81,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if not args.storage.is_file():
             raise ConfigError(f"{args.storage}: no such study file")
+        if is_evaluation(args.storage):
+            return _evaluation(args)
         names = study_names(args.storage)
         if not names:
             raise ConfigError(f"{args.storage}: holds no study")

@@ -18,13 +18,14 @@ from __future__ import annotations
 import json
 import sqlite3
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from mjswarm.errors import ConfigError
 from mjswarm.host import host_description
-from tuning.campaign.store import code_version, sqlite_tables
+from tuning.campaign.store import code_version, read_only_uri, sqlite_tables
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -39,7 +40,7 @@ CREATE TABLE IF NOT EXISTS runs (
     started REAL NOT NULL, ended REAL, scale TEXT, workers INTEGER, executor TEXT,
     host TEXT, code_version TEXT, stages TEXT);
 """
-_TABLES = {"meta", "sets", "missions", "runs"}
+TABLES = {"meta", "sets", "missions", "runs"}
 
 
 @dataclass(frozen=True)
@@ -82,8 +83,11 @@ class EvaluationStore:
         ConfigError: the file is not an evaluation database, or holds other settings.
     """
 
-    def __init__(self, path: str | Path, meta: dict[str, Any]) -> None:
+    def __init__(
+        self, path: str | Path, meta: dict[str, Any], observers: Sequence[Any] = ()
+    ) -> None:
         self.path = Path(path)
+        self.observers = tuple(observers)  # told after every write: changed(store)
         check_evaluation_storage(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         meta = json.loads(json.dumps(meta))
@@ -100,6 +104,7 @@ class EvaluationStore:
                     "INSERT INTO meta VALUES (?, ?)",
                     [(k, json.dumps(v, sort_keys=True)) for k, v in meta.items()],
                 )
+            self._notify()
             return
         old = {k: json.loads(v) for k, v in stored.items()}
         diff = sorted(k for k in old.keys() | meta.keys() if old.get(k) != meta.get(k))
@@ -109,15 +114,42 @@ class EvaluationStore:
             raise ConfigError(
                 f"evaluation storage {self.path} holds an evaluation with other settings ({parts})"
             )
+        self._notify()
+
+    @classmethod
+    def reader(cls, path: str | Path) -> EvaluationStore:
+        """The evaluation in ``path`` opened read-only, without watchers (nothing is written).
+
+        Raises:
+            ConfigError: ``path`` is missing or not an evaluation database.
+        """
+        path = Path(path)
+        if sqlite_tables(path, f"evaluation storage {path}") is None:
+            raise ConfigError(f"evaluation storage {path}: no such file")
+        check_evaluation_storage(path)
+        self = cls.__new__(cls)
+        self.path, self.observers = path, ()
+        self.db = sqlite3.connect(read_only_uri(path), uri=True, timeout=30.0)
+        return self
+
+    def _notify(self) -> None:
+        for observer in self.observers:
+            observer.changed(self)
+
+    def meta(self) -> dict[str, Any]:
+        """The settings that fix the missions (the ``meta`` table)."""
+        return {k: json.loads(v) for k, v in self.db.execute("SELECT key, value FROM meta")}
 
     def checkpoint(self) -> None:
         """Fold the write-ahead log into the file, so that the file alone can be copied."""
         self.db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
 
     def close(self) -> None:
-        """Checkpoint and close."""
+        """Checkpoint and close (and the watchers)."""
         self.checkpoint()
         self.db.close()
+        for observer in self.observers:
+            observer.close()
 
     # -- parameter sets -----------------------------------------------------------------------
     def sets(self) -> dict[str, dict[str, Any]]:
@@ -144,6 +176,7 @@ class EvaluationStore:
                     "INSERT INTO sets VALUES (?, ?, ?)",
                     (name, json.dumps(params, sort_keys=True), time.time()),
                 )
+            self._notify()
         elif stored != params:
             raise ConfigError(
                 f"evaluation storage {self.path}: set {name!r} was flown with {_short(stored)}, "
@@ -188,6 +221,7 @@ class EvaluationStore:
                     row.finished,
                 ),
             )
+        self._notify()
 
     def missions(self) -> list[StoredMission]:
         """Every stored mission, ordered by set (as stored), size, scenario, trial."""
@@ -248,7 +282,7 @@ def check_evaluation_storage(path: Path) -> None:
     where = f"evaluation storage {path}"
     info = sqlite_tables(path, where)
     tables = {} if info is None else info[0]
-    if tables and set(tables) != _TABLES:
+    if tables and set(tables) != TABLES:
         names = ", ".join(sorted(tables))
         raise ConfigError(f"{where}: not an evaluation database (tables: {names})")
 

@@ -246,7 +246,12 @@ class Reproduction:
             self.stored[plan.name] = sum(e.record is not None for e in study.evaluations())
             study.close()
         meta = evaluation_meta(self.scale, self.compute, self.compute_profile)
-        self.evaluation = EvaluationStore(evaluation_path(self.out), meta)
+        path, watchers = evaluation_path(self.out), []
+        if self.watch is not None:
+            from tuning.watch.observers import evaluation_observers
+
+            watchers = evaluation_observers(self.watch, path)
+        self.evaluation = EvaluationStore(path, meta, watchers)
         for name, path in FIXED_SETS.items():
             self.evaluation.add_set(name, set_dict(load_param_file(path)))
 

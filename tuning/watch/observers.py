@@ -76,6 +76,14 @@ def observers(watch: Watch, storage: str | Path, study: str) -> list[Any]:
     return out
 
 
+def evaluation_observers(watch: Watch, path: str | Path) -> list[Any]:
+    """The observers of the evaluation database ``path`` (its Optuna mirror, if any)."""
+    from tuning.watch.evaluation import EvaluationMirrorObserver
+
+    url = watch.mirror_url(path)
+    return [EvaluationMirrorObserver(url)] if url is not None and has_optuna() else []
+
+
 def finish(watchers: Sequence[Any], summary: dict[str, Any] | None = None) -> None:
     """Show the campaign's recommendation (``summary`` of :meth:`Campaign.summary`) and close."""
     for w in watchers:
