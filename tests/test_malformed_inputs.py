@@ -354,6 +354,9 @@ TORCH_FREE = [
     ("tuning.random", "--workers 0"),
     (EVAL, f"{EVAL_GOOD} --sizes 0"),
     ("tuning.reproduce", "--bogus"),
+    (AVG, "--optuna file.db"),
+    ("tuning.reproduce", "--optuna sqlite:///m.db --no-optuna"),
+    ("tuning.export", "missing.db"),
 ]
 _RUN_AS_MAIN = """
 import json, runpy, sys
