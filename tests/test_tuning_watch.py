@@ -457,3 +457,16 @@ def test_the_committed_evaluation_is_rebuilt_read_only_with_every_mission_once(t
         for t in trials:
             m = mine[(t.params["size"], t.params["scenario"], t.params["trial"])]
             assert (t.state.name == "COMPLETE") == m.success and t.value == m.mission_time
+
+
+def test_export_writes_the_campaign_view_of_a_stored_study_with_every_evaluation(
+    in_process, tmp_path
+):
+    rrd = tmp_path / "again.rrd"
+    cmd = [sys.executable, "-m", "tuning.export", str(in_process["storage"]), "--record-campaign",
+           str(rrd)]  # fmt: skip
+    res = subprocess.run(cmd, env=_env(), capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    verify = subprocess.run([RERUN_BIN, "rrd", "verify", str(rrd)], capture_output=True, text=True)
+    assert verify.returncode == 0, verify.stderr
+    assert _points(rrd) == _points(in_process["rrd"]), "the same points as the live view"

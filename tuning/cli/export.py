@@ -39,6 +39,13 @@ def parser() -> argparse.ArgumentParser:
         action="store_true",
         help="print the PED-ANOVA importance of m, T, δ_opt per task as JSON instead",
     )
+    p.add_argument(
+        "--record-campaign",
+        metavar="FILE",
+        type=Path,
+        help="write the Rerun view of the campaign --study NAME (and its confirmations) to FILE "
+        "instead; its recommendation from <study>.yaml or <study>_params.yaml beside the file",
+    )
     p.add_argument("--quiet", action="store_true", help="no summary line")
     return p
 
@@ -58,8 +65,10 @@ def _evaluation(args: argparse.Namespace) -> int:
     from tuning.watch.mirror import mirror_path, mirror_url
     from tuning.watch.observers import has_optuna
 
-    if args.study or args.importance:
-        raise ConfigError(f"{'--study' if args.study else '--importance'}: not for an evaluation")
+    for flag, value in (("--study", args.study), ("--importance", args.importance),
+                        ("--record-campaign", args.record_campaign)):  # fmt: skip
+        if value:
+            raise ConfigError(f"{flag}: not for an evaluation")
     if args.optuna is not None and "://" not in args.optuna:
         raise ConfigError(f"--optuna {args.optuna}: expected a URL like sqlite:///file.db")
     if not has_optuna():
@@ -68,6 +77,31 @@ def _evaluation(args: argparse.Namespace) -> int:
     written = rebuild_evaluation(args.storage, url)
     if not args.quiet:
         print(f"{url}: {written} mission trials written", file=sys.stderr)
+    return 0
+
+
+def _record(args: argparse.Namespace, names: Sequence[str]) -> int:
+    """The Rerun view of one stored campaign (``--record-campaign``)."""
+    import yaml
+
+    from mjswarm.cli import check_outputs
+    from tuning.watch.rerun_view import record_study
+
+    if args.optuna is not None or args.importance:
+        raise ConfigError("--record-campaign: not with --optuna or --importance")
+    campaigns = [n for n in (args.study or names) if "/confirm@" not in n]
+    if len(campaigns) != 1:
+        raise ConfigError("--record-campaign: name one campaign with --study")
+    check_outputs(files=[("--record-campaign", args.record_campaign)])
+    name, folder = campaigns[0], args.storage.parent
+    recommended = None
+    for candidate in (folder / f"{name}.yaml", folder / f"{name}_params.yaml"):
+        if candidate.is_file():
+            recommended = yaml.safe_load(candidate.read_text())
+            break
+    n = record_study(args.storage, name, args.record_campaign, recommended)
+    if not args.quiet:
+        print(f"{args.record_campaign}: {n} evaluations of {name}", file=sys.stderr)
     return 0
 
 
@@ -89,6 +123,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name in args.study or []:
             if name not in names:
                 raise ConfigError(f"--study {name}: not in {args.storage} ({', '.join(names)})")
+        if args.record_campaign is not None:
+            return _record(args, names)
         if args.optuna is not None and "://" not in args.optuna:
             raise ConfigError(f"--optuna {args.optuna}: expected a URL like sqlite:///file.db")
         if not has_optuna():

@@ -6,7 +6,8 @@ file (``studies/<study>.rrd``) and, with ``--spawn`` / ``--connect``, to a viewe
 
 - ``search/theta/ok``: each successful evaluation as a point in the encoded θ cube (x = m, y = T,
   z = δ_opt, each mapped linearly from its domain onto [0, 1], :mod:`tuning.space`), coloured by its
-  mission time (viridis over the successes known when it was logged: dark is fast), labelled with
+  mission time (viridis from the fastest success known when it was logged to the 90th percentile,
+  so a few very slow missions do not wash out the rest: dark is fast), labelled with
   its index, task, θ and mission time; ``search/theta/failed``: failures, larger and red, labelled
   with their reason; the blueprint shows every evaluation up to the cursor;
 - ``search/domain``: the domain box and its axes' ranges (static);
@@ -82,7 +83,14 @@ def blueprint(tasks: Sequence[int]) -> Any:
     )
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="search", name="θ = (m, T, δ_opt)", time_ranges=history),
+            rrb.Spatial3DView(
+                origin="search",
+                name="θ = (m, T, δ_opt)",
+                time_ranges=history,
+                eye_controls=rrb.EyeControls3D(  # the unit cube from its (m, T, δ_opt) = 1 corner
+                    position=[2.0, 1.7, 1.5], look_target=[0.5, 0.5, 0.45], eye_up=[0, 0, 1]
+                ),
+            ),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="convergence", name="best mission time so far (s)"),
                 rrb.TimeSeriesView(origin="mission_time", name="mission time (s)"),
@@ -91,7 +99,7 @@ def blueprint(tasks: Sequence[int]) -> Any:
             ),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(timeline=TIMELINE),
+        rrb.TimePanel(timeline=TIMELINE, play_state="following"),  # at the newest evaluation
         collapse_panels=True,
     )
 
@@ -182,7 +190,7 @@ class CampaignRecording:
 
         if not new:
             return
-        lo, hi = (min(successes), max(successes)) if successes else (0.0, 1.0)
+        lo, hi = (min(successes), float(np.quantile(successes, 0.9))) if successes else (0, 1)
         for where, group in (
             ("search/theta/ok", [e for e in new if e.record.success]),
             ("search/theta/failed", [e for e in new if not e.record.success]),
@@ -200,6 +208,7 @@ class CampaignRecording:
                     colors=cols.astype(np.uint8),
                     radii=np.full(len(group), RADIUS if ok else 2 * RADIUS, np.float32),
                     labels=[label(e) for e in group],
+                    show_labels=np.zeros(len(group), bool),  # on hover: hundreds would hide θ
                 ).partition([1] * len(group)),
             )
         texts = [
@@ -253,7 +262,11 @@ class CampaignRecording:
             self.rec.log(
                 "search/confirm",
                 rr.Points3D(
-                    [position(e.spec.params)], colors=[_CONFIRM], radii=RADIUS * 1.5, labels=[text]
+                    [position(e.spec.params)],
+                    colors=[_CONFIRM],
+                    radii=RADIUS * 1.5,
+                    labels=[text],
+                    show_labels=False,
                 ),  # fmt: skip
             )
             self.rec.log("evaluations", rr.TextLog(text, level="INFO"))
@@ -295,3 +308,31 @@ def _param_sets(recommended: dict[str, Any]) -> list[tuple[str, dict[str, float]
     if "params" in recommended:
         return [("all tasks", recommended["params"])]
     return [(f"task {t}", p) for t, p in (recommended.get("per_task") or {}).items()]
+
+
+def record_study(
+    storage: str | Path, name: str, path: str | Path, recommended: dict[str, Any] | None = None
+) -> int:
+    """Write the campaign view of stored study ``name`` (and its confirmations) to ``path``.
+
+    The study file is only read; ``recommended`` is the parameter file's dict (None: not shown).
+    Returns the evaluations recorded.
+    """
+    from tuning.campaign.store import Study, study_names
+
+    names = [name] + [n for n in study_names(storage) if n.startswith(f"{name}/confirm@")]
+    rec = CampaignRecording(path, name=name)
+    n = 0
+    try:
+        for study_name in names:
+            study = Study.reader(storage, study_name)
+            try:
+                rec.changed(study)
+                n += len(study.evaluations()) if study_name == name else 0
+            finally:
+                study.close()
+        if recommended is not None:
+            rec.recommend(recommended)
+    finally:
+        rec.close()
+    return n
