@@ -109,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError("--address: only with --executor ray")
         scale = SCALES[args.scale]
         profile = compute_profile_spec(args.compute_profile)
-        watch = watch_from_args(args)
+        watch = None if args.report_only else watch_from_args(args)  # a report writes no mirror
         repro = Reproduction(args.out, scale, args.compute, profile, args.confirm, watch)
     except (ConfigError, ValueError) as err:
         return bad_input(PROG, str(err).splitlines()[0])
