@@ -46,7 +46,7 @@ from tuning.watch.mirror import (  # noqa: E402
     rebuild,
     task_study,
 )
-from tuning.watch.observers import finish  # noqa: E402
+from tuning.watch.observers import Watch, finish  # noqa: E402
 from tuning.watch.rerun_view import CampaignRecording  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
@@ -470,3 +470,25 @@ def test_export_writes_the_campaign_view_of_a_stored_study_with_every_evaluation
     verify = subprocess.run([RERUN_BIN, "rrd", "verify", str(rrd)], capture_output=True, text=True)
     assert verify.returncode == 0, verify.stderr
     assert _points(rrd) == _points(in_process["rrd"]), "the same points as the live view"
+
+
+def test_a_watched_reproduction_mirrors_its_campaigns_and_its_evaluation(tmp_path):
+    from tuning.paper import plans
+    from tuning.paper.reproduce import Reproduction
+
+    repro = Reproduction(tmp_path / "out", plans.SCALES["smoke"], watch=Watch())
+    plan = plans.CAMPAIGNS[0]
+    camp = repro.campaign(plan, InProcessExecutor())
+    assert [type(w) for w in camp.observers] == [MirrorObserver]
+    assert camp.observers[0].url == mirror_url(plans.study_path(repro.out, plan.name).with_name(
+        f"{plan.name}.optuna.db"))  # fmt: skip
+    camp.db.close()
+    camp.observers[0].close()
+    repro.evaluation.close()
+    url = mirror_url(tmp_path / "out" / "evaluation.optuna.db")
+    names = {s.study_name for s in optuna.get_all_study_summaries(url)}
+    assert names == {f"evaluation/{n}" for n in plans.FIXED_SETS}, "the fixed sets, none flown"
+    unwatched = Reproduction(tmp_path / "other", plans.SCALES["smoke"])
+    assert unwatched.campaign(plan, InProcessExecutor()).observers == []
+    unwatched.evaluation.close()
+    assert not (tmp_path / "other" / "evaluation.optuna.db").exists()
