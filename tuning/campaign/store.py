@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from mjswarm.errors import ConfigError
 from mjswarm.resources import source_root
@@ -88,7 +88,7 @@ def sqlite_tables(path: Path, where: str) -> tuple[dict[str, list[str]], int] | 
     if head != _SQLITE_MAGIC:
         raise ConfigError(f"{where}: not an SQLite database")
     try:
-        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        db = sqlite3.connect(read_only_uri(path), uri=True)
         try:
             return _columns(db), int(db.execute("PRAGMA user_version").fetchone()[0])
         finally:
@@ -125,6 +125,36 @@ def check_storage(path: str | Path) -> None:
             )
 
 
+def read_only_uri(path: Path) -> str:
+    """SQLite URI reading ``path`` without writing beside it.
+
+    A file with no ``-wal`` beside it has no writer: it is opened immutable, which leaves no
+    ``-wal``/``-shm`` files next to a committed study. Otherwise it is read like a live study.
+    """
+    uri = f"{path.resolve().as_uri()}?mode=ro"
+    return uri if path.with_name(path.name + "-wal").exists() else uri + "&immutable=1"
+
+
+def study_names(path: str | Path) -> list[str]:
+    """Names of the studies stored in ``path`` (read-only), in creation order; [] if none.
+
+    Raises:
+        ConfigError: ``path`` is not a study database of this schema (:func:`check_storage`).
+    """
+    path = Path(path)
+    check_storage(path)
+    if sqlite_tables(path, f"storage {path}") is None:
+        return []
+    db = sqlite3.connect(read_only_uri(path), uri=True)
+    try:
+        rows = db.execute("SELECT name FROM studies ORDER BY created, name").fetchall()
+    except sqlite3.DatabaseError:
+        return []
+    finally:
+        db.close()
+    return [name for (name,) in rows]
+
+
 def stored_settings(path: str | Path, name: str) -> dict[str, Any] | None:
     """The settings stored for study ``name`` in ``path`` (read-only), or None if it has none.
 
@@ -135,7 +165,7 @@ def stored_settings(path: str | Path, name: str) -> dict[str, Any] | None:
     check_storage(path)
     if sqlite_tables(path, f"storage {path}") is None:
         return None
-    db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+    db = sqlite3.connect(read_only_uri(path), uri=True)
     try:
         row = db.execute("SELECT settings FROM studies WHERE name = ?", (name,)).fetchone()
     except sqlite3.DatabaseError:
@@ -190,6 +220,18 @@ class StoredEval:
     reward: float | None  # reward with the penalty known when it finished
 
 
+class StudyObserver(Protocol):
+    """Told after every write of a study (a round stored, an evaluation finished): a watcher.
+
+    Watchers (:mod:`tuning.watch`: the Optuna mirror, the Rerun campaign recording) read what
+    they show from the study, so the store stays the source of truth; they never write to it.
+    """
+
+    def changed(self, study: Study) -> None:
+        """``study`` was written: show what is new in it."""
+        ...
+
+
 class Study:
     """A named study in an SQLite file; see the module docstring.
 
@@ -198,12 +240,21 @@ class Study:
         name: study name.
         approach: "average" or "single".
         settings: JSON-serialisable settings that fix the study (compared on reopening).
+        observers: told after every write (:class:`StudyObserver`), and once when opened.
     """
 
-    def __init__(self, path: str | Path, name: str, approach: str, settings: dict[str, Any]):
+    def __init__(
+        self,
+        path: str | Path,
+        name: str,
+        approach: str,
+        settings: dict[str, Any],
+        observers: Sequence[StudyObserver] = (),
+    ):
         if not name or not isinstance(name, str):
             raise ConfigError(f"study: expected a non-empty name, got {name!r}")
         self.path, self.name, self.approach = Path(path), name, approach
+        self.observers = tuple(observers)
         self.settings = json.loads(json.dumps(settings))
         check_storage(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -247,6 +298,38 @@ class Study:
                     f"study {name!r} in {self.path} exists with different settings ({parts}); "
                     "use another --study name or the stored settings"
                 )
+        self._notify()  # a resumed study's watchers catch up with what is stored
+
+    @classmethod
+    def reader(cls, path: str | Path, name: str) -> Study:
+        """Study ``name`` of ``path`` opened read-only, without watchers (nothing is written).
+
+        Raises:
+            ConfigError: ``path`` is not a study database of this schema, or has no study ``name``.
+        """
+        path = Path(path)
+        if sqlite_tables(path, f"storage {path}") is None:
+            raise ConfigError(f"storage {path}: no such study file")
+        check_storage(path)
+        db = sqlite3.connect(read_only_uri(path), uri=True, timeout=30.0)
+        try:
+            row = db.execute(
+                "SELECT approach, settings FROM studies WHERE name = ?", (name,)
+            ).fetchone()
+        except sqlite3.DatabaseError as err:
+            db.close()
+            raise ConfigError(f"storage {path}: not a usable study file ({err})") from None
+        if row is None:
+            db.close()
+            raise ConfigError(f"storage {path}: no study {name!r}")
+        self = cls.__new__(cls)
+        self.path, self.name, self.approach = path, name, row[0]
+        self.observers, self.settings, self.db, self.created = (), json.loads(row[1]), db, False
+        return self
+
+    def _notify(self) -> None:
+        for observer in self.observers:
+            observer.changed(self)
 
     def close(self) -> None:
         """Close the connection."""
@@ -292,6 +375,7 @@ class Study:
                     for s in specs
                 ],
             )
+        self._notify()
 
     def finish(self, record: EvalRecord, reward: float | None) -> None:
         """Store the outcome of a finished evaluation."""
@@ -313,6 +397,7 @@ class Study:
             )
         if cur.rowcount != 1:
             raise RuntimeError(f"evaluation {record.index} of study {self.name!r} is not stored")
+        self._notify()
 
     def set_failure_reward(self, penalty: float | None) -> None:
         """Set the stored reward of every failed evaluation (the penalty is fixed by the design)."""
@@ -373,6 +458,13 @@ class Study:
                 StoredEval(spec=spec, round=rnd, status=status, record=record, reward=reward)
             )
         return out
+
+    def times(self) -> dict[int, tuple[float | None, float | None]]:
+        """Evaluation index → (stored as running, finished), epoch s (None if not known)."""
+        rows = self.db.execute(
+            "SELECT idx, created, finished FROM evaluations WHERE study = ?", (self.name,)
+        ).fetchall()
+        return {idx: (created, finished) for idx, created, finished in rows}
 
     def rounds(self) -> list[dict[str, Any]]:
         """All decision rounds in order: round, n_obs, refit, optimiser_cpu_s (no model state)."""

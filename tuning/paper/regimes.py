@@ -19,6 +19,8 @@ from tuning.paper import compare, plans, replicates_report
 from tuning.paper import replicates as rp
 from tuning.paper import sweep_report as sr
 from tuning.paper.evalstore import read_meta
+from tuning.watch.importance import evaluations_importance, shares_text
+from tuning.watch.observers import has_optuna
 
 if TYPE_CHECKING:
     from tuning.paper.reproduce import Reproduction
@@ -114,6 +116,10 @@ def section(repro: Reproduction) -> list[str]:
         ", ".join(f"{c.plan.name} " + ("confirmed" if r.confirmed(c.plan, c.total) else "rule's")
                   for c in d.campaigns if c.complete) or "—"
         for d, r in zip(data, regimes, strict=True)])  # fmt: skip
+    if has_optuna():  # the dashboard extra
+        for k, plan in enumerate(data[0].campaigns):
+            cells = [shares_text(evaluations_importance(d.campaigns[k].finished)) for d in data]
+            row(f"importance m, T, δ_opt (PED-ANOVA): {plan.plan.label}", cells)
     for plan in data[0].campaigns:
         name = plan.plan.name
         row(f"Table 1: {plan.plan.label}",

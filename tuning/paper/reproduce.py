@@ -218,6 +218,7 @@ class Reproduction:
         compute_profile: compute profile name or file (None: the shipped default).
         confirm: candidates of each campaign's confirmation flights (None: the scale's; 0: none).
         seeds: campaign seeds (replicates): every campaign plan runs at each, seed by seed.
+        watch: how each campaign is watched (:class:`tuning.watch.observers.Watch`; None: not).
 
     Raises:
         ConfigError: an output that cannot be written, or a stored file of other settings.
@@ -229,6 +230,7 @@ class Reproduction:
     compute_profile: str | None = None
     confirm: int | None = None
     seeds: tuple[int, ...] = DEFAULT_SEEDS
+    watch: Any = None
 
     def __post_init__(self) -> None:
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
@@ -254,7 +256,12 @@ class Reproduction:
             self.stored[plan.name] = sum(e.record is not None for e in study.evaluations())
             study.close()
         meta = evaluation_meta(self.scale, self.compute, self.compute_profile)
-        self.evaluation = EvaluationStore(evaluation_path(self.out), meta)
+        path, watchers = evaluation_path(self.out), []
+        if self.watch is not None:
+            from tuning.watch.observers import evaluation_observers
+
+            watchers = evaluation_observers(self.watch, path)
+        self.evaluation = EvaluationStore(path, meta, watchers)
         for name, path in FIXED_SETS.items():
             self.evaluation.add_set(name, set_dict(load_param_file(path)))
 
@@ -266,6 +273,11 @@ class Reproduction:
         """The campaign of ``plan`` on ``executor`` (no progress lines of its own)."""
         from tuning.campaign.loop import Campaign
 
+        watchers: list[Any] = []
+        if self.watch is not None:
+            from tuning.watch.observers import observers
+
+            watchers = observers(self.watch, study_path(self.out, plan.name), plan.name)
         return Campaign(
             approach_of(plan),
             self.settings[plan.name],
@@ -274,6 +286,7 @@ class Reproduction:
             self.scale.iterations,
             executor,
             progress=False,
+            observers=watchers,
         )
 
     def campaign_total(self, plan: CampaignPlan) -> int:
@@ -316,7 +329,11 @@ class Reproduction:
             ):
                 counted = _Counted(executor, progress, plan.name, total, studies_done[plan.name])
                 campaign = self.campaign(plan, counted)  # type: ignore[arg-type]
-                summary = campaign.run()  # a finished study: only the final fit and recommendation
+                try:
+                    summary = campaign.run()  # a finished study: the final fit and recommendation
+                finally:
+                    for watcher in campaign.observers:
+                        watcher.close()
                 campaign.db.close()
                 self.add_campaign_set(plan, summary)
                 on_stage(plan.name)
