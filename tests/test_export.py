@@ -122,7 +122,7 @@ def test_piece_lookup_is_the_firmwares_and_holds_the_end_with_zero_derivatives()
     rows = poly4d_pieces(_rest_to_rest([0, 0, 1], [1, 0, 1], 0.0, 0.5))
     rows = np.concatenate((rows, poly4d_pieces(_rest_to_rest([1, 0, 1], [1, 2, 1], 0.0, 1.0))))
     piece, local, done = locate32(rows[:, 0], np.array([0.0, 0.5, 0.75, 1.5, 3.0]))
-    assert piece.tolist() == [0, 0, 1, 1, 1]  # t == duration stays in the piece (t <= d)
+    assert piece.tolist() == [0, 0, 1, 1, 1]  # a piece is closed on the right
     np.testing.assert_allclose(local, [0.0, 0.5, 0.25, 1.0, 1.0], atol=1e-7)
     assert done.tolist() == [False, False, False, False, True]
     after = evaluate32(rows, np.array([3.0]), 2)

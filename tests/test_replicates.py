@@ -4,14 +4,12 @@ nothing flown twice, at the smoke scale on real missions."""
 
 from __future__ import annotations
 
-import os
-import signal
 import sqlite3
 import subprocess
 import sys
-import time
 from pathlib import Path
 
+import killing
 import pytest
 
 from mjswarm.errors import ConfigError
@@ -63,18 +61,9 @@ def mission_rows(out: Path) -> dict[tuple, tuple]:
     }  # fmt: skip
 
 
-def kill_when(out: Path, ready, timeout: float = 900.0) -> None:
-    proc = subprocess.Popen(command(out), cwd=REPO, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
-    t0 = time.monotonic()
-    try:
-        while not ready():
-            assert proc.poll() is None, f"finished before the kill: {proc.stderr.read()!r}"
-            assert time.monotonic() - t0 < timeout
-            time.sleep(0.05)
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+def kill_when(out: Path, ready) -> None:
+    """Start the pipeline, SIGKILL its process group as soon as ``ready()`` holds."""
+    killing.kill_when(command(out), ready, REPO)
 
 
 @pytest.fixture(scope="module")

@@ -7,14 +7,13 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
-import signal
 import sqlite3
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import killing
 import pytest
 from scipy import stats
 
@@ -83,19 +82,9 @@ def mission_rows(out: Path) -> dict[tuple, tuple]:
         db.close()
 
 
-def kill_when(out: Path, ready, timeout: float = 900.0) -> None:
+def kill_when(out: Path, ready) -> None:
     """Start the pipeline, SIGKILL its process group as soon as ``ready()`` holds."""
-    proc = subprocess.Popen(command(out), cwd=REPO, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
-    t0 = time.monotonic()
-    try:
-        while not ready():
-            assert proc.poll() is None, f"finished before the kill: {proc.stderr.read()!r}"
-            assert time.monotonic() - t0 < timeout
-            time.sleep(0.05)
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+    killing.kill_when(command(out), ready, REPO)
 
 
 @pytest.fixture(scope="module")
