@@ -16,7 +16,10 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 PACKAGES = ("mjswarm", "tuning")
 # The user commands: thin modules that run a command line (tuning/<command>.py).
-ENTRY_POINTS = {f"tuning.{c}" for c in ("average", "single", "random", "evaluate", "reproduce")}
+ENTRY_POINTS = {
+    f"tuning.{c}"
+    for c in ("average", "single", "random", "evaluate", "reproduce", "table", "benchmark")
+}
 
 
 def module_files() -> dict[str, Path]:

@@ -57,7 +57,7 @@ from mjswarm.params import ParamSet, PlannerParams, write_param_file
 from tuning.approaches.base import Approach, Data
 from tuning.campaign import confirm
 from tuning.campaign.executor import Executor, Feed, noting
-from tuning.campaign.objective import EvalRecord, EvalSpec, penalty_from, reward
+from tuning.campaign.objective import EvalRecord, EvalSpec, penalty_from, reward, snap
 from tuning.campaign.plot import plot_convergence
 from tuning.campaign.settings import APPROACHES, STUDIES_DIR, Settings  # noqa: F401 (re-exported)
 from tuning.campaign.store import StoredEval, Study, stored_settings
@@ -367,7 +367,7 @@ class Campaign:
             record = str(self.record_dir / f"{self.study}_{index:05d}_task{task}.rrd")
         return EvalSpec(
             index=index,
-            params=params.as_dict(),
+            params=snap(self.settings.objective, params).as_dict(),  # a table's grid point
             task=task,
             seed=self.settings.seed * SEED_STRIDE + index,
             objective=self.settings.objective,

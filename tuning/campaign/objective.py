@@ -7,12 +7,15 @@ a Ray task) gives an :class:`EvalRecord` with status ``ok`` / ``failed`` (the mi
 because it is a property of the study (fixed by the initial design unless given).
 
 Objectives are named: ``mission`` (real MuJoCo missions of base task ``task``, imported lazily so
-that tuning imports without MuJoCo), ``synthetic`` and friends (:mod:`tuning.synthetic`), or any
-``module:function`` with the signature ``fn(params, task, seed, record_path) -> dict``.
+that tuning imports without MuJoCo), ``synthetic`` and friends (:mod:`tuning.synthetic`),
+``table:FILE`` (a tabulated objective, :mod:`tuning.tabular.objective`: looked up, charged the
+CPU the row cost when flown), or any ``module:function`` with the signature ``fn(params, task,
+seed, record_path) -> dict``.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
 import math
 import time
@@ -25,6 +28,8 @@ from typing import Any
 from mjswarm.params import DEFAULT_BACKEND, PlannerParams
 
 STATUSES = ("ok", "failed", "crashed", "hung")  # final statuses of an evaluation
+TABLE_PREFIX = "table:"  # objective ``table:FILE``: the tabulated base tasks in FILE
+CHARGED_CPU = "charged_cpu_s"  # result key of an objective that says what CPU (s) to charge
 
 OBJECTIVES: dict[str, str] = {
     "mission": "tuning.campaign.objective:evaluate_mission",  # base-task missions, default backend
@@ -111,8 +116,35 @@ def target_of(objective: str) -> str:
     return f"{MOVED_MODULES.get(module_name, module_name)}{sep}{func_name}"
 
 
+def is_table(objective: str) -> bool:
+    """True for a tabulated objective ``table:FILE``."""
+    return objective.startswith(TABLE_PREFIX)
+
+
+def table_file(objective: str) -> str:
+    """FILE of ``table:FILE``."""
+    return objective[len(TABLE_PREFIX) :]
+
+
+def snap(objective: str, params: PlannerParams) -> PlannerParams:
+    """θ as ``objective`` evaluates it: a table's nearest grid point, else θ itself."""
+    if not is_table(objective):
+        return params
+    from tuning.tabular.objective import grid_point  # lazy: only table campaigns read tables
+
+    return grid_point(table_file(objective), params)
+
+
 def resolve(objective: str) -> Callable[..., Any]:
-    """The evaluation function named by ``objective`` (a registered name or module:function)."""
+    """The evaluation function named by ``objective`` (a name, ``table:FILE`` or module:function).
+
+    A table is loaded (and checked) here: a missing or malformed file raises ValueError.
+    """
+    if is_table(objective):
+        from tuning.tabular.objective import evaluate, table_of
+
+        table_of(table_file(objective))
+        return functools.partial(evaluate, table=table_file(objective))
     target = target_of(objective)
     module_name, sep, func_name = target.partition(":")
     if not sep or not module_name or not func_name:
@@ -208,6 +240,7 @@ def run_spec(spec: EvalSpec) -> EvalRecord:
         else:
             raw = func(*args)
         result = dict(raw.to_dict() if hasattr(raw, "to_dict") else raw)
+        charged = result.get(CHARGED_CPU)
         success = bool(result["success"])
         if success:
             t_m = result.get("mission_time")
@@ -216,13 +249,13 @@ def run_spec(spec: EvalSpec) -> EvalRecord:
         status, reason = ("ok", None) if success else ("failed", str(result.get("reason")))
     except Exception as err:  # noqa: BLE001 - any evaluation error is a recorded failure
         last = traceback.format_exception_only(type(err), err)[-1].strip()
-        status, reason, result = "crashed", f"error: {last}", None
+        status, reason, result, charged = "crashed", f"error: {last}", None, None
     return EvalRecord(
         index=spec.index,
         status=status,
         reason=reason,
         result=result,
-        cpu_s=time.process_time() - cpu0,
+        cpu_s=time.process_time() - cpu0 if charged is None else float(charged),
         wall_s=time.perf_counter() - wall0,
     )
 

@@ -16,7 +16,7 @@ from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import DEFAULT_BACKEND, N_BASE_TASKS
 from mjswarm.scenario.environment import parse_environment
-from tuning.campaign.objective import is_mission, planner_of, resolve
+from tuning.campaign.objective import is_mission, is_table, planner_of, resolve, table_file
 
 STUDIES_DIR = Path("studies")  # default storage folder, relative to where the command runs
 APPROACHES = ("average", "single", "random")
@@ -103,7 +103,12 @@ class Settings:
         try:
             resolve(self.objective)
         except ValueError as err:
-            raise ConfigError(f"--{err}") from None
+            text = str(err)
+            raise ConfigError(f"--{text}" if text.startswith("objective") else
+                              f"--objective: {text}") from None  # fmt: skip
+        if is_table(self.objective) and (self.compute != "modelled" or self.compute_profile):
+            raise ConfigError("--compute-profile, --compute: a table objective replays the "
+                              "compute profile it was flown on")  # fmt: skip
         if self.environment is not None:
             if not is_mission(self.objective):
                 raise ConfigError("--environment: only with the mission objectives")
@@ -173,7 +178,18 @@ class Settings:
         planners = {DEFAULT_BACKEND, planner_of(self.objective) or DEFAULT_BACKEND}
         profile = resolve_profile(self.compute_profile)
         out["compute_profile"] = profile.to_dict(*sorted(planners))
+        if is_table(self.objective):  # the rows a replay sees, by content
+            from tuning.tabular.objective import table_of
+
+            out["table"] = table_of(table_file(self.objective)).digest
         return out
+
+
+def objective_spec(objective: str) -> str:
+    """The --objective value, a table's file made absolute (workers and resumes may cd)."""
+    if is_table(objective) and table_file(objective):
+        return "table:" + str(Path(table_file(objective)).resolve())
+    return objective
 
 
 def compute_profile_spec(spec: str | None) -> str | None:

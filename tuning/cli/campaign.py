@@ -35,6 +35,7 @@ from tuning.campaign.settings import (
     STUDIES_DIR,
     Settings,
     compute_profile_spec,
+    objective_spec,
 )
 from tuning.campaign.store import check_storage
 from tuning.cli.common import add_compute_flags
@@ -90,7 +91,9 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
     p.add_argument("--beta-scale", type=float, default=0.05, help="single: β_n multiplier")
     p.add_argument("--penalty", type=float, help="failure reward (default: from initial design)")
     p.add_argument(
-        "--objective", default="mission", help=f"{', '.join(OBJECTIVES)} or module:function"
+        "--objective",
+        default="mission",
+        help=f"{', '.join(OBJECTIVES)}, table:FILE (a table of tuning.table) or module:function",
     )
     p.add_argument("--eval-timeout", type=float, help="per-evaluation wall-clock limit (s)")
     p.add_argument(
@@ -167,7 +170,7 @@ def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -
             init_per_task=args.init_per_task,
             rank=args.rank,
             seed=args.seed,
-            objective=args.objective,
+            objective=objective_spec(args.objective),
             penalty=args.penalty,
             beta_scale=args.beta_scale,
             batch=args.workers if name == "average" else 1,

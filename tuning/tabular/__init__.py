@@ -1,0 +1,1 @@
+"""The tabulated objective: base-task missions flown once on a θ grid, replayed by campaigns."""
