@@ -252,3 +252,20 @@ def export(db_path: Path, out: Path) -> int:
     with open(out, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", mtime=0, filename="") as fh:
         fh.write(text.getvalue().encode("utf-8"))
     return len(rows)
+
+
+def write(path: Path, meta: dict[str, Any], rows: list[dict[str, Any]]) -> None:
+    """Write ``meta`` and ``rows`` (dicts with :data:`COLUMNS`) to the SQLite table ``path``."""
+    db = connect(path)
+    try:
+        with db:
+            db.executemany(
+                "INSERT OR REPLACE INTO meta VALUES (?, ?)",
+                [(k, json.dumps(v)) for k, v in meta.items()],
+            )
+            db.executemany(
+                f"INSERT OR REPLACE INTO rows VALUES ({', '.join('?' * len(COLUMNS))})",
+                [tuple(r[c] for c in COLUMNS) for r in rows],
+            )
+    finally:
+        db.close()
