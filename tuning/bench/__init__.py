@@ -1,0 +1,1 @@
+"""The table benchmark: optimisers over many seeds on a tabulated objective, scored by regret."""
