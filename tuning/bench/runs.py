@@ -168,14 +168,21 @@ def _campaign(
     iterations = max(0, (spec.budget - design) // per_iter)
     options = {k: how[k] for k in ("model", "recommend") if k in how}
     rank = min(2, len(tasks))
-    settings = Settings(approach=name, tasks=tasks, init_per_task=spec.init_per_task,
-                        rank=rank, seed=spec.seed, objective=f"table:{spec.table}",
-                        **options)  # fmt: skip
+    settings = Settings(
+        approach=name,
+        tasks=tasks,
+        init_per_task=spec.init_per_task,
+        rank=rank,
+        seed=spec.seed,
+        objective=f"table:{spec.table}",
+        **options,
+    )
     studies.mkdir(parents=True, exist_ok=True)
     storage = studies / f"{spec.key.replace('/', '_')}.db"
     executor = InProcessExecutor()
-    campaign = Campaign(make_approach(name), settings, storage, "run", iterations, executor,
-                        progress=False)  # fmt: skip
+    campaign = Campaign(
+        make_approach(name), settings, storage, "run", iterations, executor, progress=False
+    )
     summary = campaign.run()
     stored = [e for e in campaign.db.evaluations() if e.record is not None]
     rounds = {r["round"]: r["optimiser_cpu_s"] for r in campaign.db.rounds()}
@@ -211,9 +218,12 @@ def _optuna(
     n_trials = spec.budget // len(tasks)
     startup = spec.init_per_task  # startup trials: the design size of a campaign
     groups = list(tasks) if per_task else [None]
-    studies = {g: optuna.create_study(direction="minimize",
-                                      sampler=_sampler(how["optuna"], spec.seed * 7 + i, startup))
-               for i, g in enumerate(groups)}  # fmt: skip
+    studies = {
+        g: optuna.create_study(
+            direction="minimize", sampler=_sampler(how["optuna"], spec.seed * 7 + i, startup)
+        )
+        for i, g in enumerate(groups)
+    }
     t_step = (T_RANGE[1] - T_RANGE[0]) / (len(grid.t_values) - 1)
     d_step = (DELTA_RANGE[1] - DELTA_RANGE[0]) / (len(grid.delta_values) - 1)
     seen: dict[int, list[float]] = {t: [] for t in tasks}  # rewards of successes per task

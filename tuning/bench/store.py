@@ -39,12 +39,16 @@ def _open(out: Path, table: str) -> sqlite3.Connection:
     digest = table_of(table).digest
     row = db.execute("SELECT value FROM meta WHERE key = 'table'").fetchone()
     if row is None:
-        db.execute("INSERT INTO meta VALUES ('table', ?)",
-                   (json.dumps({"digest": digest, "file": Path(table).name}),))  # fmt: skip
+        db.execute(
+            "INSERT INTO meta VALUES ('table', ?)",
+            (json.dumps({"digest": digest, "file": Path(table).name}),),
+        )
     elif json.loads(row[0])["digest"] != digest:
         db.close()
-        raise ConfigError(f"{results_path(out)}: made on another table "
-                          f"({json.loads(row[0])['file']}); use another --out")  # fmt: skip
+        raise ConfigError(
+            f"{results_path(out)}: made on another table "
+            f"({json.loads(row[0])['file']}); use another --out"
+        )
     return db
 
 
@@ -56,8 +60,10 @@ def stored(out: Path) -> tuple[dict[str, object], list[RunResult]]:
     db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
     try:
         meta = {k: json.loads(v) for k, v in db.execute("SELECT key, value FROM meta")}
-        runs = [RunResult.from_dict(json.loads(r)) for (r,) in
-                db.execute("SELECT result FROM runs ORDER BY key")]  # fmt: skip
+        runs = [
+            RunResult.from_dict(json.loads(r))
+            for (r,) in db.execute("SELECT result FROM runs ORDER BY key")
+        ]
     finally:
         db.close()
     return meta, runs
@@ -96,11 +102,25 @@ def run_all(
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
                     result = RunResult.from_dict(fut.result())
-                    db.execute("INSERT OR REPLACE INTO runs VALUES (?, ?)",
-                               (result.key, json.dumps(result.to_dict())))  # fmt: skip
+                    db.execute(
+                        "INSERT OR REPLACE INTO runs VALUES (?, ?)",
+                        (result.key, json.dumps(result.to_dict())),
+                    )
                     done += 1
                     if on_done is not None:
                         on_done(result, done, len(todo))
         return done
+    finally:
+        db.close()
+
+
+def add_wall(out: Path, table: str, seconds: float) -> float:
+    """Add ``seconds`` of the command's wall time to the stored total; returns the total (s)."""
+    db = _open(out, table)
+    try:
+        row = db.execute("SELECT value FROM meta WHERE key = 'wall_s'").fetchone()
+        total = (json.loads(row[0]) if row else 0.0) + seconds
+        db.execute("INSERT OR REPLACE INTO meta VALUES ('wall_s', ?)", (json.dumps(total),))
+        return total
     finally:
         db.close()
