@@ -341,7 +341,7 @@ def test_the_fork_server_reports_a_crash_as_a_traceback(cli, tmp_path: Path) -> 
     assert "FileNotFoundError" in crash["stderr"]
 
 
-@pytest.mark.parametrize("module", [AVG, SINGLE, EVAL, PLAY, EXPORT])
+@pytest.mark.parametrize("module", [AVG, SINGLE, EVAL, PLAY, EXPORT, "tuning.benchmark"])
 def test_help_names_each_default_once(cli, tmp_path: Path, module: str) -> None:
     out = cli(module, ["--help"], tmp_path)
     assert out["status"] == 0, out["stderr"]
@@ -360,6 +360,11 @@ TORCH_FREE = [
     ("tuning.random", "--workers 0"),
     (EVAL, f"{EVAL_GOOD} --sizes 0"),
     ("tuning.reproduce", "--bogus"),
+    (AVG, f"{CAMPAIGN} --objective table:missing.db"),
+    (AVG, f"{CAMPAIGN} --objective table:IN/binary.yaml"),
+    ("tuning.benchmark", "--table missing.db --out bm"),
+    ("tuning.table", "build --out t.db --compute-profile desktop --n-T 1"),
+    ("tuning.table", "show IN/binary.yaml"),
 ]
 _RUN_AS_MAIN = """
 import json, runpy, sys
