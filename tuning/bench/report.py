@@ -185,8 +185,10 @@ def write(
         "Regret (s): shared approaches are scored by one θ for every task against the best "
         "task-average score, per-task ones by one θ per task against each task's optimum; "
         "failing θ score their task's worst success + 10 % of its range. *Oracle*: the best θ "
-        "flown so far; *inference*: the campaign's (confirmed) recommendation, Optuna's best "
-        "trial. Cells: mean ± SE over seeds (median, IQR, range).",
+        "flown so far; *inference*: the campaign's confirmed recommendation (its confirmation "
+        "flies up to 4 candidates per group after the budget, outside the budget and its CPU, "
+        "so it can beat the oracle), Optuna's best trial. Cells: mean ± SE over seeds (median, "
+        "IQR, range); in the paired lines “faster” reads “lower regret”.",
         "",
         f"![regret]({rel})",
         "",
