@@ -22,7 +22,7 @@ from tuning.campaign.objective import CHARGED_CPU, EvalSpec, reward, run_spec
 from tuning.campaign.settings import Settings, objective_spec
 from tuning.tabular import objective as table_objective
 from tuning.tabular.build import Request, build
-from tuning.tabular.data import FORMAT, VERSION, export, load, write
+from tuning.tabular.data import COLUMNS, FORMAT, VERSION, export, load, write
 from tuning.tabular.grid import Grid
 from tuning.tabular.truth import Truth
 
@@ -52,10 +52,23 @@ def tiny_table(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_a_table_campaign_sees_the_rewards_a_mujoco_campaign_flies(tiny_table: Path, tmp_path):
-    settings = Settings(approach="random", tasks=(0, 1), init_per_task=2, seed=3,
-                        objective=objective_spec(f"table:{tiny_table}"), confirm=0)  # fmt: skip
-    campaign = Campaign(make_approach("random"), settings, tmp_path / "s.db", "replay", 2,
-                        InProcessExecutor(), progress=False)  # fmt: skip
+    settings = Settings(
+        approach="random",
+        tasks=(0, 1),
+        init_per_task=2,
+        seed=3,
+        objective=objective_spec(f"table:{tiny_table}"),
+        confirm=0,
+    )
+    campaign = Campaign(
+        make_approach("random"),
+        settings,
+        tmp_path / "s.db",
+        "replay",
+        2,
+        InProcessExecutor(),
+        progress=False,
+    )
     campaign.run()
     evals = campaign.db.evaluations()
     table = load(tiny_table)
@@ -64,8 +77,15 @@ def test_a_table_campaign_sees_the_rewards_a_mujoco_campaign_flies(tiny_table: P
     for e in evals:
         params = e.spec.planner_params
         assert TINY.nearest(params) == params  # the store holds the grid point looked up
-        flown = run_spec(EvalSpec(index=e.spec.index, params=e.spec.params, task=e.spec.task,
-                                  seed=e.spec.seed, compute_profile="desktop"))  # fmt: skip
+        flown = run_spec(
+            EvalSpec(
+                index=e.spec.index,
+                params=e.spec.params,
+                task=e.spec.task,
+                seed=e.spec.seed,
+                compute_profile="desktop",
+            )
+        )
         assert flown.status == e.record.status
         assert flown.mission_time == e.record.mission_time
         assert reward(flown, penalty) == reward(e.record, penalty)
@@ -85,9 +105,27 @@ def test_the_export_loads_as_the_database_it_came_from(tiny_table: Path, tmp_pat
 
 
 def _build_cmd(out: Path) -> list[str]:
-    return [sys.executable, "-m", "tuning.table", "build", "--out", str(out), "--compute-profile",
-            "desktop", "--n-T", "2", "--n-delta", "3", "--m", "2", "--tasks", "0",
-            "--workers", "1", "--quiet"]  # fmt: skip
+    return [
+        sys.executable,
+        "-m",
+        "tuning.table",
+        "build",
+        "--out",
+        str(out),
+        "--compute-profile",
+        "desktop",
+        "--n-T",
+        "2",
+        "--n-delta",
+        "3",
+        "--m",
+        "2",
+        "--tasks",
+        "0",
+        "--workers",
+        "1",
+        "--quiet",
+    ]
 
 
 def _rows(path: Path) -> dict[tuple[int, ...], float]:
@@ -104,8 +142,14 @@ def _rows(path: Path) -> dict[tuple[int, ...], float]:
 
 def test_a_killed_build_rerun_flies_only_the_missing_rows(tmp_path):
     out = tmp_path / "t.db"
-    proc = subprocess.Popen(_build_cmd(out), env=ENV, cwd=tmp_path, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        _build_cmd(out),
+        env=ENV,
+        cwd=tmp_path,
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
         if out.exists() and len(_rows(out)) >= 2:
@@ -115,8 +159,9 @@ def test_a_killed_build_rerun_flies_only_the_missing_rows(tmp_path):
     proc.wait()
     before = _rows(out)
     assert 2 <= len(before) < 6, "the build was not killed in the middle"
-    rerun = subprocess.run(_build_cmd(out), env=ENV, cwd=tmp_path, capture_output=True,
-                           text=True, timeout=300)  # fmt: skip
+    rerun = subprocess.run(
+        _build_cmd(out), env=ENV, cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
     assert rerun.returncode == 0, rerun.stderr
     assert f"{len(before)} of 6 rows stored, {6 - len(before)} to fly" in rerun.stdout
     assert f"flew {6 - len(before)} rows" in rerun.stdout
@@ -142,14 +187,26 @@ def synthetic_table(path: Path) -> tuple[np.ndarray, np.ndarray]:
     for p, task in enumerate(tasks):
         for i, j, k in grid.points():
             theta = grid.params(i, j, k)
-            rows.append({"task": task, "i_m": i, "i_t": j, "i_d": k, "m": theta.m, "T": theta.T,
-                         "delta_opt": theta.delta_opt, "seed": 0,
-                         "status": "ok" if ok[p, i, j, k] else "failed",
-                         "success": int(ok[p, i, j, k]),
-                         "reason": None if ok[p, i, j, k] else "deadlock",
-                         "mission_time": float(t_m[p, i, j, k]) if ok[p, i, j, k] else None,
-                         "cpu_s": 1.0, "wall_s": 1.0, "compute_s": 0.1,
-                         "code_version": "x"})  # fmt: skip
+            rows.append(
+                {
+                    "task": task,
+                    "i_m": i,
+                    "i_t": j,
+                    "i_d": k,
+                    "m": theta.m,
+                    "T": theta.T,
+                    "delta_opt": theta.delta_opt,
+                    "seed": 0,
+                    "status": "ok" if ok[p, i, j, k] else "failed",
+                    "success": int(ok[p, i, j, k]),
+                    "reason": None if ok[p, i, j, k] else "deadlock",
+                    "mission_time": float(t_m[p, i, j, k]) if ok[p, i, j, k] else None,
+                    "cpu_s": 1.0,
+                    "wall_s": 1.0,
+                    "compute_s": 0.1,
+                    "code_version": "x",
+                }
+            )
     meta = {"format": FORMAT, "version": VERSION, "grid": grid.to_dict(), "tasks": list(tasks)}
     write(path, meta, rows)
     return np.where(ok, t_m, np.nan), ok
@@ -185,8 +242,9 @@ def test_regrets_on_a_synthetic_table_are_measured_from_its_known_optima(tmp_pat
 
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", *args], env=ENV, cwd=cwd, capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", *args], env=ENV, cwd=cwd, capture_output=True, text=True, timeout=120
+    )
 
 
 def _one_line_exit_2(run: subprocess.CompletedProcess[str], needle: str) -> None:
@@ -204,8 +262,16 @@ def test_a_missing_or_malformed_table_is_one_line_and_exit_2(tmp_path, content):
         path.write_bytes(content)
     elif path.exists():
         path.unlink()
-    run = _cli("tuning.average", "--objective", f"table:{path.name}", "--iterations", "1",
-               "--workers", "1", cwd=tmp_path)  # fmt: skip
+    run = _cli(
+        "tuning.average",
+        "--objective",
+        f"table:{path.name}",
+        "--iterations",
+        "1",
+        "--workers",
+        "1",
+        cwd=tmp_path,
+    )
     _one_line_exit_2(run, "--objective: table")
     _one_line_exit_2(_cli("tuning.table", "show", path.name, cwd=tmp_path), "table")
 
@@ -228,3 +294,26 @@ def test_bad_build_flags_are_one_line_and_exit_2(tmp_path):
     _one_line_exit_2(_cli(*base, "--m", "9", cwd=tmp_path), "--m")
     _one_line_exit_2(_cli(*base[:4], "--compute-profile", "nosuch", cwd=tmp_path), "profile")
     assert not (tmp_path / "t.db").exists()
+
+
+def test_a_campaign_refuses_a_table_without_its_tasks_or_with_rows_missing(tiny_table, tmp_path):
+    from mjswarm.errors import ConfigError
+
+    table = objective_spec(f"table:{tiny_table}")
+    with pytest.raises(ConfigError, match="--tasks: the table"):
+        Settings(approach="random", tasks=(0, 1, 2), objective=table)
+    with pytest.raises(ConfigError, match="--compute-profile"):
+        Settings(approach="random", tasks=(0, 1), objective=table, compute_profile="desktop")
+    db = sqlite3.connect(tiny_table)
+    rows = db.execute("SELECT * FROM rows").fetchall()
+    meta = db.execute("SELECT key, value FROM meta").fetchall()
+    db.close()
+    part = sqlite3.connect(tmp_path / "part.db")
+    part.executescript("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);")
+    part.executemany("INSERT INTO meta VALUES (?, ?)", meta)
+    part.execute(f"CREATE TABLE rows ({', '.join(COLUMNS)})")
+    part.executemany(f"INSERT INTO rows VALUES ({', '.join('?' * len(COLUMNS))})", rows[1:])
+    part.commit()
+    part.close()
+    with pytest.raises(ConfigError, match="misses 1 rows"):
+        Settings(approach="random", tasks=(0, 1), objective=f"table:{tmp_path / 'part.db'}")

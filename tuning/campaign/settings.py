@@ -106,9 +106,11 @@ class Settings:
             text = str(err)
             raise ConfigError(f"--{text}" if text.startswith("objective") else
                               f"--objective: {text}") from None  # fmt: skip
-        if is_table(self.objective) and (self.compute != "modelled" or self.compute_profile):
-            raise ConfigError("--compute-profile, --compute: a table objective replays the "
-                              "compute profile it was flown on")  # fmt: skip
+        if is_table(self.objective):
+            _check_table(table_file(self.objective), tasks)
+            if self.compute != "modelled" or self.compute_profile:
+                raise ConfigError("--compute-profile, --compute: a table objective replays the "
+                                  "compute profile it was flown on")  # fmt: skip
         if self.environment is not None:
             if not is_mission(self.objective):
                 raise ConfigError("--environment: only with the mission objectives")
@@ -183,6 +185,18 @@ class Settings:
 
             out["table"] = table_of(table_file(self.objective)).digest
         return out
+
+
+def _check_table(path: str, tasks: list[int]) -> None:
+    """ConfigError unless the table in ``path`` is complete and has every task tuned over."""
+    from tuning.tabular.objective import table_of
+
+    table = table_of(path)
+    if not set(tasks) <= set(table.tasks):
+        raise ConfigError(f"--tasks: the table {path} has tasks {list(table.tasks)}, not {tasks}")
+    if not table.complete:
+        missing = int((~table.flown).sum())
+        raise ConfigError(f"--objective: table {path} misses {missing} rows (build it first)")
 
 
 def objective_spec(objective: str) -> str:
