@@ -157,6 +157,10 @@ def _show(args: argparse.Namespace) -> int:
         f"rows {int(table.flown.sum())} of {table.flown.size}, failures "
         f"{int((table.flown & ~table.success).sum())}, mission CPU {table.cpu_s.sum():.0f} s"
     )
+    machine = ("wall_limit", "time limit", "worker died")
+    cut = [r for r in table.reasons.values() if r in machine or r.startswith("error")]
+    if cut:
+        print(f"{len(cut)} rows cut by a wall-clock limit or a crash: build again to fly them")
     if table.complete:
         truth = Truth(table)
         for p, task in enumerate(table.tasks):

@@ -9,7 +9,8 @@ worker's, as a campaign charges it; before the grid, every worker flies one warm
 result is dropped, so that no row pays for a worker's imports and compiled kernels.
 
 Every finished row is committed at once; a killed build rerun flies only the rows still missing
-(those in flight when it died are flown again). A file is refused if its meta (grid, tasks,
+(those in flight when it died are flown again, and so are rows cut by the wall-clock limit or a
+crash: :data:`RETRY_FREE`). A file is refused if its meta (grid, tasks,
 profile by content, planner, library versions) differ from the build asked for.
 """
 
@@ -36,6 +37,13 @@ from tuning.tabular.grid import Grid
 TABLE_SEED = 0  # mission seed of every row (base tasks have no start jitter)
 LIBRARIES = ("mujoco", "numpy", "scipy", "casadi", "numba", "clarabel", "dm-control")
 WARMUP = (PlannerParams(m=3, T=1.0, delta_opt=0.1), 0)  # θ and task of the warm-up missions
+# Rows that are kept on a rerun: a mission's own outcome. A row cut by the wall-clock limit (the
+# mission's "wall_limit", the executor's "hung") or by a crash says more of the machine's load at
+# the time than of θ, and is flown again.
+RETRY_FREE = (
+    "SELECT task, i_m, i_t, i_d FROM rows WHERE status IN ('ok', 'failed') "
+    "AND COALESCE(reason, '') != 'wall_limit'"
+)
 IDENTITY = (
     "format",
     "version",
@@ -123,7 +131,7 @@ def missing(db_path: Path, request: Request) -> list[tuple[int, int, int, int]]:
                     "INSERT INTO meta VALUES (?, ?)",
                     [(k, json.dumps(v)) for k, v in wanted.items()],
                 )
-        have = set(db.execute("SELECT task, i_m, i_t, i_d FROM rows"))
+        have = set(db.execute(RETRY_FREE))
     finally:
         db.close()
     return [(t, *p) for t in request.tasks for p in request.grid.points() if (t, *p) not in have]
