@@ -81,8 +81,13 @@ def run_all(
     specs: Sequence[RunSpec],
     workers: int,
     on_done: Callable[[RunResult, int, int], None] | None = None,
+    failed: list[str] | None = None,
 ) -> int:
-    """Run every spec not stored yet in ``out``, ``workers`` at a time; returns how many ran."""
+    """Run every spec not stored yet in ``out``, ``workers`` at a time; returns how many ran.
+
+    A run that raises is left out (and run again next time); its key and error go to ``failed``.
+    """
+    failed = [] if failed is None else failed
     if not specs:
         return 0
     db = _open(out, specs[0].table)
@@ -97,11 +102,16 @@ def run_all(
         ctx = mp.get_context("spawn")
         done = 0
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            pending = {pool.submit(_one, s, studies) for s in todo}
+            keys = {pool.submit(_one, s, studies): s.key for s in todo}
+            pending = set(keys)
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
-                    result = RunResult.from_dict(fut.result())
+                    try:
+                        result = RunResult.from_dict(fut.result())
+                    except Exception as err:  # noqa: BLE001 - one run's failure ends no other
+                        failed.append(f"{keys[fut]}: {type(err).__name__}: {err}".splitlines()[0])
+                        continue
                     db.execute(
                         "INSERT OR REPLACE INTO runs VALUES (?, ?)",
                         (result.key, json.dumps(result.to_dict())),

@@ -94,6 +94,7 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     from tuning.bench import report, store
 
     t0 = time.perf_counter()
+    failed: list[str] = []
     if not args.report_only:
         specs = [
             RunSpec(a, s, b, table_path, args.init_per_task)
@@ -112,8 +113,10 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
                     flush=True,
                 )
 
-        ran = store.run_all(args.out, specs, args.workers, progress)
+        ran = store.run_all(args.out, specs, args.workers, progress, failed)
         print(f"ran {ran} runs in {time.perf_counter() - t0:.0f} s wall")
+        for line in failed:
+            print(f"{PROG}: run failed (run the command again to retry): {line}", file=sys.stderr)
     wall = store.add_wall(args.out, table_path, time.perf_counter() - t0)
     _, runs = store.stored(args.out)
     given = argv if argv is not None else sys.argv[1:]
@@ -126,4 +129,4 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     }
     report.write(md, png, runs, truth, info)
     print(f"wrote {md} and {png} from {len(runs)} runs")
-    return 0
+    return 1 if failed else 0
