@@ -74,6 +74,13 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     approaches = [a.strip() for a in args.approaches.split(",") if a.strip()]
     for a in approaches:
         check_approach(a)
+    from importlib.util import find_spec
+
+    from tuning.bench.runs import APPROACHES
+
+    if any("optuna" in APPROACHES[a][1] for a in approaches) and find_spec("optuna") is None:
+        raise ConfigError("--approaches: Optuna's samplers need optuna (pip install "
+                          "'mjswarm[benchmark]')")  # fmt: skip
     if args.workers < 1:
         raise ConfigError(f"--workers: expected ≥ 1, got {args.workers}")
     if args.init_per_task < 1:
