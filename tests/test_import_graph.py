@@ -17,7 +17,10 @@ REPO = Path(__file__).resolve().parent.parent
 PACKAGES = ("mjswarm", "tuning")
 # The user commands: thin modules that run a command line (tuning/<command>.py).
 ENTRY_POINTS = {
-    f"tuning.{c}" for c in ("average", "single", "random", "evaluate", "reproduce", "export")
+    f"tuning.{c}"
+    for c in (
+        "average", "single", "random", "evaluate", "reproduce", "export", "table", "benchmark",
+    )  # fmt: skip
 }
 
 
