@@ -122,7 +122,7 @@ def _plot_band(path: Path, campaigns: Sequence[CampaignData]) -> None:
         ax.plot(count, mean, label=f"{plan.label} ({len(traces)} seeds)")
         ax.fill_between(count, mean - np.nan_to_num(se), mean + np.nan_to_num(se), alpha=0.2)
     ax.set_xlabel("evaluations")
-    ax.set_ylabel("task-mean best T_m so far [s], mean ± SE over seeds")
+    ax.set_ylabel("task-mean best T_m so far [s]\n(mean ± SE over seeds)")
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
