@@ -36,8 +36,8 @@ if TYPE_CHECKING:
 
 PROFILES_DIR = data_dir("models", "compute")  # the bundled profiles (mjswarm.resources)
 CALIBRATIONS_DIR = PROFILES_DIR / "calibration"  # coefficient files the shipped profiles share
-# The onboard computer missions fly on unless told otherwise (README "The onboard computer": the
-# class on which all three parameters of θ matter, shown by benchmarks/landscape.py).
+# The onboard computer missions fly on unless told otherwise: the class on which all three
+# parameters of θ matter, shown by benchmarks/landscape.py (docs/compute.md).
 DEFAULT_PROFILE = "orin-nano"
 
 

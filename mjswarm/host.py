@@ -2,7 +2,7 @@
 
 Modelled-compute missions are bit-identical on one CPU class; across classes (AVX-512 or not)
 the last bits of the floating point below the project can differ and a closed loop can drift
-(README "Reproducibility"). Flipping each layer's switch on one machine
+(docs/reproducibility.md). Flipping each layer's switch on one machine
 (``benchmarks/cpu_layers.py``) found one layer that changes mission outcomes and has a switch:
 OpenBLAS, which picks its kernels per CPU (numpy's and CasADi's copies both read
 ``OPENBLAS_CORETYPE``), and runs as many threads as there are cores. :func:`pin_numerics` pins

@@ -33,7 +33,7 @@ N_BASE_TASKS: int = 6  # base tasks 0..5 (DESIGN §7)
 # ATOMICA subproblem solvers: "ipopt" (the exact v/a balls: the reference) or "qp" (DAQP on a
 # 92-facet inscribed polytope of the balls: ~10× cheaper per CCP iteration, ≤ 2.8 % conservative).
 PLANNER_BACKENDS: tuple[str, ...] = ("ipopt", "qp", "socp")
-# The default, chosen by benchmarks/soak.py (success rate first, then mission time; README).
+# The default, chosen by benchmarks/soak.py: success first, then mission time (docs/compute.md).
 DEFAULT_BACKEND: str = "qp"
 FLOOR_Z: float = 0.25  # m, the lowest altitude the socp backend plans (the floor is at 0)
 

@@ -49,8 +49,8 @@ def test_every_shipped_profile_says_what_it_stands_for_and_where_its_ratio_comes
     assert profile.name == name and profile.stands_for and profile.source
     assert 0 < profile.speedup < 100
     assert profile.coefficients == PROFILE.coefficients  # one shared calibration
-    readme = (ROOT / "README.md").read_text()
-    assert f"`{name}`" in readme, f"README's profiles table lacks {name}"
+    guide = (ROOT / "docs" / "compute.md").read_text()
+    assert f"`{name}`" in guide, f"docs/compute.md's profiles table lacks {name}"
 
 
 def test_shipped_profiles_span_a_range_of_onboard_speeds() -> None:

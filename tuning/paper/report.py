@@ -357,7 +357,7 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
         f"- Missions: ATOMICA with the {DEFAULT_BACKEND} backend, compute `{repro.compute}` on the "
         f"onboard computer `{profile.name}` ({profile.stands_for or profile.machine}, "
         f"{profile.speedup:g}× the calibration machine): the outcomes are the same on any machine "
-        "of the same CPU class (README, Reproducibility).",
+        "of the same CPU class (docs/reproducibility.md).",
         f"- Missions flown on: {flown_on}.",
         f"- Host: {'; '.join(hosts) or '—'}; {len(runs)} run(s) between "
         f"{_when(runs[0]['started'] if runs else None)} and "
