@@ -9,17 +9,29 @@ OpenBLAS, which picks its kernels per CPU (numpy's and CasADi's copies both read
 the Haswell kernels on every x86-64 CPU with AVX2 and FMA (MuJoCo's floor), so an AVX-512 machine
 runs the same kernels as an AVX2 one, and one thread, so that the core count does not matter.
 numba's target and numpy's SIMD dispatch were flipped too and change nothing. Every stored run
-names the CPU and the BLAS kernel that flew it.
+names the CPU and the BLAS kernel that flew it, the versions of the libraries that decide its
+bits (:func:`library_versions`) and the code that flew it (:func:`code_version`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import platform
+import subprocess
 from functools import lru_cache
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
 
 BLAS_CORETYPE = "Haswell"  # OpenBLAS kernels pinned on x86-64 CPUs with AVX2 + FMA
 BLAS_THREADS = "1"  # OpenBLAS threads: a thread count changes MUMPS's sums (Ipopt missions)
+# Distributions whose versions decide a result's bits: a mission's (numpy and its SIMD baseline,
+# scipy, MuJoCo, CasADi with Ipopt, Clarabel, numba, dm_control's scene) and a campaign's (torch,
+# gpytorch, BoTorch: the GP fit and the acquisition).
+LIBRARIES = (
+    "numpy", "scipy", "mujoco", "casadi", "clarabel", "numba", "dm-control",
+    "torch", "gpytorch", "botorch",
+)  # fmt: skip
 
 # SIMD levels, best first: (label, numpy CPU features that must all be present).
 _SIMD_LEVELS: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -108,3 +120,70 @@ def host_description() -> str:
         f"{platform.machine()}, {cpu_description()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}"
     )
+
+
+@lru_cache(maxsize=1)
+def numpy_baseline() -> str:
+    """The SIMD baseline numpy was compiled for (e.g. ``X86_V2``): it fixes its sum orders."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_baseline__ as baseline
+    except ImportError:  # pragma: no cover - numpy < 2 keeps it in numpy.core
+        from numpy.core._multiarray_umath import __cpu_baseline__ as baseline
+    return " ".join(baseline) or "none"
+
+
+@lru_cache(maxsize=1)
+def _library_versions() -> tuple[tuple[str, str], ...]:
+    out = []
+    for name in LIBRARIES:
+        try:
+            out.append((name, version(name)))
+        except PackageNotFoundError:
+            out.append((name, "absent"))
+    out.insert(1, ("numpy-baseline", numpy_baseline()))
+    return tuple(out)
+
+
+def library_versions() -> dict[str, str]:
+    """Installed version of every library in LIBRARIES, and numpy's SIMD baseline."""
+    return dict(_library_versions())
+
+
+def _source_digest(package_dirs: list[Path]) -> str:
+    """sha256 (12 hex digits) over the package's ``.py`` files, by relative path and content."""
+    digest = hashlib.sha256()
+    for folder in package_dirs:
+        for path in sorted(folder.rglob("*.py")):
+            digest.update(str(path.relative_to(folder.parent)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """The code that runs: a git commit, or a release with a digest of its sources.
+
+    In a source checkout the commit (``+dirty`` if mjswarm/ or tuning/ is modified); installed
+    from a wheel, the package version and a digest of the installed ``.py`` files.
+    """
+    from mjswarm.resources import source_root  # noqa: PLC0415 - keeps this module numpy-free
+
+    root = source_root()
+    if root is not None:
+        try:
+            git = ["git", "-C", str(root)]
+            sha = subprocess.run(git + ["rev-parse", "--short", "HEAD"], capture_output=True,
+                                 text=True, timeout=5, check=True).stdout.strip()  # fmt: skip
+            dirty = subprocess.run(git + ["status", "--porcelain", "--", "tuning", "mjswarm"],
+                                   capture_output=True, text=True, timeout=5,
+                                   check=True).stdout.strip()  # fmt: skip
+            return sha + ("+dirty" if dirty else "")
+        except (OSError, subprocess.SubprocessError):
+            pass
+    here = Path(__file__).resolve().parent
+    packages = [d for d in (here, here.parent / "tuning") if d.is_dir()]
+    try:
+        release = version("mjswarm")
+    except PackageNotFoundError:
+        release = "unknown"
+    return f"{release} src {_source_digest(packages)}"

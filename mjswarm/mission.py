@@ -33,7 +33,7 @@ from mjswarm import atomica, monitor, planpool, separation
 from mjswarm.compute import resolve_profile
 from mjswarm.control import Reference
 from mjswarm.environment import environment_for
-from mjswarm.host import cpu_description
+from mjswarm.host import code_version, cpu_description, library_versions
 from mjswarm.params import ParamSet, PlannerParams
 from mjswarm.record import write_recording
 from mjswarm.result import DroneStats, MissionResult, totals
@@ -675,6 +675,8 @@ class _Mission:
             drones=stats,
             environment=None if self.env is None else self.env.resolved(),
             host=cpu_description(),
+            libraries=library_versions(),
+            code=code_version(),
         )
         if self.trace is not None and (self.record_path is not None or self.watch is not None):
             if self.last is not None and self.last[0] != self.last_recorded:

@@ -12,8 +12,9 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-# MissionResult fields of the host machine (measurements and the CPU that flew it), not the flight.
-HOST_FIELDS = ("wall_time", "cpu_time", "host")
+# MissionResult fields of the host machine (its measurements, the CPU, libraries and code that
+# flew it), not the flight.
+HOST_FIELDS = ("wall_time", "cpu_time", "host", "libraries", "code")
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,8 @@ class MissionResult:
     drones: tuple[DroneStats, ...] = field(default=())
     environment: dict[str, Any] | None = None  # the scenario's environment block; None: none
     host: str = ""  # the CPU that flew it, "<model> (<SIMD level>)" (mjswarm.host)
+    libraries: dict[str, str] | None = None  # versions deciding its bits (host.library_versions)
+    code: str = ""  # the code that flew it: git commit or release (mjswarm.host.code_version)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable dict (inf separation becomes None)."""

@@ -5,11 +5,18 @@ by default the modules with the most tests first. The suite's time is in a few m
 tests (a whole pipeline in one module fixture, a tuner study over twenty functions): started
 last, one of them runs alone on one worker while the other idles. Longest first (the LPT rule)
 keeps both busy. The order was measured (``--durations``, per module) on a 2-core machine.
+
+``mjswarm`` is imported here, before any test module imports numpy: it pins OpenBLAS's kernels
+(:mod:`mjswarm.host`), which only works before numpy loads, so that missions flown inside the
+test processes run the kernels the commands run (on an AVX-512 CPU OpenBLAS would otherwise pick
+its SkylakeX kernels there, and the Haswell ones in the commands' processes).
 """
 
 from __future__ import annotations
 
 import pytest
+
+import mjswarm  # noqa: F401 - first: pins the numerics before numpy loads (mjswarm.host)
 
 LONGEST_FIRST = (
     "test_sweep.py",

@@ -269,6 +269,10 @@ def test_verify_reflies_stored_missions_identically_on_the_cpu_that_stored_them(
     assert summary["identical"] == 5 and summary["success_flips"] == 0
     assert summary["drift_s"]["nonzero"] == 0
     assert summary["stored_on"] == [summary["reflown_on"]]
+    assert summary["fields_differing"] == {} and summary["library_changes"] == []
+    assert summary["host_differences"] == {"cpu": {"same": 5}, "libraries": {"same": 5},
+                                           "code": {"same": 5}}  # fmt: skip
+    assert summary["stored_code"] == [summary["reflown_code"]]
     assert (finished_rows(out), mission_rows(out)) == before  # nothing stored changed
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import sqlite3
-import subprocess
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -27,7 +26,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from mjswarm.errors import ConfigError
-from mjswarm.resources import source_root
+from mjswarm.host import code_version
 from tuning.campaign.objective import EvalRecord, EvalSpec
 
 SCHEMA_VERSION = 1  # PRAGMA user_version of files this code writes
@@ -176,37 +175,6 @@ def stored_settings(path: str | Path, name: str) -> dict[str, Any] | None:
         return None if row is None else json.loads(row[0])
     except (TypeError, ValueError):
         raise ConfigError(f"storage {path}: study {name!r} has unreadable settings") from None
-
-
-@cache
-def code_version() -> str:
-    """Git commit of the code (``+dirty`` if modified), or the package version."""
-    root = source_root()  # None when installed from a wheel: the package version then
-    try:
-        if root is None:
-            raise OSError("not a source checkout")
-        sha = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--", "tuning", "mjswarm"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-        return sha + ("+dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        from importlib.metadata import PackageNotFoundError, version
-
-        try:
-            return version("mjswarm")
-        except PackageNotFoundError:
-            return "unknown"
 
 
 @dataclass(frozen=True)

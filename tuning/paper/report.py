@@ -237,9 +237,21 @@ def _cpus_of(results: list[dict[str, Any] | None]) -> str:
     counts: dict[str, int] = {}
     for r in results:
         if r is not None:
-            cpu = r.get("host") or "CPU not recorded (flown before issue 21)"
+            cpu = r.get("host") or "CPU not recorded (flown before the CPU record)"
             counts[cpu] = counts.get(cpu, 0) + 1
     return "; ".join(f"{cpu}: {n} missions" for cpu, n in sorted(counts.items())) or "—"
+
+
+def _libraries_of(results: list[dict[str, Any] | None]) -> str:
+    """The library versions (and code versions) that flew the stored missions, with counts."""
+    counts: dict[str, int] = {}
+    for r in results:
+        if r is not None:
+            libs = r.get("libraries")
+            text = ", ".join(f"{k} {v}" for k, v in libs.items()) if libs else "not recorded"
+            text += f" (code {r['code']})" if r.get("code") else ""
+            counts[text] = counts.get(text, 0) + 1
+    return "; ".join(f"{t}: {n} missions" for t, n in sorted(counts.items())) or "—"
 
 
 def setup_differences(repro: Reproduction) -> list[str]:
@@ -323,6 +335,7 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
     flown = [m.result for m in missions]
     flown += [e.record.result for c in campaigns for e in c.finished if e.record]
     flown_on = _cpus_of(flown)
+    flown_with = _libraries_of(flown)
     profile = resolve_profile(repro.compute_profile)
     lines = [
         f"# Reproduction of the paper at {scale.name} scale",
@@ -359,6 +372,8 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
         f"{profile.speedup:g}× the calibration machine): the outcomes are the same on any machine "
         "of the same CPU class (docs/reproducibility.md).",
         f"- Missions flown on: {flown_on}.",
+        f"- Libraries of the missions (flown before the library record: not recorded): "
+        f"{flown_with}.",
         f"- Host: {'; '.join(hosts) or '—'}; {len(runs)} run(s) between "
         f"{_when(runs[0]['started'] if runs else None)} and "
         f"{_when(max((r['ended'] or r['started']) for r in runs) if runs else None)}, "

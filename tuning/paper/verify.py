@@ -5,8 +5,9 @@ last bits of MuJoCo's, numpy's and the solvers' arithmetic differ and the closed
 This re-flies ``N`` missions stored in a reproduction folder — spread over the evaluation's
 parameter sets and swarm sizes and the campaigns' base tasks — exactly as they were flown (the
 stored θ, task, seeds, compute mode and the stored compute profile *by content*) and reports
-identical outcomes, success flips, the mission-time drift distribution, and the CPU that stored
-the missions beside the one that re-flew them.
+identical outcomes, success flips, the mission-time drift distribution, the fields that
+differ, and whether the CPU, the library versions or the code differ between the flight that
+stored a mission and the one that re-flew it: what moved the bits.
 
 Everything is read from the SQLite files read-only; nothing stored is changed.
 """
@@ -27,7 +28,7 @@ import numpy as np
 
 from mjswarm.compute import parse_profile, write_profile
 from mjswarm.errors import ConfigError
-from mjswarm.host import cpu_description
+from mjswarm.host import code_version, cpu_description
 from mjswarm.params import parse_param_set
 from mjswarm.result import outcome_of
 from tuning.campaign.objective import EvalRecord, EvalSpec
@@ -131,17 +132,56 @@ def select(missions: list[Stored], n: int) -> list[Stored]:
     return chosen
 
 
+def differing_fields(a: dict[str, Any], b: dict[str, Any]) -> set[str]:
+    """Outcome fields in which two flights differ (per-drone fields as ``drones.<field>``)."""
+    out = {k for k in a.keys() & b.keys() if k != "drones" and a[k] != b[k]}
+    for da, db in zip(a.get("drones", []), b.get("drones", []), strict=False):
+        out |= {f"drones.{k}" for k in da.keys() & db.keys() if da[k] != db[k]}
+    if len(a.get("drones", [])) != len(b.get("drones", [])):
+        out.add("drones")
+    return out
+
+
+def provenance(stored: dict[str, Any], reflown: dict[str, Any]) -> dict[str, str]:
+    """Per host field (CPU, libraries, code): ``same``, ``differs`` or ``not recorded``."""
+    out = {}
+    for label, key in (("cpu", "host"), ("libraries", "libraries"), ("code", "code")):
+        if not stored.get(key):
+            out[label] = "not recorded"
+        else:
+            out[label] = "same" if stored[key] == reflown.get(key) else "differs"
+    return out
+
+
+def library_changes(stored: dict[str, Any], reflown: dict[str, Any]) -> set[str]:
+    """``name stored→now`` for every library whose recorded version differs."""
+    a, b = stored.get("libraries") or {}, reflown.get("libraries") or {}
+    return {f"{k} {a[k]}→{b.get(k, 'absent')}" for k in a if a[k] != b.get(k, "absent")}
+
+
 def compare(stored: list[Stored], new: list[EvalRecord]) -> dict[str, Any]:
-    """Identical outcomes, success flips and mission-time drift of re-flown missions."""
+    """What re-flying stored missions changed, and what differs between the two flights' hosts.
+
+    Identical outcomes, success flips, mission-time drift, the outcome fields that differ, and
+    per host field (CPU, libraries, code) in how many missions it is the same or differs.
+    """
     identical = flips = crashed = 0
     drift: list[float] = []
+    fields: dict[str, int] = {}
+    hosts: dict[str, dict[str, int]] = {"cpu": {}, "libraries": {}, "code": {}}
+    changes: set[str] = set()
     for s, rec in zip(stored, new, strict=True):
         if rec.result is None:
             crashed += 1
             continue
         a, b = outcome_of(s.result), outcome_of(rec.result)
-        common = a.keys() & b.keys()
-        identical += all(a[k] == b[k] for k in common)
+        moved = differing_fields(a, b)
+        identical += not moved
+        for name in moved:
+            fields[name] = fields.get(name, 0) + 1
+        for label, state in provenance(s.result, rec.result).items():
+            hosts[label][state] = hosts[label].get(state, 0) + 1
+        changes |= library_changes(s.result, rec.result)
         flips += bool(a["success"]) != bool(b["success"])
         if a.get("mission_time") is not None and b.get("mission_time") is not None:
             drift.append(abs(float(b["mission_time"]) - float(a["mission_time"])))
@@ -158,6 +198,11 @@ def compare(stored: list[Stored], new: list[EvalRecord]) -> dict[str, Any]:
             "p90": float(np.quantile(drift, 0.9)) if drift else None,
             "max": max(drift, default=None),
         },
+        "fields_differing": dict(sorted(fields.items(), key=lambda kv: (-kv[1], kv[0]))),
+        "host_differences": hosts,
+        "library_changes": sorted(changes),
+        "stored_code": sorted({str(s.result.get("code") or "not recorded") for s in stored}),
+        "reflown_code": code_version(),
         "stored_on": stored_cpus,
         "reflown_on": cpu_description(),
         "by_source": {src: sum(s.source == src for s in stored)
@@ -201,6 +246,15 @@ def print_summary(summary: dict[str, Any], write: Callable[[str], Any]) -> None:
         write(f"mission-time drift over {d['compared']} missions that succeeded both times: "
               f"{d['nonzero']} differ; median {d['median']:.3f} s, 90th percentile "
               f"{d['p90']:.3f} s, max {d['max']:.3f} s")  # fmt: skip
+    fields = summary["fields_differing"]
+    write("fields that differ: " + (", ".join(f"{k} ({n})" for k, n in fields.items()) or "none"))
+    hosts = summary["host_differences"]
+    write("stored flight against this one: " + "; ".join(
+        f"{label} " + ", ".join(f"{state} in {n}" for state, n in sorted(states.items()))
+        for label, states in hosts.items() if states))  # fmt: skip
+    if summary["library_changes"]:
+        write(f"library versions changed: {', '.join(summary['library_changes'])}")
+    write(f"code stored: {', '.join(summary['stored_code'])}; now: {summary['reflown_code']}")
     write(f"stored on: {'; '.join(summary['stored_on'])}")
     write(f"re-flown on: {summary['reflown_on']}")
     write(json.dumps({"verify": summary}))

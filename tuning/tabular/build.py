@@ -21,21 +21,19 @@ import platform
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
 from mjswarm.compute import resolve_profile
 from mjswarm.errors import ConfigError
+from mjswarm.host import code_version, library_versions
 from mjswarm.params import DEFAULT_BACKEND, N_BASE_TASKS, PLANNER_BACKENDS, PlannerParams
 from tuning.campaign.executor import Executor
 from tuning.campaign.objective import EvalRecord, EvalSpec
-from tuning.campaign.store import code_version
 from tuning.tabular.data import FORMAT, VERSION, connect, read_meta
 from tuning.tabular.grid import Grid
 
 TABLE_SEED = 0  # mission seed of every row (base tasks have no start jitter)
-LIBRARIES = ("mujoco", "numpy", "scipy", "casadi", "numba", "clarabel", "dm-control")
 WARMUP = (PlannerParams(m=3, T=1.0, delta_opt=0.1), 0)  # θ and task of the warm-up missions
 # Rows that are kept on a rerun: a mission's own outcome. A row cut by the wall-clock limit (the
 # mission's "wall_limit", the executor's "hung") or by a crash says more of the machine's load at
@@ -55,17 +53,6 @@ IDENTITY = (
     "libraries",
     "python",
 )
-
-
-def library_versions() -> dict[str, str]:
-    """Installed versions of the libraries a mission's bits depend on."""
-    out = {}
-    for name in LIBRARIES:
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = "absent"
-    return out
 
 
 def objective_of(planner: str) -> str:
