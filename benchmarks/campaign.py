@@ -16,8 +16,8 @@ Usage: python benchmarks/campaign.py [--evaluations N] [--workers W] [--sizes 10
 The baseline is older code (git ``--baseline-ref``, exported with ``git archive`` into a temporary
 folder, warmed by one mission so that its compiled kernels are cached, and run in subprocesses in
 the same run): its decision at each size (``--baseline-sizes``; its own benchmarks/tuning.py
-measure) and the same campaigns. For issue 23, pass the last commit of
-the round-by-round loop (``--baseline-ref c0cd859 --baseline-sizes ""``). Prints figures and ends
+measure) and the same campaigns. To measure the feed of rounds against the round-by-round loop,
+pass a commit of that loop (``--baseline-ref REF --baseline-sizes ""``). Prints figures and ends
 with one JSON line.
 """
 
@@ -46,7 +46,7 @@ from tuning.campaign.loop import Data, Settings, build_model, decide
 from tuning.campaign.store import StoredEval
 from tuning.synthetic import observations
 
-BASELINE_REF = "91e0843"  # the last commit before issue 11 ("today's code")
+BASELINE_REF = "91e0843"  # default baseline: the campaign code before decisions were made cheap
 APPROACH = {"average": AverageApproach, "single": SingleTaskApproach, "random": RandomApproach}
 
 

@@ -1,4 +1,4 @@
-"""Disturbances (issue 15): each effect against its source model, statistics, off = unchanged."""
+"""Disturbances: each effect against its source model, statistics, off = unchanged."""
 
 from __future__ import annotations
 
@@ -298,7 +298,7 @@ def test_late_commits_cost_rejections_not_separation() -> None:
 # The golden file was flown on a CPU with AVX-512; a CPU of another class differs in the last bits
 # (Ipopt's linear algebra, MuJoCo's kernels), and in a closed loop a last-bit difference can flip
 # one CCP acceptance or one commit check. So the file is compared with tolerances sized from the
-# drift measured between the AVX-512 machine that wrote it and an AVX2-only one (issue 21):
+# drift measured between the AVX-512 machine that wrote it and an AVX2-only one:
 # outcome and failure reason exact (a flip is a regression on any CPU); mission time within 2 %
 # (measured: at most 0.9 %, task5 7.342 vs 7.274 s), each drone's arrival within 10 % (measured:
 # at most 5.2 %, a task5 drone that gave way in another order: 7.342 vs 6.958 s); the smallest

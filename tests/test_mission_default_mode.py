@@ -58,8 +58,8 @@ def test_measured_mode_on_a_three_times_slower_computer_keeps_every_drone_planni
         assert _longest_run(seq, "no_iteration_fits") < 10, seq
 
 
-# The default onboard computer is one on which all three parameters of θ matter (issue 19;
-# benchmarks/landscape.py flies the full grid). Cells picked from that grid with margins far
+# The default onboard computer is one on which all three parameters of θ matter
+# (benchmarks/landscape.py flies the full grid). Cells picked from that grid with margins far
 # above the cross-CPU drift of a mission time (< 0.4 s measured, docs/reproducibility.md).
 def _fly(task: int, m: int, T: float, delta: float):
     return run_mission(base_task(task), PlannerParams(m, T, delta))
