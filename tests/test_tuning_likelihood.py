@@ -173,8 +173,9 @@ def test_every_committed_study_resumes_with_the_fit_it_was_decided_with():
                 if "confirms" in stored or approach == "random":
                     continue
                 settings = Settings(approach=approach).for_stored(stored)
-                assert settings.hyperfit == "autograd"
-                assert "fit_method" not in settings.identity()
+                # Stored before the option: the autograd fit, and no fit_method in the identity.
+                assert settings.hyperfit == stored.get("fit_method", "autograd")
+                assert settings.identity().get("fit_method") == stored.get("fit_method")
                 studies += 1
     assert studies >= 10, "the committed studies are missing"
 
