@@ -174,7 +174,7 @@ FAMILIES: dict[str, Callable[[np.random.Generator, int], Scenario]] = {
 
 # Single encounters the soak flies besides its families, by name (seed: the scenario's seed).
 CASES: dict[str, Callable[[int], Scenario]] = {
-    # The 24-drone antipodal swap on which Ipopt ended in `crash` (issue 10's soak notes).
+    # The 24-drone antipodal swap on which Ipopt ended in `crash` in the first soak.
     "antipodal24": lambda seed: antipodal(24, 4.0, seed),
 }
 

@@ -153,7 +153,7 @@ def _collector_frozen() -> Iterator[None]:
     A full collection walks every object of the process (libraries: ~250k objects, ~0.1 s),
     and a 24-drone mission allocates enough to trigger one. None of those objects is the
     mission's garbage, so they are set aside (gc.freeze) while it flies and given back after
-    (gc.unfreeze); the mission's own objects are collected as before. A process that froze
+    (gc.unfreeze); the mission's own objects are collected as usual. A process that froze
     objects itself keeps its freeze untouched (nothing is done then).
     """
     if gc.get_freeze_count():

@@ -33,7 +33,7 @@ def _boxes_apart(
         gap = np.maximum(0.0, np.maximum(lo_b - hi_a, lo_a - hi_b))
         if scale is not None:
             gap = gap * scale
-    return math.sqrt(float(gap @ gap))  # numpy's dot (BLAS) as before; √ is exact either way
+    return math.sqrt(float(gap @ gap))  # numpy's dot (BLAS); √ is correctly rounded
 
 
 def _box_gap_vector(

@@ -21,6 +21,7 @@ from mjswarm.atomica.backend import Backend, Session, SolverWork, Step
 from mjswarm.atomica.problem import (
     ABS_TOL,
     REL_TOL,
+    Fixed,
     Subproblem,
     check_inputs,
     linearise,
@@ -254,7 +255,7 @@ def _iterate(
     while budget.may_start(log.run, floor):
         t_iter = time.thread_time()
         a_dir, rhs = linearise(current, sub.iv, sub.limits.d_min, sub.scale)
-        sub.fixed[8] = sub.length**2 / max(cost_cur, 1e-6)  # the solver sees an objective of 1
+        sub.fixed[Fixed.SCALE] = sub.length**2 / max(cost_cur, 1e-6)  # an objective of 1
         try:
             step = session.step(sub.z_of(current), a_dir, rhs)
             candidate, stalled = _first_acceptable(sub, step, cost_cur, a_dir, rhs)

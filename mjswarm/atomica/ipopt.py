@@ -19,6 +19,7 @@ from mjswarm.atomica.problem import (
     NP,
     SEP_MARGIN,
     SNAP_H,
+    Fixed,
     N,
     Subproblem,
     interval_segments,
@@ -50,9 +51,9 @@ class IpoptShape:
         m, nz, lay = self.m, self.nz, self.layout
         z = ca.SX.sym("z", nz, 3)
         p = ca.SX.sym("p", N_FIXED_P + P_PER_INTERVAL * self.n_int)
-        goal, rho_l, eps_l, c_snap = p[0:3], p[3], p[4], p[5]
-        s_v, s_a = p[6], p[7]
-        x_init = ca.reshape(p[9:18], 3, 3)  # rows: control points 0..2, cols: axes
+        goal, rho_l, eps_l = p[Fixed.GOAL], p[Fixed.RHO], p[Fixed.EPS]
+        c_snap, s_v, s_a = p[Fixed.C_SNAP], p[Fixed.S_V], p[Fixed.S_A]
+        x_init = ca.reshape(p[Fixed.X_INIT], 3, 3)  # rows: control points 0..2, cols: axes
         a_dm = ca.sparsify(ca.DM(lay.A))
         f_dm = ca.sparsify(ca.DM(lay.F))
         xs = a_dm @ z + f_dm @ x_init  # (8m, 3)
@@ -62,7 +63,7 @@ class IpoptShape:
         for s in range(m):
             energy += ca.sum1(ca.sum2(segs[s] * (hs @ segs[s])))
         e = segs[-1][N, :].T - goal
-        f = p[8] * (rho_l * (ca.sqrt(ca.sumsqr(e) + eps_l**2) - eps_l) + c_snap * energy)
+        f = p[Fixed.SCALE] * (rho_l * (ca.sqrt(ca.sumsqr(e) + eps_l**2) - eps_l) + c_snap * energy)
         g = []
         for s, k in lay.v_rows:
             g.append(s_v * ca.sumsqr(segs[s][k + 1, :] - segs[s][k, :]))

@@ -46,7 +46,27 @@ VERIFY_TOL = 1e-9  # verification slack (m, relative for v/a)
 GAP_TOL = 1e-6  # m, largest position jump accepted between segments of an input trajectory
 SIDESTEP_ANGLE = math.radians(30.0)  # rad, tilt of separating planes (0 = off)
 VERTICAL_SIN = math.sin(math.radians(15.0))  # below this horizontal share a direction is vertical
-N_FIXED_P = 9 + 9  # goal(3), rho/L, eps/L, c_snap, s_v, s_a, objective scale, x_init(3,3)
+
+
+class Fixed:
+    """Where each fixed parameter sits in ``Subproblem.fixed`` (scaled units: lengths / L).
+
+    The vector is the head of Ipopt's parameter vector (CasADi takes one), and the QP and SOCP
+    backends read the same entries by these names.
+    """
+
+    GOAL = slice(0, 3)  # (goal − p0) / L
+    RHO = 3  # ρ / L, terminal-error weight
+    EPS = 4  # ε / L, smoothing of the terminal-error norm
+    C_SNAP = 5  # snap-energy weight
+    S_V = 6  # velocity-ball scale (N L / (v_max h))², tightened by BOUND_MARGIN
+    S_A = 7  # acceleration-ball scale (N (N − 1) L / (a_max h²))², tightened likewise
+    SCALE = 8  # objective scale: the CCP loop sets it so that the solver sees an objective of 1
+    X_INIT = slice(9, 18)  # the three fixed initial control points, column-major (ca.reshape)
+    SIZE = 18
+
+
+N_FIXED_P = Fixed.SIZE
 
 # --------------------------------------------------------------------------- constant algebra
 SNAP_H = bernstein.energy_matrix(N, 4, 1.0) / (840.0**2)  # D4ᵀ G D4: snap energy, h = 1 units
@@ -557,7 +577,7 @@ class Subproblem:
         guess: (m, 8, 3) m, the exact guess (the commit on the own grid).
         p0: (3,) m, origin of the scaled coordinates (the plan's start point).
         length: m, length unit L = v_max·T.
-        fixed: (N_FIXED_P,) the fixed parameters in scaled units (fixed[8]: objective scale).
+        fixed: (N_FIXED_P,) the fixed parameters in scaled units, by :class:`Fixed`.
         x_init: (3, 3) scaled initial control points (points × axes).
         iv: the neighbour intervals.
     """
@@ -578,6 +598,13 @@ class Subproblem:
     def m(self) -> int:
         """Segments."""
         return self.layout.m
+
+    def ball_radii(self, n_v: int, n_va: int) -> np.ndarray:
+        """(n_va,) scaled radii of the tightened balls: n_v velocity rows, then acceleration."""
+        return np.concatenate((
+            np.full(n_v, 1.0 / math.sqrt(self.fixed[Fixed.S_V])),
+            np.full(n_va - n_v, 1.0 / math.sqrt(self.fixed[Fixed.S_A])),
+        ))  # fmt: skip
 
     @property
     def scale(self) -> np.ndarray | None:
@@ -632,15 +659,16 @@ def subproblem(
     iv = intervals(neighbours, t_s, m, h, p0, limits)
     length = max(limits.v_max * horizon, 1e-3)  # m, length unit
     fixed = np.empty(N_FIXED_P)
-    fixed[0:3] = (goal - p0) / length
-    fixed[3] = limits.rho / length
-    fixed[4] = limits.eps / length
-    fixed[5] = c_snap
-    fixed[6] = (N * length / (limits.v_max * h)) ** 2 / (1.0 - BOUND_MARGIN) ** 2
-    fixed[7] = (N * (N - 1) * length / (limits.a_max * h * h)) ** 2 / (1.0 - BOUND_MARGIN) ** 2
-    fixed[8] = 1.0
+    fixed[Fixed.GOAL] = (goal - p0) / length
+    fixed[Fixed.RHO] = limits.rho / length
+    fixed[Fixed.EPS] = limits.eps / length
+    fixed[Fixed.C_SNAP] = c_snap
+    tightened = (1.0 - BOUND_MARGIN) ** 2
+    fixed[Fixed.S_V] = (N * length / (limits.v_max * h)) ** 2 / tightened
+    fixed[Fixed.S_A] = (N * (N - 1) * length / (limits.a_max * h * h)) ** 2 / tightened
+    fixed[Fixed.SCALE] = 1.0
     x_init = (guess[0, :3] - p0) / length  # (3 points, 3 axes)
-    fixed[9:18] = x_init.ravel(order="F")  # column-major (points × axes) for ca.reshape
+    fixed[Fixed.X_INIT] = x_init.ravel(order="F")  # column-major (points × axes) for ca.reshape
     return Subproblem(layout(m), h, goal, limits, c_snap, guess, p0, length, fixed, x_init, iv)
 
 

@@ -28,7 +28,16 @@ import numpy as np
 from mjswarm import bernstein
 from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
 from mjswarm.atomica.ipopt import IpoptBackend, IpoptSession
-from mjswarm.atomica.problem import NP, SEP_MARGIN, SNAP_H, N, Subproblem, interval_segments, layout
+from mjswarm.atomica.problem import (
+    NP,
+    SEP_MARGIN,
+    SNAP_H,
+    Fixed,
+    N,
+    Subproblem,
+    interval_segments,
+    layout,
+)
 
 
 def ball_polytope(frequency: int = 3) -> tuple[np.ndarray, float]:
@@ -533,12 +542,7 @@ class QPSession:
         self.fallback: IpoptSession | None = None
         fixed, nz, iv = sub.fixed, qshape.nz, sub.iv
         # Polytope bounds b (R, F) in scaled units, inscribed in the tightened balls.
-        self.radius = np.concatenate(
-            (
-                np.full(qshape.n_v, 1.0 / math.sqrt(fixed[6])),
-                np.full(qshape.n_va - qshape.n_v, 1.0 / math.sqrt(fixed[7])),
-            )
-        )
+        self.radius = sub.ball_radii(qshape.n_v, qshape.n_va)
         self.b_poly = np.broadcast_to(
             (POLY_R * self.radius)[:, None], (qshape.n_va, POLYTOPE_FACETS)
         )
@@ -547,7 +551,7 @@ class QPSession:
         self.a_sep = np.empty((NP * iv.seg.size, 3 * nz))
         self.lba = np.full(qshape.n_rows, -np.inf)
         self.uba = np.full(qshape.n_rows, np.inf)
-        self.g_goal = sub.x_init.T @ qshape.f_last - fixed[0:3]  # (3,) x_last offset - goal
+        self.g_goal = sub.x_init.T @ qshape.f_last - fixed[Fixed.GOAL]  # (3,) x_last − goal
         # The gradient's two constant parts (nz, 3): snap energy of the fixed points, goal term.
         self.g_snap_init = qshape.g_snap @ sub.x_init
         self.g_goal_outer = np.outer(qshape.a_last, self.g_goal)
@@ -614,11 +618,11 @@ class QPSession:
     ) -> Iterator[np.ndarray]:
         """One convex QP: snap energy + majorised terminal cost, polytope v/a, separation."""
         qs, sub = self.qshape, self.sub
-        fixed, nz, c_snap, scale = sub.fixed, qs.nz, sub.c_snap, sub.fixed[8]
+        fixed, nz, c_snap, scale = sub.fixed, qs.nz, sub.c_snap, sub.fixed[Fixed.SCALE]
         zz = x0.reshape(nz, 3, order="F")
         e0 = qs.a_last @ zz + self.g_goal  # (3,) scaled terminal error of the current iterate
-        s0 = math.sqrt(float(e0 @ e0) + fixed[4] ** 2)
-        w = fixed[3] / (2.0 * s0)  # majoriser: ρ_l (‖e‖² − ‖e0‖²) / (2 s0) + const
+        s0 = math.sqrt(float(e0 @ e0) + fixed[Fixed.EPS] ** 2)
+        w = fixed[Fixed.RHO] / (2.0 * s0)  # majoriser: ρ_l (‖e‖² − ‖e0‖²) / (2 s0) + const
         grad = 2.0 * scale * (c_snap * self.g_snap_init + w * self.g_goal_outer)  # (nz, 3)
         if bernstein.HAVE_NUMBA:  # the numpy expressions below, elementwise, in one pass each
             hess = self.hess

@@ -29,7 +29,7 @@ import numpy as np
 from scipy import sparse
 
 from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
-from mjswarm.atomica.problem import NP, Subproblem
+from mjswarm.atomica.problem import NP, Fixed, Subproblem
 from mjswarm.atomica.qp import KEEP_SLACK, WS_ROUNDS, WS_TOL, QPShape, SeparationRows
 from mjswarm.params import FLOOR_Z
 
@@ -95,15 +95,10 @@ class SOCPSession:
     def __init__(self, sub: Subproblem, shape: SOCPShape) -> None:
         self.sub, self.shape = sub, shape
         qs, fixed = shape.qp, sub.fixed
-        radius = np.concatenate(
-            (
-                np.full(qs.n_v, 1.0 / np.sqrt(fixed[6])),
-                np.full(qs.n_va - qs.n_v, 1.0 / np.sqrt(fixed[7])),
-            )
-        )
+        radius = sub.ball_radii(qs.n_v, qs.n_va)
         b_soc = np.zeros(5 + 4 * qs.n_va)
-        b_soc[1:4] = sub.x_init.T @ qs.f_last - fixed[0:3]  # terminal error offset
-        b_soc[4] = fixed[4]  # ε / L
+        b_soc[1:4] = sub.x_init.T @ qs.f_last - fixed[Fixed.GOAL]  # terminal error offset
+        b_soc[4] = fixed[Fixed.EPS]  # ε / L
         self.radius = radius  # scaled ball radii (tightened by BOUND_MARGIN)
         self.va_off = qs.e_va @ sub.x_init  # (R, 3) the fixed initial points' part of each row
         b_soc[5:].reshape(qs.n_va, 4)[:, 1:] = self.va_off
@@ -138,12 +133,12 @@ class SOCPSession:
         """
         shape, sub = self.shape, self.sub
         qs, fixed = shape.qp, sub.fixed
-        scale = fixed[8]
-        weight = 2.0 * scale * fixed[5]  # 2 · objective scale · c_snap
+        scale = fixed[Fixed.SCALE]
+        weight = 2.0 * scale * fixed[Fixed.C_SNAP]  # 2 · objective scale · c_snap
         p_mat = shape.objective_matrix(weight)
         q = np.empty(shape.n_x)
         q[:-1] = (weight * (qs.g_snap @ sub.x_init)).ravel(order="F")
-        q[-1] = scale * fixed[3]  # ρ / L
+        q[-1] = scale * fixed[Fixed.RHO]  # ρ / L
         # a_rows w >= lba: the separation rows, then the floor's.
         a_rows = np.concatenate((self.sep.matrix(a_dir), shape.a_floor))
         lba = np.concatenate((self.sep.bounds(a_dir, rhs), self.lb_floor))

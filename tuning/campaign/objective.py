@@ -41,7 +41,7 @@ OBJECTIVES: dict[str, str] = {
     "synthetic-fail": "tuning.synthetic:evaluate_with_failures",
 }
 
-# Modules that held objectives before the tuning package was laid out by job (issue 24): a study
+# Modules that held objectives before the tuning package was laid out by job: a study
 # stores the objective it was created with, and a module:function stored then must still resolve.
 MOVED_MODULES: dict[str, str] = {
     "tuning.objective": "tuning.campaign.objective",

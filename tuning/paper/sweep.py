@@ -1,4 +1,4 @@
-"""The compute sweep: the whole reproduction at several onboard speeds, resumable (issue 20).
+"""The compute sweep: the whole reproduction at several onboard speeds, resumable.
 
 ``python -m tuning.reproduce --sweep --out docs/sweep [--scale reduced] [--speeds 0.1,0.25,...]``
 runs, for each onboard speed s (the speedup of the modelled onboard computer over the calibration
