@@ -248,7 +248,8 @@ def _libraries_of(results: list[dict[str, Any] | None]) -> str:
     for r in results:
         if r is not None:
             libs = r.get("libraries")
-            text = ", ".join(f"{k} {v}" for k, v in libs.items()) if libs else "not recorded"
+            text = (", ".join(f"{k} {v}" for k, v in libs.items()) if libs
+                    else "not recorded (flown before the library record)")  # fmt: skip
             text += f" (code {r['code']})" if r.get("code") else ""
             counts[text] = counts.get(text, 0) + 1
     return "; ".join(f"{t}: {n} missions" for t, n in sorted(counts.items())) or "—"
@@ -372,8 +373,7 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
         f"{profile.speedup:g}× the calibration machine): the outcomes are the same on any machine "
         "of the same CPU class (docs/reproducibility.md).",
         f"- Missions flown on: {flown_on}.",
-        f"- Libraries of the missions (flown before the library record: not recorded): "
-        f"{flown_with}.",
+        f"- Libraries of the missions: {flown_with}.",
         f"- Host: {'; '.join(hosts) or '—'}; {len(runs)} run(s) between "
         f"{_when(runs[0]['started'] if runs else None)} and "
         f"{_when(max((r['ended'] or r['started']) for r in runs) if runs else None)}, "

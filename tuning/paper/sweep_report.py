@@ -303,9 +303,10 @@ def write_sweep_report(
         "",
         "## Tuned θ against onboard speed",
         "",
-        "Each campaign's recommendation as stored in its speed's evaluation (average-type "
-        "campaigns and random search: one θ for every drone; single-task: the mean over the six "
-        "base tasks, every task below).",
+        "Each campaign's recommendation at campaign seed 0 as stored in its speed's evaluation "
+        "(average-type campaigns and random search: one θ for every drone; single-task: the mean "
+        "over the six base tasks, every task below); every seed's θ, mean ± SE over seeds, is in "
+        "the speed's own report.",
         "",
         *_rows_theta(data),
         "",
