@@ -77,8 +77,8 @@ def naive_opti(commit, t_s, goal, nbs, params) -> tuple[float, str]:
     t0 = time.thread_time()
     m, h = params.m, params.h
     guess = atomica.guess_ctrl(commit, t_s, m, h)
-    iv = atomica.problem.intervals(nbs, t_s, m, h, guess[0, 0], LIM)
-    a_dir, rhs = atomica.problem.linearise(guess, iv, LIM.d_min)
+    iv = atomica.linearise.intervals(nbs, t_s, m, h, guess[0, 0], LIM)
+    a_dir, rhs = atomica.linearise.linearise(guess, iv, LIM.d_min)
     opti = ca.Opti()
     xs = [opti.variable(NP, 3) for _ in range(m)]
     for k in range(3):

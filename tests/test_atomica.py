@@ -9,7 +9,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mjswarm import atomica, bernstein
-from mjswarm.atomica import PlanResult, ipopt, plan, problem, qp
+from mjswarm.atomica import PlanResult, ipopt, linearise, plan, problem, qp
+from mjswarm.atomica import rows as separation_rows
 from mjswarm.params import PlannerLimits, PlannerParams
 from mjswarm.trajectory import Trajectory
 
@@ -512,9 +513,9 @@ def test_compiled_interval_layout_gives_the_numpy_values():
             near = own[rng.integers(0, m + 1, 2)] + rng.choice([0.0, 1e-8, -1e-10], 2)
             nb = np.unique(np.concatenate((nb, near)))
         t_hi = max(own[-1], nb[-1])
-        ks = problem._common_breaks(own, nb, t_s, t_hi)
-        assert ks.tobytes() == problem._common_breaks_np(own, nb, t_s, t_hi).tobytes()
-        got, want = problem._own_pieces(ks, t_s, h, m), problem._own_pieces_np(ks, t_s, h, m)
+        ks = linearise._common_breaks(own, nb, t_s, t_hi)
+        assert ks.tobytes() == linearise._common_breaks_np(own, nb, t_s, t_hi).tobytes()
+        got, want = linearise._own_pieces(ks, t_s, h, m), linearise._own_pieces_np(ks, t_s, h, m)
         assert all(g.tobytes() == w.tobytes() for g, w in zip(got, want, strict=True))
 
 
@@ -541,13 +542,13 @@ def test_compiled_linearisation_gives_the_numpy_paths_bits(monkeypatch):
         iv = SimpleNamespace(rmat=rmat, seg=seg, nb_ctrl=nb)
         scale = None if trial % 2 else np.array([1.0, 1.0, 1.5])
         d_min = float(rng.uniform(0.1, 1.0))
-        a_dir, rhs = problem.linearise(ctrl, iv, d_min, scale)
-        cases.append((ctrl, iv, d_min, scale, a_dir, rhs, problem.separation(ctrl, iv, a_dir)))
+        a_dir, rhs = linearise.linearise(ctrl, iv, d_min, scale)
+        cases.append((ctrl, iv, d_min, scale, a_dir, rhs, linearise.separation(ctrl, iv, a_dir)))
     monkeypatch.setattr(bernstein, "HAVE_NUMBA", False)
     for ctrl, iv, d_min, scale, a_dir, rhs, sep in cases:
-        want_dir, want_rhs = problem.linearise(ctrl, iv, d_min, scale)
+        want_dir, want_rhs = linearise.linearise(ctrl, iv, d_min, scale)
         assert a_dir.tobytes() == want_dir.tobytes() and rhs.tobytes() == want_rhs.tobytes()
-        assert sep.tobytes() == problem.separation(ctrl, iv, want_dir).tobytes()
+        assert sep.tobytes() == linearise.separation(ctrl, iv, want_dir).tobytes()
 
 
 def test_working_set_row_tests_match_their_numpy_expressions():
@@ -593,7 +594,7 @@ def test_separation_row_kernels_give_the_einsum_rows_and_bounds_bit_for_bit(monk
     rng = np.random.default_rng(9)
     for trial in range(300):
         q, nz = int(rng.integers(1, 9)), int(rng.integers(3, 40))
-        rows = object.__new__(qp.SeparationRows)
+        rows = object.__new__(separation_rows.SeparationRows)
         rows.q_lin = rng.normal(size=(q, 8, nz))
         rows.q_off = rng.normal(size=(q, 8, 3)) * 10 ** rng.uniform(-2, 2)
         rows.nb_rel = rng.normal(size=(q, 8, 3)) * 10 ** rng.uniform(-2, 2)
@@ -642,7 +643,7 @@ def test_restricted_separation_rows_kernel_sums_as_the_einsums_do():
         f_seg = rng.normal(size=(q, 8, p))
         x_init = rng.normal(size=(p, 3)) * 10 ** rng.uniform(-2, 2, (p, 3))
         q_lin, q_off = np.empty((q, 8, nz)), np.empty((q, 8, 3))
-        qp._restricted_rows(rmat, a_seg, f_seg, x_init, q_lin, q_off)
+        separation_rows._restricted_rows(rmat, a_seg, f_seg, x_init, q_lin, q_off)
         assert q_lin.tobytes() == np.einsum("qij,qjn->qin", rmat, a_seg).tobytes()
         assert q_off.tobytes() == np.einsum("qij,qjp,pd->qid", rmat, f_seg, x_init).tobytes()
 

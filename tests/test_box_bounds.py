@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from mjswarm import bernstein, separation
-from mjswarm.atomica import problem
+from mjswarm.atomica import linearise
 from mjswarm.params import DEFAULT_PARAMS, PlannerLimits
 from mjswarm.trajectory import DEGREE, Trajectory, common_intervals
 
@@ -66,7 +66,7 @@ def test_a_neighbour_out_of_reach_by_its_box_is_out_of_reach_on_every_interval()
         p0 = rng.normal(size=3)
         nb = curve(rng, p0 + rng.normal(size=3) * rng.choice([1.0, 3.0, 6.0]), 0.0)
         t_s = float(rng.uniform(0.0, 0.5))
-        kept = problem.intervals([nb], t_s, m, h, p0, limits).slots
+        kept = linearise.intervals([nb], t_s, m, h, p0, limits).slots
         reach = max(1.0, limits.separation_scale.max()) * limits.v_max * m * h + limits.d_min
         if separation.box_distance(nb, p0, limits.separation_scale) > reach + 1e-9 + 1e-6:
             culled += 1

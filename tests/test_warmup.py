@@ -13,8 +13,10 @@ from mjswarm.scenario import base_task
 from mjswarm.warmup import warm_kernels
 
 MODULES = (
+    "mjswarm.atomica.linearise",
     "mjswarm.atomica.problem",
     "mjswarm.atomica.qp",
+    "mjswarm.atomica.rows",
     "mjswarm.bernstein",
     "mjswarm.control",
     "mjswarm.monitor",

@@ -18,7 +18,8 @@ from __future__ import annotations
 
 from mjswarm.atomica.backend import Backend, SolverWork
 from mjswarm.atomica.ccp import Budget, PlanResult, plan
-from mjswarm.atomica.problem import SIDESTEP_ANGLE, guess_ctrl, snap_weight
+from mjswarm.atomica.linearise import SIDESTEP_ANGLE
+from mjswarm.atomica.problem import guess_ctrl, snap_weight
 from mjswarm.atomica.qp import POLYTOPE_FACETS, POLYTOPE_LOSS, ball_polytope
 from mjswarm.atomica.registry import BACKENDS, clear_cache
 

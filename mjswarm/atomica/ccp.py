@@ -18,13 +18,13 @@ from typing import Any
 import numpy as np
 
 from mjswarm.atomica.backend import Backend, Session, SolverWork, Step
+from mjswarm.atomica.linearise import linearise
 from mjswarm.atomica.problem import (
     ABS_TOL,
     REL_TOL,
     Fixed,
     Subproblem,
     check_inputs,
-    linearise,
     subproblem,
     va_ok,
 )

@@ -30,7 +30,8 @@ from scipy import sparse
 
 from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
 from mjswarm.atomica.problem import NP, Fixed, Subproblem
-from mjswarm.atomica.qp import KEEP_SLACK, WS_ROUNDS, WS_TOL, QPShape, SeparationRows
+from mjswarm.atomica.qp import KEEP_SLACK, WS_ROUNDS, WS_TOL, QPShape
+from mjswarm.atomica.rows import SeparationRows
 from mjswarm.params import FLOOR_Z
 
 SOLVED = {clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved}
@@ -103,7 +104,7 @@ class SOCPSession:
         self.va_off = qs.e_va @ sub.x_init  # (R, 3) the fixed initial points' part of each row
         b_soc[5:].reshape(qs.n_va, 4)[:, 1:] = self.va_off
         self.b_soc = b_soc
-        self.sep = SeparationRows(sub, qs)
+        self.sep = SeparationRows(sub, qs.a_seg, qs.f_seg)
         self.lb_floor = (FLOOR_Z - sub.p0[2]) / sub.length - qs.layout.F @ sub.x_init[:, 2]
 
     def step(self, x0: np.ndarray, a_dir: np.ndarray, rhs: np.ndarray) -> Step:
