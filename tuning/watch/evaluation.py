@@ -14,12 +14,11 @@ once it has finished, so there are no RUNNING trials. Each trial carries its mis
 from __future__ import annotations
 
 import datetime as dt
-import logging
 import warnings
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from tuning.watch.mirror import METRIC, OptunaMirror
+from tuning.watch.mirror import METRIC, MirrorObserver, OptunaMirror
 
 if TYPE_CHECKING:
     from optuna.distributions import BaseDistribution
@@ -27,7 +26,6 @@ if TYPE_CHECKING:
 
     from tuning.paper.evalstore import EvaluationStore, StoredMission
 
-LOG = logging.getLogger(__name__)
 KEY = "mjswarm:mission"  # system attribute: set/size/scenario/trial
 PREFIX = "evaluation/"  # Optuna study of set S: evaluation/S
 
@@ -123,7 +121,7 @@ def sync_evaluation(
     return written
 
 
-class EvaluationMirrorObserver:
+class EvaluationMirrorObserver(MirrorObserver):
     """Keeps the mirror of an :class:`~tuning.paper.evalstore.EvaluationStore` in sync.
 
     Told after every stored mission (and once when the store opens); a failure is logged once
@@ -133,29 +131,15 @@ class EvaluationMirrorObserver:
         url: the mirror's SQLAlchemy URL.
     """
 
+    source = "store"
+
     def __init__(self, url: str) -> None:
-        self.url = url
-        self.mirror: OptunaMirror | None = None
+        super().__init__(url)
         self._known: dict[str, tuple[int, set[str]]] = {}
-        self._warned = False
 
-    def changed(self, store: EvaluationStore) -> None:
-        """Sync the mirror with ``store``."""
-        try:
-            if self.mirror is None:
-                self.mirror = OptunaMirror(self.url)
-            sync_evaluation(self.mirror, store.meta(), store.sets(), store.missions(), self._known)
-        except Exception as err:  # noqa: BLE001 - the evaluation goes on; the store is the truth
-            if not self._warned:
-                LOG.warning("optuna mirror %s: not written (%s); the store has it all", self.url,
-                            err)  # fmt: skip
-                self._warned = True
-
-    def close(self) -> None:
-        """Release the mirror's storage."""
-        if self.mirror is not None:
-            self.mirror.close()
-            self.mirror = None
+    def sync(self, mirror: OptunaMirror, source: EvaluationStore) -> None:
+        """Write the store's sets and missions the mirror lacks."""
+        sync_evaluation(mirror, source.meta(), source.sets(), source.missions(), self._known)
 
 
 def rebuild_evaluation(path: Any, url: str) -> int:

@@ -297,27 +297,34 @@ class MirrorObserver:
         url: the mirror's SQLAlchemy URL.
     """
 
+    source = "study"  # what holds everything when the mirror fails (the log line names it)
+
     def __init__(self, url: str) -> None:
         self.url = url
         self.mirror: OptunaMirror | None = None
         self._warned = False
 
-    def changed(self, study: Study) -> None:
-        """Sync the mirror of ``study``."""
+    def sync(self, mirror: OptunaMirror, source: Any) -> None:
+        """Write what ``source`` holds and ``mirror`` lacks."""
+        mirror.sync_study(source)
+
+    def changed(self, source: Any) -> None:
+        """Sync the mirror of ``source`` (opened on first use)."""
         try:
             if self.mirror is None:
                 self.mirror = OptunaMirror(self.url)
-            self.mirror.sync_study(study)
-        except Exception as err:  # noqa: BLE001 - the campaign goes on; the store is the truth
+            self.sync(self.mirror, source)
+        except Exception as err:  # noqa: BLE001 - the run goes on; the store is the truth
             if not self._warned:
-                LOG.warning("optuna mirror %s: not written (%s); the study has it all", self.url,
-                            err)  # fmt: skip
+                LOG.warning("optuna mirror %s: not written (%s); the %s has it all", self.url,
+                            err, self.source)  # fmt: skip
                 self._warned = True
 
     def close(self) -> None:
         """Release the mirror's storage."""
         if self.mirror is not None:
             self.mirror.close()
+            self.mirror = None
 
 
 def rebuild(storage: str | Path, url: str, names: Sequence[str] | None = None) -> dict[str, int]:
