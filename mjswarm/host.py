@@ -22,6 +22,7 @@ import subprocess
 from functools import lru_cache
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+from typing import Any
 
 BLAS_CORETYPE = "Haswell"  # OpenBLAS kernels pinned on x86-64 CPUs with AVX2 + FMA
 BLAS_THREADS = "1"  # OpenBLAS threads: a thread count changes MUMPS's sums (Ipopt missions)
@@ -96,13 +97,19 @@ def cpu_model() -> str:
     return model or platform.processor() or platform.machine() or "unknown"
 
 
+def _umath() -> Any:
+    """The compiled core of numpy, which reports its CPU features and SIMD baseline."""
+    try:
+        from numpy._core import _multiarray_umath
+    except ImportError:  # pragma: no cover - numpy < 2 keeps it in numpy.core
+        from numpy.core import _multiarray_umath
+    return _multiarray_umath
+
+
 @lru_cache(maxsize=1)
 def simd_level() -> str:
     """The widest SIMD level this CPU offers to numpy's dispatch (e.g. ``AVX2+FMA``)."""
-    try:
-        from numpy._core._multiarray_umath import __cpu_features__ as features
-    except ImportError:  # pragma: no cover - numpy < 2 keeps it in numpy.core
-        from numpy.core._multiarray_umath import __cpu_features__ as features
+    features = _umath().__cpu_features__
     for label, needed in _SIMD_LEVELS:
         if all(features.get(f) for f in needed):
             return label
@@ -125,11 +132,7 @@ def host_description() -> str:
 @lru_cache(maxsize=1)
 def numpy_baseline() -> str:
     """The SIMD baseline numpy was compiled for (e.g. ``X86_V2``): it fixes its sum orders."""
-    try:
-        from numpy._core._multiarray_umath import __cpu_baseline__ as baseline
-    except ImportError:  # pragma: no cover - numpy < 2 keeps it in numpy.core
-        from numpy.core._multiarray_umath import __cpu_baseline__ as baseline
-    return " ".join(baseline) or "none"
+    return " ".join(_umath().__cpu_baseline__) or "none"
 
 
 @lru_cache(maxsize=1)

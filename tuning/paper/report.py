@@ -16,7 +16,7 @@ from __future__ import annotations
 import csv
 import datetime as dt
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -232,27 +232,27 @@ def _importance(campaigns: Sequence[CampaignData]) -> list[str]:
     return [*lines, ""] if lines else []
 
 
-def _cpus_of(results: list[dict[str, Any] | None]) -> str:
-    """The CPUs (model, SIMD level, BLAS kernel) that flew the stored missions, with counts."""
+def _tally(results: list[dict[str, Any] | None], describe: Callable[[dict[str, Any]], str]) -> str:
+    """``<description>: <n> missions`` for each distinct description of the stored missions."""
     counts: dict[str, int] = {}
     for r in results:
         if r is not None:
-            cpu = r.get("host") or "CPU not recorded (flown before the CPU record)"
-            counts[cpu] = counts.get(cpu, 0) + 1
-    return "; ".join(f"{cpu}: {n} missions" for cpu, n in sorted(counts.items())) or "—"
-
-
-def _libraries_of(results: list[dict[str, Any] | None]) -> str:
-    """The library versions (and code versions) that flew the stored missions, with counts."""
-    counts: dict[str, int] = {}
-    for r in results:
-        if r is not None:
-            libs = r.get("libraries")
-            text = (", ".join(f"{k} {v}" for k, v in libs.items()) if libs
-                    else "not recorded (flown before the library record)")  # fmt: skip
-            text += f" (code {r['code']})" if r.get("code") else ""
+            text = describe(r)
             counts[text] = counts.get(text, 0) + 1
     return "; ".join(f"{t}: {n} missions" for t, n in sorted(counts.items())) or "—"
+
+
+def _cpu_of(result: dict[str, Any]) -> str:
+    """The CPU (model, SIMD level, BLAS kernel) that flew a stored mission."""
+    return result.get("host") or "CPU not recorded (flown before the CPU record)"
+
+
+def _libraries_of(result: dict[str, Any]) -> str:
+    """The library versions (and the code version) that flew a stored mission."""
+    libs = result.get("libraries")
+    text = (", ".join(f"{k} {v}" for k, v in libs.items()) if libs
+            else "not recorded (flown before the library record)")  # fmt: skip
+    return text + (f" (code {result['code']})" if result.get("code") else "")
 
 
 def setup_differences(repro: Reproduction) -> list[str]:
@@ -335,8 +335,7 @@ def write_report(repro: Reproduction, appendix: Sequence[str] = ()) -> Path:
     hosts = sorted({r["host"] for r in runs if r["host"]})
     flown = [m.result for m in missions]
     flown += [e.record.result for c in campaigns for e in c.finished if e.record]
-    flown_on = _cpus_of(flown)
-    flown_with = _libraries_of(flown)
+    flown_on, flown_with = _tally(flown, _cpu_of), _tally(flown, _libraries_of)
     profile = resolve_profile(repro.compute_profile)
     lines = [
         f"# Reproduction of the paper at {scale.name} scale",
