@@ -20,6 +20,11 @@ Exit status: 0 on success, 2 on bad input, 3 if the profile could not be written
 
 from __future__ import annotations
 
+from mjswarm import stop
+
+if __name__ == "__main__":
+    stop.handle_from_start()  # a signal during the imports below stops in one line too
+
 import datetime
 import math
 import platform
@@ -44,6 +49,7 @@ from mjswarm.compute import (
 )
 from mjswarm.errors import ConfigError
 from mjswarm.params import M_RANGE, PlannerLimits, PlannerParams
+from mjswarm.stop import stoppable
 from mjswarm.trajectory import Trajectory
 
 PROG = "python -m mjswarm.calibrate"
@@ -229,6 +235,7 @@ def build_parser() -> OneLineParser:
     return p
 
 
+@stoppable(PROG, resumable=False)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit status."""
     args = build_parser().parse_args(argv)

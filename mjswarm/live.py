@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 from urllib.parse import urlsplit
 
+from mjswarm import stop
 from mjswarm.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -278,7 +279,7 @@ class PassiveViewer:
             return
         lag = t - (time.perf_counter() - self._t0)
         if lag > 0:
-            time.sleep(lag)
+            stop.sleep(lag)
         self._decorate()
         self.handle.sync()
 
@@ -324,7 +325,7 @@ class PassiveViewer:
         if sys.stdin is not None and sys.stdin.isatty() and self.handle.is_running():
             print("mission over: close the viewer window to exit", file=sys.stderr)
             while self.handle.is_running():
-                time.sleep(0.1)
+                stop.sleep(0.1)
         self.handle.close()
         self.handle = None
 

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm import atomica, monitor, planpool, separation
+from mjswarm import atomica, monitor, planpool, separation, stop
 from mjswarm.compute import resolve_profile
 from mjswarm.control import Reference
 from mjswarm.environment import environment_for
@@ -311,8 +311,10 @@ class _Mission:
                     return self.result("deadlock", f"no progress in {DEADLOCK_WINDOW:g} s")
             if self.t >= self.timeout:
                 return self.result("timeout", f"not all drones arrived by {self.timeout:.1f} s")
-            if step % WALL_CHECK_STEPS == 0 and self._wall_exceeded():
-                return self.result("wall_limit", f"wall clock exceeded {self.wall_limit:g} s")
+            if step % WALL_CHECK_STEPS == 0:
+                stop.check()  # a stop request ends the flight here: no result, nothing stored
+                if self._wall_exceeded():
+                    return self.result("wall_limit", f"wall clock exceeded {self.wall_limit:g} s")
 
     def _quiet_step(self) -> tuple[bool, float, int, int]:
         """This step's monitors in one compiled pass, if no failure check fires and none looks on.

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm import atomica
+from mjswarm import atomica, stop
 from mjswarm.params import PlannerLimits, PlannerParams
 from mjswarm.trajectory import Trajectory
 
@@ -61,7 +61,11 @@ def solve_all(requests: Sequence[PlanRequest]) -> list[atomica.PlanResult]:
 
 
 def _warm() -> None:
-    """Worker start-up: import the planner and load its kernels before the first request."""
+    """Worker start-up: import the planner and load its kernels before the first request.
+
+    Signals are ignored: the mission's process stops, and with it its pool.
+    """
+    stop.ignore_in_worker()
     import mjswarm.atomica.registry  # noqa: F401, PLC0415 - the import is the warm-up
     from mjswarm.warmup import warm_kernels  # noqa: PLC0415
 

@@ -18,6 +18,11 @@ folder the message names).
 
 from __future__ import annotations
 
+from mjswarm import stop
+
+if __name__ == "__main__":
+    stop.handle_from_start()  # a signal during the imports below stops in one line too
+
 import json
 import math
 import shutil
@@ -34,6 +39,7 @@ from mjswarm.live import PassiveViewer, RerunLive, Watches, check_live
 from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
 from mjswarm.scenario import Scenario, circle_scenario, load_scenario
 from mjswarm.scenario.environment import load_environment
+from mjswarm.stop import Stopped, stoppable
 
 if TYPE_CHECKING:  # the mission (MuJoCo, CasADi) is imported only once the input is checked
     from mjswarm.result import MissionResult
@@ -200,6 +206,7 @@ def summary(result: MissionResult, record: Path | None) -> str:
     return "\n".join(lines)
 
 
+@stoppable(PROG, resumable=False)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit status."""
     args = build_parser().parse_args(argv)
@@ -223,6 +230,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         result = run_mission(sc, params, record_path=staged, watch=watch)
     except OSError as err:  # the recording failed inside the mission, which then has no result
         return write_failed(PROG, "the recording", staged, err, "the mission result is lost")
+    except Stopped:  # Ctrl-C or SIGTERM: no result, no recording left behind
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
+        if watch is not None:
+            watch.close()
+        raise
     status, written = 0, record
     if staged is not None:
         try:

@@ -127,8 +127,8 @@ def test_the_campaign_seed_reaches_the_initial_design(replicate_set, tmp_path):
 
     assert len(stored) >= len(design(1))
     first = [tuple(r) for r in stored[: len(design(1))]]
-    assert first == pytest.approx(design(1))
-    assert first != pytest.approx(design(0))
+    assert first == design(1)  # SQLite stores the design's float64 θ exactly
+    assert first != design(0)
 
 
 @pytest.mark.parametrize(("text", "seeds"), [

@@ -80,7 +80,7 @@ def test_ctrl_c_stops_with_one_line_and_status_130(sweep):
     status, err = sweep["interrupted"]["status"], sweep["interrupted"]["stderr"]
     assert status == 130, err
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and "interrupted; run the same command again" in lines[0], err
+    assert len(lines) == 1 and "interrupted (SIGINT); run the same command again" in lines[0], err
 
 
 def test_every_speed_is_a_complete_reproduction_with_its_own_profile(sweep):

@@ -58,15 +58,24 @@ def test_log_ei_of_average_matches_closed_form(fitted):
 
     model, data = fitted
     best = incumbent(model, data)
-    acq = LogExpectedImprovement(model.model, best, posterior_transform=model.average_transform())
+    # best_f as a float64 tensor: BoTorch keeps a Python float in torch's default dtype (float32),
+    # an error of ~1e-7 · |best| in z that this comparison would otherwise measure
+    best_f = torch.tensor(best, dtype=DTYPE)
+    acq = LogExpectedImprovement(model.model, best_f, posterior_transform=model.average_transform())
     x = np.array([0.4, 0.3, 0.7])
     mean, cov = model.predict(x)
     m, sd = mean[0].mean(), np.sqrt(cov[0].sum() / 36.0)
     z = (m - best) / sd
-    ei = sd * (z * norm.cdf(z) + norm.pdf(z))
+    h = z * norm.cdf(z) + norm.pdf(z)
     with torch.no_grad():
         value = float(acq(torch.tensor(x[None, None, :], dtype=DTYPE)))
-    assert value == pytest.approx(np.log(ei), rel=1e-6)
+    # Conditioning: both sides take m and σ from the same posterior, summed in another order
+    # (relative error ~ T·eps of the task means' magnitude); an error δz in z moves log EI by
+    # (Φ(z)/h(z))·δz, and δσ/σ by as much again. 10³ eps covers the solves' and the sums'
+    # rounding; a float32 best_f (off by ~6e-8·|best|) lies far outside.
+    eps = np.finfo(float).eps
+    dz = 1e3 * eps * (np.abs(mean[0]).max() + abs(best)) / sd
+    assert value == pytest.approx(np.log(sd * h), abs=(norm.cdf(z) / h) * dz + 1e3 * eps)
 
 
 def test_imputation_uses_observed_values_and_posterior_means(fitted):

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+from mjswarm import stop
+
+if __name__ == "__main__":
+    stop.handle_from_start()  # a signal during the imports below stops in one line too
+
 import sys
 from collections.abc import Sequence
 

@@ -38,6 +38,7 @@ from mjswarm.errors import ConfigError
 from mjswarm.export.firmware import REFIT_BOUND
 from mjswarm.params import ParamSet, load_param_file
 from mjswarm.scenario import load_scenario
+from mjswarm.stop import stoppable
 
 PROG = "python -m mjswarm.export"
 EXPORTS_DIR = Path("exports")  # default output folder, relative to the working directory
@@ -67,6 +68,7 @@ def build_parser() -> OneLineParser:
     return p
 
 
+@stoppable(PROG, resumable=False)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command; return the exit status."""
     args = build_parser().parse_args(argv)

@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
+from mjswarm import stop
 from mjswarm.errors import ConfigError
 from tuning.bench.runs import RunResult, RunSpec, run
 from tuning.tabular.objective import table_of
@@ -101,11 +102,12 @@ def run_all(
         os.environ.update(env)  # spawned workers inherit one BLAS thread
         ctx = mp.get_context("spawn")
         done = 0
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=stop.ignore_in_worker)
+        try:
             keys = {pool.submit(_one, s, studies): s.key for s in todo}
             pending = set(keys)
             while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                finished, pending = wait(pending, stop.POLL_S, return_when=FIRST_COMPLETED)
                 for fut in finished:
                     try:
                         result = RunResult.from_dict(fut.result())
@@ -119,9 +121,24 @@ def run_all(
                     done += 1
                     if on_done is not None:
                         on_done(result, done, len(todo))
+                stop.check()  # finished runs are stored; the running ones resume from their study
+        finally:
+            _shut(pool)
         return done
     finally:
         db.close()
+
+
+def _shut(pool: ProcessPoolExecutor) -> None:
+    """Shut ``pool`` down: after a stop request its workers are ended at once."""
+    if stop.requested() is not None:
+        terminate = getattr(pool, "terminate_workers", None)  # Python ≥ 3.14
+        if terminate is not None:
+            terminate()
+        else:
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+    pool.shutdown(wait=stop.requested() is None, cancel_futures=True)
 
 
 def add_wall(out: Path, table: str, seconds: float) -> float:

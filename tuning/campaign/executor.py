@@ -36,6 +36,7 @@ from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection, wait
 from typing import Any, Protocol
 
+from mjswarm import stop
 from tuning.campaign.objective import EvalRecord, EvalSpec, failure_record, run_spec
 
 OnDone = Callable[[EvalRecord], None]
@@ -126,6 +127,7 @@ class InProcessExecutor:
         """Evaluate ``specs`` (and what ``feed`` brings) one after another."""
         queue, records = _Queue(specs, feed), []
         while True:
+            stop.check()
             queue.pull(idle=True)  # nothing flies between two evaluations here
             if not queue.items:
                 return records
@@ -162,7 +164,7 @@ class InProcessExecutor:
 
 def _worker_main(conn: Connection) -> None:
     """Loop of a pool worker: receive a spec, send back its record; None stops."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    stop.ignore_in_worker()  # the parent handles Ctrl-C and SIGTERM, and stops its workers
     if hasattr(os, "nice"):  # POSIX; elsewhere the workers keep the campaign's priority
         os.nice(WORKER_NICENESS)
     while True:
@@ -238,7 +240,9 @@ class LocalExecutor:
                 max(0.0, min(deadlines)) if deadlines else None,
                 queue.poll_after(len(busy) < len(self._pool)),
             )
-            ready = wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout)
+            waits: list[Any] = [w.conn for w in busy] + [w.proc.sentinel for w in busy]
+            wake = stop.wakeup_fd()
+            ready = wait(waits + ([] if wake is None else [wake]), timeout)
             now = time.perf_counter()
             for i, worker in enumerate(self._pool):
                 spec = worker.spec
@@ -254,6 +258,8 @@ class LocalExecutor:
                         worker.spec = None
                         finish(record)
                         continue
+                if stop.requested() is not None:
+                    continue  # a worker that died of the signal failed nothing
                 if worker.conn in ready or worker.proc.sentinel in ready:
                     worker.proc.join(timeout=5.0)
                     code = worker.proc.exitcode
@@ -263,16 +269,19 @@ class LocalExecutor:
                     reason = f"time limit {spec.wall_limit:g} s"
                     finish(failure_record(spec, "hung", reason, wall))
                     self._pool[i] = self._replace(worker)
+            stop.check()  # what finished is stored; close() then ends the flying ones at once
         return [done[i] for i in queue.order]
 
     def close(self) -> None:
-        """Stop all workers."""
+        """Stop all workers (after a stop request at once: what they fly is flown again)."""
+        stopping = stop.requested() is not None
         for worker in self._pool:
             try:
                 worker.conn.send(None)
             except (BrokenPipeError, OSError):
                 pass
-            worker.proc.join(timeout=2.0)
+            if not stopping:
+                worker.proc.join(timeout=2.0)
             worker.kill()
         self._pool = []
 
@@ -336,6 +345,7 @@ class RayExecutor:
                 max(0.0, min(limits)) if limits else None,
                 queue.poll_after(len(flight) < self.workers),
             )
+            timeout = stop.POLL_S if timeout is None else min(timeout, stop.POLL_S)
             ready, _ = ray.wait(list(flight), num_returns=1, timeout=timeout)
             now = time.perf_counter()
             for ref in ready:
@@ -351,6 +361,10 @@ class RayExecutor:
                     flight.pop(ref)
                     reason = f"time limit {spec.wall_limit:g} s"
                     finish(failure_record(spec, "hung", reason, now - t0))
+            if stop.requested() is not None:
+                for ref in flight:
+                    ray.cancel(ref, force=True)
+                stop.check()
         return [done[i] for i in queue.order]
 
     def close(self) -> None:

@@ -52,6 +52,7 @@ import numpy as np
 import torch
 from threadpoolctl import threadpool_limits
 
+from mjswarm import stop
 from mjswarm.errors import ConfigError
 from mjswarm.params import ParamSet, PlannerParams, write_param_file
 from tuning.approaches.base import Approach, Data
@@ -245,7 +246,7 @@ class _Background:
         return not self._thread.is_alive()
 
     def result(self) -> Decision:
-        self._thread.join()
+        stop.join(self._thread)  # a stop request ends the wait; the daemon thread dies with us
         if self._error is not None:
             raise self._error
         assert self._result is not None

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_outputs
 from mjswarm.errors import ConfigError
+from mjswarm.stop import stoppable
 
 PROG = "python -m tuning.benchmark"
 DEFAULT_APPROACHES = (
@@ -57,6 +58,7 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+@stoppable(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; bad input → one line, exit 2."""
     args = parser().parse_args(argv)

@@ -25,6 +25,7 @@ from mjswarm.cli import (
 from mjswarm.errors import ConfigError
 from mjswarm.params import N_BASE_TASKS
 from mjswarm.scenario.environment import load_environment
+from mjswarm.stop import command
 from tuning.approaches.registry import make_approach
 from tuning.campaign.executor import EXECUTORS, make_executor
 from tuning.campaign.objective import OBJECTIVES
@@ -159,6 +160,12 @@ def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -
     """
     name = approach if isinstance(approach, str) else approach.name
     prog = f"python -m tuning.{name}"
+    return command(prog, lambda: _campaign_main(approach, name, prog, argv))
+
+
+def _campaign_main(
+    approach: Approach | str, name: str, prog: str, argv: Sequence[str] | None
+) -> int:
     args = campaign_parser(prog, name).parse_args(argv)
     executor, watchers = None, []
     try:

@@ -19,6 +19,7 @@ from mjswarm.compute import resolve_profile
 from mjswarm.errors import ConfigError
 from mjswarm.params import DEFAULT_BACKEND, PLANNER_BACKENDS, load_param_file
 from mjswarm.scenario.environment import load_environment
+from mjswarm.stop import stoppable
 from tuning.campaign.executor import EXECUTORS, make_executor
 from tuning.campaign.progress import ProgressLine
 from tuning.campaign.settings import compute_profile_spec
@@ -90,6 +91,7 @@ def _evaluate_progress(bar: ProgressLine) -> Callable[[int, int, ev.MissionRow],
     return report
 
 
+@stoppable("python -m tuning.evaluate")
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m tuning.evaluate``: bad input → one-line error, exit status 2."""
     prog = "python -m tuning.evaluate"

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input
 from mjswarm.errors import ConfigError
+from mjswarm.stop import stoppable
 
 PROG = "python -m tuning.export"
 
@@ -105,6 +106,7 @@ def _record(args: argparse.Namespace, names: Sequence[str]) -> int:
     return 0
 
 
+@stoppable(PROG, resumable=False)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line."""
     args = parser().parse_args(argv)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_outputs
 from mjswarm.errors import ConfigError
+from mjswarm.stop import stoppable
 from tuning.campaign.executor import EXECUTORS, make_executor
 from tuning.campaign.settings import CONFIRM_CANDIDATES, compute_profile_spec
 from tuning.cli.common import add_compute_flags, add_watch_flags, watch_from_args
@@ -125,6 +126,7 @@ def seed_flags(seeds: tuple[int, ...]) -> list[str]:
     return [] if seeds == DEFAULT_SEEDS else ["--seeds", ",".join(map(str, seeds))]
 
 
+@stoppable(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m tuning.reproduce``: bad input → one line, exit status 2, before any flight."""
     args = parser().parse_args(argv)
@@ -183,9 +185,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     progress = Progress(not args.quiet, lambda: repro.evaluation.touch_run(run_id))
     try:
         repro.run(executor, progress, report)
-    except KeyboardInterrupt:
-        sys.stderr.write(f"{PROG}: interrupted; run the same command again to continue\n")
-        return 130
     finally:
         progress.close()
         executor.close()
@@ -249,9 +248,6 @@ def sweep_main(args: argparse.Namespace) -> int:
                 path = write_sweep_report(out, speeds, scale, args.confirm, args.seed_list)
                 if not args.quiet:
                     sys.stderr.write(f"sweep: report {path} written\n")
-    except KeyboardInterrupt:
-        sys.stderr.write(f"{prog}: interrupted; run the same command again to continue\n")
-        return 130
     finally:
         if lock is not None:
             lock.close()

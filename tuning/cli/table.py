@@ -15,6 +15,7 @@ from pathlib import Path
 from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_outputs
 from mjswarm.errors import ConfigError
 from mjswarm.params import DEFAULT_BACKEND, N_BASE_TASKS, PLANNER_BACKENDS
+from mjswarm.stop import stoppable
 from tuning.space import M_VALUES
 
 PROG = "python -m tuning.table"
@@ -69,6 +70,7 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+@stoppable(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; bad input → one line, exit 2."""
     args = parser().parse_args(argv)
