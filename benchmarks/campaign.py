@@ -111,8 +111,12 @@ sys.path.insert(0, "benchmarks")
 import importlib.util
 spec = importlib.util.spec_from_file_location("old_bench", "benchmarks/tuning.py")
 mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
-from tuning.approaches.average import AverageApproach
-from tuning.approaches.single import SingleTaskApproach
+try:  # the approaches' modules, wherever the baseline's layout keeps them
+    from tuning.approaches.average import AverageApproach
+    from tuning.approaches.single import SingleTaskApproach
+except ImportError:
+    from tuning.average import AverageApproach
+    from tuning.single import SingleTaskApproach
 out = {}
 for ap in (AverageApproach(), SingleTaskApproach()):
     for n in json.loads(sys.argv[1]):
@@ -160,6 +164,27 @@ def baseline_decisions(root: Path, sizes: list[int]) -> dict[str, float]:
         cwd=root, env=env, capture_output=True, text=True, check=True,
     )  # fmt: skip
     return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def why(err: BaseException) -> str:
+    """One line saying why a baseline step failed (a subprocess's last line of stderr)."""
+    if isinstance(err, subprocess.CalledProcessError) and err.stderr:
+        text = err.stderr.decode() if isinstance(err.stderr, bytes) else err.stderr
+        lines = text.strip().splitlines()
+        return lines[-1] if lines else str(err)
+    return str(err).strip().splitlines()[-1] if str(err).strip() else type(err).__name__
+
+
+def measure_baseline(ref: str, tmp: Path, sizes: list[int]) -> tuple[Path | None, dict]:
+    """The baseline tree and its decision seconds, or (None, {}) after one line saying why."""
+    try:
+        root = export_baseline(ref, tmp / "baseline")
+        warm_baseline(root)
+        return root, baseline_decisions(root, sizes)
+    except (subprocess.CalledProcessError, OSError, ValueError) as err:
+        print(f"baseline {ref}: not measured ({why(err)}); the figures below are without it",
+              flush=True)  # fmt: skip
+        return None, {}
 
 
 def _campaign_flags(name: str, evaluations: int, init: int, workers: int, objective: str) -> list:
@@ -310,10 +335,8 @@ def main() -> None:
         old_root = None
         baseline: dict[str, float] = {}
         if not args.no_baseline:
-            old_root = export_baseline(args.baseline_ref, tmp / "baseline")
-            warm_baseline(old_root)
             bsizes = [int(s) for s in args.baseline_sizes.split(",") if s]
-            baseline = baseline_decisions(old_root, bsizes)
+            old_root, baseline = measure_baseline(args.baseline_ref, tmp, bsizes)
             for key, s in baseline.items():
                 print(f"baseline decision {key}: {s:.3f} s", flush=True)
         rows = []
@@ -331,9 +354,12 @@ def main() -> None:
                         )
                     )  # fmt: skip
                 if old_root is not None:
-                    rows.append(
-                        campaign_row(old_root, f"{name}/baseline", name, flags, tmp, args.workers)
-                    )
+                    try:
+                        rows.append(campaign_row(old_root, f"{name}/baseline", name, flags, tmp,
+                                                 args.workers))  # fmt: skip
+                    except RuntimeError as err:
+                        print(f"baseline {args.baseline_ref}: no {name} campaign ({why(err)})",
+                              flush=True)  # fmt: skip
     decision_s = {
         str(n): round(max(decision[f"{a}/{n}"]["conditioned"] for a in ("average", "single")), 3)
         for n in sizes
@@ -347,7 +373,7 @@ def main() -> None:
                 "decision_detail": {k: {kk: round(v, 3) for kk, v in d.items()}
                                     for k, d in decision.items()},
                 "baseline_decision_s": {k: round(v, 3) for k, v in baseline.items()},
-                "baseline_ref": None if args.no_baseline else args.baseline_ref,
+                "baseline_ref": None if old_root is None else args.baseline_ref,
             }
         )
     )  # fmt: skip

@@ -7,7 +7,8 @@ measurements) is written with --write, or compared with --check against a file w
 previous run (e.g. of the code before a speed change, from its own worktree): a change that only
 makes the host faster must leave every outcome identical, bit for bit.
 
-Run: PYTHONPATH=<old tree> python -P benchmarks/identity.py --write before.json
+Run: python -P benchmarks/identity.py   (fly them and print each outcome; nothing compared)
+     PYTHONPATH=<old tree> python -P benchmarks/identity.py --write before.json
      PYTHONPATH=<new tree> python -P benchmarks/identity.py --check before.json
      [--only task0,circle12] restricts the missions (scenario names as in the file).
      [--workers N] flies them with N planning processes (``simulation.workers``): compared
@@ -70,7 +71,7 @@ def main(
 ) -> None:
     """Fly ``flights`` (default: :func:`missions`); write or compare their outcomes."""
     parser = argparse.ArgumentParser(description=description.splitlines()[0])
-    mode = parser.add_mutually_exclusive_group(required=True)
+    mode = parser.add_mutually_exclusive_group()  # neither: fly and print the outcomes only
     mode.add_argument("--write", type=Path, help="write the outcomes to this JSON file")
     mode.add_argument("--check", type=Path, help="compare the outcomes with this JSON file")
     parser.add_argument("--only", default="", help="comma-separated scenario names to fly")
