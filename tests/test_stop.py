@@ -225,3 +225,13 @@ def test_a_table_build_stopped_between_rows_resumes_with_every_row_once(tmp_path
     with sqlite3.connect(table) as con:
         keys = con.execute("SELECT task, m, T, delta_opt FROM rows").fetchall()
     assert len(keys) == len(set(keys)) == 16
+
+
+def test_an_export_stopped_in_its_flights_leaves_no_folder(tmp_path):
+    out = tmp_path / "export"
+    cmd = [sys.executable, "-m", "mjswarm.export", "task5", "--out", str(out)]
+    status, err = interrupt(cmd, tmp_path, lambda: True, signal.SIGTERM, delay=1.0)
+    if status == 0:
+        pytest.skip("the export ended within 1 s of the handlers: nothing left to stop")
+    assert_one_line_stop(status, err, signal.SIGTERM, resumable=False)
+    assert not out.exists()

@@ -38,7 +38,7 @@ from mjswarm.errors import ConfigError
 from mjswarm.export.firmware import REFIT_BOUND
 from mjswarm.params import ParamSet, load_param_file
 from mjswarm.scenario import load_scenario
-from mjswarm.stop import stoppable
+from mjswarm.stop import Stopped, stoppable
 
 PROG = "python -m mjswarm.export"
 EXPORTS_DIR = Path("exports")  # default output folder, relative to the working directory
@@ -68,6 +68,12 @@ def build_parser() -> OneLineParser:
     return p
 
 
+def _unmake(out: Path, existed: bool) -> None:
+    """Remove ``out`` if the output check made it and nothing was written: leave nothing behind."""
+    if not existed and out.is_dir() and not any(out.iterdir()):
+        out.rmdir()
+
+
 @stoppable(PROG, resumable=False)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command; return the exit status."""
@@ -93,9 +99,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ExportRefused as err:
         for line in err.lines:
             print(f"{PROG}: refused: {line}", file=sys.stderr)
-        if not existed and out.is_dir() and not any(out.iterdir()):
-            out.rmdir()  # made by the output check: leave nothing behind
+        _unmake(out, existed)
         return EXIT_BAD_INPUT
+    except Stopped:  # Ctrl-C or SIGTERM during the refit or the fly-back
+        _unmake(out, existed)
+        raise
     staging = Path(tempfile.mkdtemp(prefix="mjswarm-export-"))
     try:
         write_export(staging, export)
