@@ -169,7 +169,7 @@ def test_a_campaign_stopped_at_many_moments_resumes_to_the_uninterrupted_run(tmp
         signum = SIGNALS[k % 2]
         delay = 0.0 if k == 0 else rng.uniform(0.0, 0.3)
         status, err = interrupt(campaign(tmp_path, "s"), tmp_path,
-                                lambda a=after: len(finished(db)) >= len(before) + a,
+                                lambda n=len(before) + after: len(finished(db)) >= n,
                                 signum, delay)  # fmt: skip
         if status == 0:  # the campaign finished before the signal: nothing to stop any more
             assert len(finished(db)) == BUDGET
