@@ -168,9 +168,9 @@ def test_a_campaign_stopped_at_many_moments_resumes_to_the_uninterrupted_run(tmp
         before = finished(db)
         signum = SIGNALS[k % 2]
         delay = 0.0 if k == 0 else rng.uniform(0.0, 0.3)
+        target = len(before) + after
         status, err = interrupt(campaign(tmp_path, "s"), tmp_path,
-                                lambda n=len(before) + after: len(finished(db)) >= n,
-                                signum, delay)  # fmt: skip
+                                lambda n=target: len(finished(db)) >= n, signum, delay)  # fmt: skip
         if status == 0:  # the campaign finished before the signal: nothing to stop any more
             assert len(finished(db)) == BUDGET
             break
