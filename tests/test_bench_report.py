@@ -75,12 +75,12 @@ def runs(approaches: Sequence[str], seeds: int = 4, budgets: Sequence[int] = (20
     return out
 
 
-def _write(tmp_path: Path, truth: Truth, rs: list[RunResult], replicates: Path | None = None):
+def _write(tmp_path: Path, truth: Truth, rs: list[RunResult]):
     md, png = tmp_path / "bm.md", tmp_path / "bm" / "regret.png"
     png.parent.mkdir(exist_ok=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no matplotlib (or numpy) warning while writing
-        report.write(md, png, rs, truth, INFO, replicates)
+        report.write(md, png, rs, truth, INFO)
     return md.read_text(), png
 
 
@@ -89,6 +89,43 @@ def _rows_of_panels(png: Path) -> int:
 
     height, width = imread(png).shape[:2]
     return round(height / width * 12 / 4.3)  # the figure is 12 in wide, 4.3 in per row
+
+
+def test_shared_runs_only_draw_no_per_task_panels_and_no_warnings(tmp_path):
+    truth = table(tmp_path / "t.db", interior)
+    text, png = _write(tmp_path, truth, runs(SHARED))
+    assert _rows_of_panels(png) == 1
+    assert "| average | shared | 40 | 4 |" in text and "single" not in text.split("## Final")[1]
+
+
+def test_both_families_draw_both_rows_and_the_report_sections(tmp_path):
+    truth = table(tmp_path / "t.db", interior)
+    text, png = _write(tmp_path, truth, runs(SHARED + PER_TASK, seeds=3))
+    assert _rows_of_panels(png) == 2
+    for needle in ("**shared, budget 20**", "**per-task, budget 40**", "average vs tpe, oracle",
+                   "single vs tpe-single, inference", "median over all seeds",
+                   "- fewer than 20: average at 20 (3 seeds", "## The landscape of the table",
+                   "The optimum's cell and its grid neighbours"):  # fmt: skip
+        assert needle in text
+
+
+def test_the_seed_rule_is_reported_per_run(tmp_path):
+    truth = table(tmp_path / "t.db", interior)
+    text, _ = _write(tmp_path, truth, runs(("average",), seeds=20, budgets=(20,)))
+    assert "- ≥ 20 seeds: average at 20 (20 seeds; decisions 1 s CPU per run: ≥ 20 met)." in text
+    assert "- fewer than 20: none." in text
+
+
+@pytest.mark.parametrize(("score", "bound"), [(interior, None), (on_bound, "m = 7")])
+def test_the_bound_sentence_appears_exactly_when_the_optimum_is_on_a_bound(tmp_path, score, bound):
+    truth = table(tmp_path / "t.db", score)
+    text, _ = _write(tmp_path, truth, runs(("average",), seeds=2, budgets=(20,)))
+    tail = "a tuner that stays away from the bound is measurably wrong, not unlucky"
+    if bound is None:
+        assert tail not in text and "is interior to the domain on every axis" in text
+    else:
+        assert f"the optimum sits on the bound {bound}: {tail}" in text
+        assert text.count(tail) == 1
 
 
 def test_anova_recovers_a_known_interaction():

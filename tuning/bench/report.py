@@ -18,13 +18,16 @@ from typing import Any
 
 import numpy as np
 
-from tuning.bench.landscape import landscape, markdown
+from tuning.bench.landscape import bound_sentence, landscape, markdown
 from tuning.bench.runs import APPROACHES, RunResult
 from tuning.paper.replicates import Across, Spread, trace_band
 from tuning.tabular.truth import Truth
 
 THRESHOLDS = (0.1, 0.05)  # s, regrets whose first reach is counted
 FAMILIES = {"shared": "one θ for every task", "per-task": "one θ per task"}
+MANY_SEEDS, FEW_SEEDS = 20, 10  # seeds asked of cheap and of costly runs
+CHEAP_DECISIONS_S = 60.0  # s of decision CPU per run below which a run is cheap
+DODGE = 0.012  # share of the budget between the inference markers of neighbouring approaches
 
 
 def _groups(runs: Sequence[RunResult]) -> dict[tuple[str, int], list[RunResult]]:
@@ -51,47 +54,108 @@ def _on_cpu(run: RunResult, grid: np.ndarray) -> np.ndarray:
     return np.where(idx >= 0, trace[np.maximum(idx, 0)], np.nan)
 
 
+def _families(groups: dict[tuple[str, int], list[RunResult]]) -> list[str]:
+    """The families (:data:`FAMILIES` order) that have at least one run."""
+    have = {APPROACHES[a][0] for a, _ in groups}
+    return [f for f in FAMILIES if f in have]
+
+
+def _trace_panel(ax: Any, rs: Sequence[RunResult], label: str) -> str:
+    """Oracle regret against evaluations: mean ± SE band, median dashed; returns the colour."""
+    n, mean, se = trace_band([np.asarray(r.oracle) for r in rs])
+    stack = np.vstack([np.asarray(r.oracle)[: len(n)] for r in rs])
+    with warnings.catch_warnings():  # NaN before every task has an evaluation
+        warnings.simplefilter("ignore", RuntimeWarning)
+        med = np.nanmedian(stack, axis=0)
+    from matplotlib.colors import to_hex  # noqa: PLC0415 - plotting only when a report is written
+
+    (line,) = ax.plot(n, mean, label=label)
+    colour = to_hex(line.get_color())
+    ax.fill_between(n, mean - se, mean + se, color=colour, alpha=0.2)
+    ax.plot(n, med, "--", color=colour, lw=0.8)
+    return colour
+
+
+def _cpu_panel(ax: Any, rs: Sequence[RunResult], grid: np.ndarray, colour: str) -> None:
+    """Oracle regret against CPU charged (s): mean ± SE where every seed has spent that much."""
+    on = np.vstack([_on_cpu(r, grid) for r in rs])
+    _, mean, se = trace_band(list(on))
+    late = ~np.isfinite(on).all(axis=0)  # before every seed has spent that much
+    mean, se = np.where(late, np.nan, mean), np.where(late, np.nan, se)
+    ax.plot(grid, mean, color=colour)
+    ax.fill_between(grid, mean - se, mean + se, color=colour, alpha=0.2)
+
+
+def _inference_points(
+    ax: Any,
+    groups: dict[tuple[str, int], list[RunResult]],
+    approach: str,
+    colour: str,
+    dodge: float = 0.0,
+) -> None:
+    """The inference regret (s) at each budget run: mean ± SE over seeds, a diamond at x = budget.
+
+    ``dodge``: a shift of x by this share of the budget, so that approaches at one budget do not
+    hide each other.
+    """
+    budgets = sorted(b for a, b in groups if a == approach)
+    spreads = [Spread(tuple(r.inference for r in groups[(approach, b)])) for b in budgets]
+    ax.errorbar(
+        [b * (1.0 + dodge) for b in budgets],
+        [s.mean for s in spreads],
+        yerr=[0.0 if math.isnan(s.se) else s.se for s in spreads],
+        fmt="D",
+        color=colour,
+        markersize=5,
+        capsize=3,
+        markeredgecolor="black",
+        markeredgewidth=0.5,
+    )
+
+
 def figure(runs: Sequence[RunResult], path: Path) -> None:
-    """Regret against evaluations and against CPU, per family: mean ± SE band, median dashed."""
+    """Regret against evaluations and CPU, one row per family that has runs.
+
+    Lines: the oracle regret (s) of the largest budget run, mean ± SE band over seeds, median
+    dashed; diamonds: the inference regret (s) at each budget run, mean ± SE over seeds.
+    """
     import matplotlib  # noqa: PLC0415 - plotting only when a report is written
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # noqa: PLC0415
+    from matplotlib.lines import Line2D  # noqa: PLC0415
+    from matplotlib.ticker import NullFormatter  # noqa: PLC0415
 
     groups = _groups(runs)
+    families = _families(groups)
     largest = {a: max(b for (x, b) in groups if x == a) for a, _ in groups}
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5), squeeze=False)
-    for row, family in enumerate(FAMILIES):
+    fig, axes = plt.subplots(len(families), 2, figsize=(12, 4.3 * len(families)), squeeze=False)
+    for row, family in enumerate(families):
         mine = [(a, groups[(a, largest[a])]) for a in largest if APPROACHES[a][0] == family]
         cpus = [c for _, rs in mine for r in rs for c in r.cpu_s if c > 0]
         cpu_grid = np.geomspace(min(cpus), max(cpus), 200) if cpus else np.array([1.0])
-        for a, rs in mine:
-            n, mean, se = trace_band([np.asarray(r.oracle) for r in rs])
-            stack = np.vstack([np.asarray(r.oracle)[: len(n)] for r in rs])
-            with warnings.catch_warnings():  # NaN before every task has an evaluation
-                warnings.simplefilter("ignore", RuntimeWarning)
-                med = np.nanmedian(stack, axis=0)
-            (line,) = axes[row][0].plot(n, mean, label=f"{a} ({len(rs)} seeds)")
-            axes[row][0].fill_between(n, mean - se, mean + se, color=line.get_color(), alpha=0.2)
-            axes[row][0].plot(n, med, "--", color=line.get_color(), lw=0.8)
-            on = np.vstack([_on_cpu(r, cpu_grid) for r in rs])
-            _, cmean, cse = trace_band(list(on))
-            late = ~np.isfinite(on).all(axis=0)  # before every seed has spent that much
-            cmean, cse = np.where(late, np.nan, cmean), np.where(late, np.nan, cse)
-            axes[row][1].plot(cpu_grid, cmean, color=line.get_color())
-            axes[row][1].fill_between(
-                cpu_grid, cmean - cse, cmean + cse, color=line.get_color(), alpha=0.2
-            )
+        for i, (a, rs) in enumerate(mine):
+            colour = _trace_panel(axes[row][0], rs, f"{a} ({len(rs)} seeds)")
+            _cpu_panel(axes[row][1], rs, cpu_grid, colour)
+            _inference_points(axes[row][0], groups, a, colour, DODGE * (i - (len(mine) - 1) / 2))
         for col, xlabel in enumerate(("evaluations", "CPU charged (s): mission rows + decisions")):
             ax = axes[row][col]
             ax.set_xlabel(xlabel)
-            ax.set_ylabel(f"oracle regret (s), {FAMILIES[family]}")
+            ax.set_ylabel(f"regret (s), {FAMILIES[family]}")
             ax.set_yscale("symlog", linthresh=0.01)
             if col == 1:
                 ax.set_xscale("log")
+                ax.xaxis.set_minor_formatter(NullFormatter())
             ax.grid(alpha=0.3)
-        axes[row][0].legend(fontsize=8)
-    fig.suptitle("Simple regret of the best θ flown: mean ± SE over seeds (median dashed)")
+        handles, labels = axes[row][0].get_legend_handles_labels()
+        marker = Line2D([], [], marker="D", color="grey", ls="none", markeredgecolor="black")
+        axes[row][0].legend(
+            [*handles, marker], [*labels, "inference at the budget (mean ± SE)"], fontsize=8
+        )
+    fig.suptitle(
+        "Regret over seeds: the best θ flown (oracle: mean ± SE band, median dashed) and "
+        "the recommendation (inference: diamonds)"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -115,6 +179,7 @@ def _final_table(groups: dict[tuple[str, int], list[RunResult]]) -> list[str]:
 
 
 def _reach_table(groups: dict[tuple[str, int], list[RunResult]]) -> list[str]:
+    """Per approach and budget, the evaluations until the oracle regret reaches each threshold."""
     head = " | ".join(f"to ≤ {t} s" for t in THRESHOLDS)
     lines = [f"| approach | budget | {head} |", "| --- | --- |" + " --- |" * len(THRESHOLDS)]
     for (a, b), rs in groups.items():
@@ -122,9 +187,32 @@ def _reach_table(groups: dict[tuple[str, int], list[RunResult]]) -> list[str]:
         for t in THRESHOLDS:
             hits = [first_reach(r.oracle, t) for r in rs]
             reached = tuple(float(h) for h in hits if h is not None)
-            cells.append(f"{Spread(reached).text()} ({len(reached)}/{len(rs)} seeds reached)")
+            every = float(np.median([math.inf if h is None else h for h in hits]))
+            median = "never" if math.isinf(every) else f"{every:.0f}"
+            cells.append(
+                f"median over all seeds {median}; the {len(reached)}/{len(rs)} seeds that "
+                f"reached it: {Spread(reached).text()}"
+            )
         lines.append(f"| {a} | {b} | " + " | ".join(cells) + " |")
     return lines
+
+
+def seeds_lines(groups: dict[tuple[str, int], list[RunResult]]) -> list[str]:
+    """Which runs have ≥ :data:`MANY_SEEDS` seeds and which fewer, against the seed rule."""
+    many, fewer = [], []
+    for (a, b), rs in groups.items():
+        cpu = float(np.mean([r.decision_cpu_s for r in rs]))
+        asked = MANY_SEEDS if cpu < CHEAP_DECISIONS_S else FEW_SEEDS
+        met = "met" if len(rs) >= asked else "**not met**"
+        text = f"{a} at {b} ({len(rs)} seeds; decisions {cpu:.0f} s CPU per run: ≥ {asked} {met})"
+        (many if len(rs) >= MANY_SEEDS else fewer).append(text)
+    return [
+        f"Seeds: ≥ {MANY_SEEDS} where a run's decisions cost under {CHEAP_DECISIONS_S:.0f} s of "
+        f"CPU, ≥ {FEW_SEEDS} otherwise.",
+        "",
+        f"- ≥ {MANY_SEEDS} seeds: " + ("; ".join(many) or "none") + ".",
+        f"- fewer than {MANY_SEEDS}: " + ("; ".join(fewer) or "none") + ".",
+    ]
 
 
 def _pairs(groups: dict[tuple[str, int], list[RunResult]]) -> list[str]:
@@ -154,21 +242,11 @@ def _value(run: RunResult, what: str) -> float:
     return run.inference if what == "inference" else run.oracle[-1]
 
 
-def write(
-    md_path: Path, png_path: Path, runs: Sequence[RunResult], truth: Truth, info: dict[str, Any]
-) -> None:
-    """Write the report ``md_path`` and its figure ``png_path`` from ``runs``."""
-    if not runs:
-        raise ValueError("no finished runs to report")
-    figure(runs, png_path)
-    table, groups = truth.table, _groups(runs)
-    meta = table.meta
+def _head(truth: Truth, info: dict[str, Any], figure_link: str) -> list[str]:
+    """The report's title, provenance, table and scoring paragraphs (Markdown lines)."""
+    table, meta = truth.table, truth.table.meta
     optima = ", ".join(f"task {t} {truth.task_optimum[p]:.3f} s" for p, t in enumerate(table.tasks))
-    try:
-        rel = png_path.relative_to(md_path.parent)
-    except ValueError:
-        rel = png_path
-    lines = [
+    return [
         "# The tuning problem as a benchmark: regret on the tabulated objective",
         "",
         f"Written by `{info['command']}` from the runs stored in `{info['results']}` "
@@ -190,7 +268,33 @@ def write(
         "so it can beat the oracle), Optuna's best trial. Cells: mean ± SE over seeds (median, "
         "IQR, range); in the paired lines “faster” reads “lower regret”.",
         "",
-        f"![regret]({rel})",
+        f"![regret]({figure_link})",
+        "",
+    ]
+
+
+def write(
+    md_path: Path,
+    png_path: Path,
+    runs: Sequence[RunResult],
+    truth: Truth,
+    info: dict[str, Any],
+) -> None:
+    """Write the report ``md_path`` and its figure ``png_path`` from ``runs``."""
+    if not runs:
+        raise ValueError("no finished runs to report")
+    figure(runs, png_path)
+    groups = _groups(runs)
+    try:
+        rel = png_path.relative_to(md_path.parent).as_posix()
+    except ValueError:
+        rel = png_path.as_posix()
+    land = landscape(truth)
+    lines = [
+        *_head(truth, info, rel),
+        bound_sentence(land),
+        "",
+        *seeds_lines(groups),
         "",
         "## Final regret",
         "",
@@ -203,6 +307,6 @@ def write(
         "## Paired across seeds",
         "",
         *_pairs(groups),
-        *markdown(landscape(truth)),
+        *markdown(land),
     ]
     md_path.write_text("\n".join(lines))
