@@ -75,12 +75,12 @@ def runs(approaches: Sequence[str], seeds: int = 4, budgets: Sequence[int] = (20
     return out
 
 
-def _write(tmp_path: Path, truth: Truth, rs: list[RunResult]):
+def _write(tmp_path: Path, truth: Truth, rs: list[RunResult], replicates: Path | None = None):
     md, png = tmp_path / "bm.md", tmp_path / "bm" / "regret.png"
     png.parent.mkdir(exist_ok=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no matplotlib (or numpy) warning while writing
-        report.write(md, png, rs, truth, INFO)
+        report.write(md, png, rs, truth, INFO, replicates)
     return md.read_text(), png
 
 
@@ -158,3 +158,32 @@ def test_the_neighbours_of_an_optimum_on_the_bound_stop_at_the_grid(tmp_path):
     land = landscape(table(tmp_path / "t.db", on_bound))
     steps = {(n.axis, n.step) for n in land.neighbours}
     assert ("m", 1) not in steps and ("m", -1) in steps and land.on_bound == ("m = 7",)
+
+
+def test_the_replicates_section_reads_the_stored_reproduction(tmp_path):
+    replicates = REPO / "docs" / "replicates"
+    if not (replicates / "evaluation.db").is_file():
+        pytest.skip("no replicated reproduction stored")
+    truth = table(tmp_path / "t.db", interior)
+    text, _ = _write(tmp_path, truth, runs(("average", "random"), budgets=(53,)), replicates)
+    section = text.split("## Beside the MuJoCo replicates")[1]
+    assert "53 evaluations (the reduced scale: 3 per task × 6 tasks + 35)" in section
+    assert "- MuJoCo, recommendation on the circles, all sizes: " in section
+    assert "- Table, inference regret at 53: " in section and "over 4 seeds" in section
+    assert "reproduce the MuJoCo verdict" in section
+
+
+def test_the_verdict_sentence_says_whether_the_table_reproduces_mujoco():
+    from tuning.bench.mujoco import verdict_sentence
+    from tuning.paper.replicates import Across
+
+    random_faster = Across("average", "random", {s: 0.2 + 0.01 * s for s in range(6)})
+    none = Across("average", "random", {s: (-1) ** s * 0.1 for s in range(6)})
+    same = verdict_sentence(random_faster, random_faster, random_faster)
+    assert same.startswith("The table reproduces the MuJoCo verdict (**random faster**).")
+    assert "agree" in same
+    differs = verdict_sentence(random_faster, none, random_faster)
+    assert "does not reproduce" in differs and "does not explain the difference" in differs
+    scoring = verdict_sentence(random_faster, none, none)
+    assert "accounts for the difference" in scoring
+    assert "no paired" in verdict_sentence(random_faster, Across("average", "random", {}), none)

@@ -59,6 +59,11 @@ def test_the_benchmark_runs_resumes_and_reports_from_stored_runs(tmp_path):
     assert "ran 12 runs" in first.stdout
     again = _bench(*args, cwd=tmp_path)
     assert again.returncode == 0 and "ran 0 runs" in again.stdout  # nothing run twice
+    replicates = REPO / "docs" / "replicates"
+    if (replicates / "evaluation.db").is_file():  # the MuJoCo verdict beside the table's
+        beside = _bench(*args, "--report-only", "--replicates", str(replicates), cwd=tmp_path)
+        assert beside.returncode == 0, beside.stderr
+        assert "## Beside the MuJoCo replicates" in (tmp_path / "bm.md").read_text()
     report = (tmp_path / "bm.md").read_text()
     for heading in ("## Final regret", "## Evaluations to reach", "## Paired across seeds",
                     "## The landscape of the table", "Importance (functional ANOVA"):  # fmt: skip
@@ -96,7 +101,7 @@ def test_anova_splits_an_additive_grid_into_its_main_effects():
     ("extra", "needle"),
     [(("--approaches", "nosuch"), "--approaches"), (("--budgets", "6"), "--budgets"),
      (("--seeds", "x"), "--seeds"), (("--table", "missing.db"), "no such file"),
-     (("--table", "part.db"), "rows missing")],
+     (("--table", "part.db"), "rows missing"), (("--replicates", "nowhere"), "--replicates")],
 )  # fmt: skip
 def test_bad_benchmark_input_is_one_line_and_exit_2(tmp_path, extra, needle):
     synthetic_table(tmp_path / "syn.db")

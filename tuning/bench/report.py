@@ -279,8 +279,13 @@ def write(
     runs: Sequence[RunResult],
     truth: Truth,
     info: dict[str, Any],
+    replicates: Path | None = None,
 ) -> None:
-    """Write the report ``md_path`` and its figure ``png_path`` from ``runs``."""
+    """Write the report ``md_path`` and its figure ``png_path`` from ``runs``.
+
+    ``replicates``: a replicated MuJoCo reproduction's folder (its ``evaluation.db``), placed
+    beside the table's statistics (:mod:`tuning.bench.mujoco`); None: no such section.
+    """
     if not runs:
         raise ValueError("no finished runs to report")
     figure(runs, png_path)
@@ -309,4 +314,8 @@ def write(
         *_pairs(groups),
         *markdown(land),
     ]
+    if replicates is not None:
+        from tuning.bench.mujoco import section  # noqa: PLC0415 - the replicates' readers
+
+        lines += section(replicates, truth, runs)
     md_path.write_text("\n".join(lines))

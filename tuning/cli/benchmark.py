@@ -2,8 +2,9 @@
 
 ``--out DIR`` holds the results (``DIR/benchmark.db``), the campaign studies (``DIR/studies``)
 and the figure (``DIR/regret.png``); the report is ``DIR.md`` beside it. Rerunning the command
-runs only what is missing and rewrites the report from everything stored. Bad input is one line
-on stderr and exit status 2, before anything runs.
+runs only what is missing and rewrites the report from everything stored. ``--replicates DIR``
+places the table's verdict beside a replicated MuJoCo reproduction's (read-only). Bad input is
+one line on stderr and exit status 2, before anything runs.
 """
 
 from __future__ import annotations
@@ -54,6 +55,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--init-per-task", type=int, default=18, help="design per task / startup trials")
     p.add_argument("--workers", type=int, default=2, help="runs in parallel")
     p.add_argument("--report-only", action="store_true", help="write the report, run nothing")
+    p.add_argument(
+        "--replicates",
+        type=Path,
+        default=None,
+        help="a replicated reproduction folder (tuning.reproduce --out): its verdict beside ours",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -91,6 +98,10 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
                 f"--budgets: {b} is not more than the design "
                 f"({args.init_per_task} × {len(truth.table.tasks)} tasks)"
             )
+    if args.replicates is not None:
+        from tuning.bench.mujoco import check
+
+        check(args.replicates)
     md, png = args.out.with_suffix(".md"), args.out / "regret.png"
     check_outputs(files=[("report", md), ("figure", png)], dirs=[("--out", args.out)])
     from tuning.bench import report, store
@@ -129,6 +140,6 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         "wall_s": wall,
         "table": args.table.name,
     }
-    report.write(md, png, runs, truth, info)
+    report.write(md, png, runs, truth, info, args.replicates)
     print(f"wrote {md} and {png} from {len(runs)} runs")
     return 1 if failed else 0
