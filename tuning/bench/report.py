@@ -5,6 +5,11 @@ IQR, range; :class:`Across`: per-seed paired differences, their 95 % interval ov
 Wilcoxon p, the win rate and the verdict). Each approach is scored by the regret of its own goal
 (shared: one θ for every task against the best task-average; per task: one θ per task against
 each task's optimum), as the oracle (best θ flown) and the inference (the recommendation).
+
+Sections: the table and whether its best task-average cell sits on the domain's bound; the seeds
+of each run against the seed rule; the final regrets; the evaluations to reach 0.1 s and 0.05 s;
+the paired comparisons; the landscape (:mod:`tuning.bench.landscape`); with a replicated MuJoCo
+reproduction, its verdict beside the table's (:mod:`tuning.bench.mujoco`).
 """
 
 from __future__ import annotations
