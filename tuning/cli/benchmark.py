@@ -59,6 +59,7 @@ def parser() -> argparse.ArgumentParser:
         "--replicates",
         type=Path,
         default=None,
+        metavar="DIR",
         help="a replicated reproduction folder (tuning.reproduce --out): its verdict beside ours",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
