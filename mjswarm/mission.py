@@ -17,12 +17,10 @@ the latency δ_opt between the start of a replan and its publication.
 
 from __future__ import annotations
 
-import gc
 import logging
 import math
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -33,6 +31,8 @@ from mjswarm import atomica, monitor, planpool, separation
 from mjswarm.compute import resolve_profile
 from mjswarm.control import Reference
 from mjswarm.environment import environment_for
+from mjswarm.faults import FaultFlight
+from mjswarm.gcfreeze import collector_frozen
 from mjswarm.host import code_version, cpu_description, library_versions
 from mjswarm.params import ParamSet, PlannerParams
 from mjswarm.record import write_recording
@@ -139,31 +139,11 @@ def run_mission(
         mission.on_commit = on_commit
         for i, d in enumerate(mission.drones):
             on_commit(i, 0.0, d.commit.t_start, d.commit)
-    with _collector_frozen():
+    with collector_frozen():
         try:
             return mission.run()
         except Exception as err:  # noqa: BLE001 - a solver/physics exception is a failed flight
             return mission.result("error", f"{type(err).__name__}: {err}")
-
-
-@contextmanager
-def _collector_frozen() -> Iterator[None]:
-    """Keep the cyclic garbage collector off the objects that existed before the mission.
-
-    A full collection walks every object of the process (libraries: ~250k objects, ~0.1 s),
-    and a 24-drone mission allocates enough to trigger one. None of those objects is the
-    mission's garbage, so they are set aside (gc.freeze) while it flies and given back after
-    (gc.unfreeze); the mission's own objects are collected as usual. A process that froze
-    objects itself keeps its freeze untouched (nothing is done then).
-    """
-    if gc.get_freeze_count():
-        yield
-        return
-    gc.freeze()
-    try:
-        yield
-    finally:
-        gc.unfreeze()
 
 
 class _Mission:
@@ -248,6 +228,10 @@ class _Mission:
                 self.collision_size,
                 scenario.recording.rate_hz,
             )
+        self.faults = None  # the faults in flight; None (no fault) runs none of their code
+        if scenario.faults:
+            faults = (scenario.faults, self.swarm, self.collision_size, MAX_TILT_COS, self._event)
+            self.faults = FaultFlight(*faults)
         self.env_trace = None
         if self.trace is not None and self.env is not None:
             self.env_trace = EnvironmentBuffer(tuple(scenario.environment.effects()), self.n)
@@ -276,6 +260,8 @@ class _Mission:
             self._watch("started", self.trace, self.swarm)
         while True:
             self.t = step * self.dt
+            if self.faults is not None:
+                self.faults.before_step(self)
             self._events()
             self._reference(step)
             thrusts = self.swarm.step(self.reference)
@@ -335,6 +321,8 @@ class _Mission:
     def _observe(self, step: int, state: Any, thrusts: np.ndarray, sep_now: float) -> None:
         """Track the minimum separation (this step's: ``sep_now`` m) and feed the recording."""
         self.min_sep = min(self.min_sep, sep_now)
+        if self.faults is not None:
+            self.faults.observe(state.pos, sep_now)
         self.last = (step, state, thrusts, sep_now)
         if self.trace is not None and self.trace.due(step * self.dt):
             self._append(*self.last)
@@ -435,6 +423,9 @@ class _Mission:
         pend = d.pending
         assert pend is not None
         d.pending = None
+        if self.faults is not None and self.faults.silenced(i, self.t):
+            d.next_plan = self.due[i] = pend.t_s  # lost on the way: keeps its commit
+            return
         rejected = False
         if pend.changed and self.sc.sim.protocol == Protocol.DECENTRALIZED:
             changed = np.flatnonzero(self.versions != pend.snapshot)
@@ -491,6 +482,8 @@ class _Mission:
     # ------------------------------------------------------------------ monitors
     def _failure(self, state: Any, sep_now: float) -> tuple[str, str] | None:
         """(reason, detail) if the swarm collided or crashed, else None."""
+        if self.faults is not None:  # a faulty drone's contact, fall or tilt is its fault's outcome
+            return self.faults.failure(self, state, sep_now)
         finite, moving, tilted = monitor.health(state, MAX_TILT_COS)
         if not finite:
             return "crash", "non-finite state"
@@ -584,7 +577,7 @@ class _Mission:
             return
         for i in np.flatnonzero(old - self.best_dist < STALL_PROGRESS):
             d = self.drones[i]
-            if d.arrival is not None or d.detour is not None or horizontal[i] < DETOUR_END:
+            if self.arrived[i] or d.detour is not None or horizontal[i] < DETOUR_END:
                 continue
             layer = DETOUR_LAYERS[i % len(DETOUR_LAYERS)]
             if layer == 0.0:
@@ -638,6 +631,8 @@ class _Mission:
         ds = self.drones
         arrivals = tuple(d.arrival for d in ds)
         success = reason is None
+        if self.faults is not None:
+            success, reason, detail = self.faults.judge(reason, detail, arrivals)
         stats = tuple(
             DroneStats(
                 task=int(self.tasks[i]),
@@ -673,6 +668,7 @@ class _Mission:
             **totals(stats),
             invariant_violations=self.invariant_violations,
             drones=stats,
+            faults=None if self.faults is None else self.faults.outcome(arrivals),
             environment=None if self.env is None else self.env.resolved(),
             host=cpu_description(),
             libraries=library_versions(),

@@ -7,6 +7,8 @@ Examples::
     python -m mjswarm.play --circle 8 --radius 10 --seed 3 --json --no-record
     python -m mjswarm.play task3 --spawn        # watch it fly in a Rerun viewer
     python -m mjswarm.play task3 --viewer       # watch it fly in MuJoCo's viewer, in real time
+    python -m mjswarm.play task5 --fault '{drone: 0, kind: rotor, at: 1.5, rotor: 2, k: 0.0}'
+    python -m mjswarm.play circle12 --random-fault 3   # one fault drawn from seed 3
 
 A scenario is a file or the name of a bundled one (``python -m mjswarm.scenario list``).
 
@@ -27,6 +29,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import yaml
+
 from mjswarm.cli import OneLineParser, bad_input, check_outputs, publish, write_failed
 from mjswarm.compute import ComputeMode, resolve_profile
 from mjswarm.errors import ConfigError
@@ -34,6 +38,7 @@ from mjswarm.live import PassiveViewer, RerunLive, Watches, check_live
 from mjswarm.params import PLANNER_BACKENDS, ParamSet, load_param_file
 from mjswarm.scenario import Scenario, circle_scenario, load_scenario
 from mjswarm.scenario.environment import load_environment
+from mjswarm.scenario.faults import parse_fault, random_fault
 
 if TYPE_CHECKING:  # the mission (MuJoCo, CasADi) is imported only once the input is checked
     from mjswarm.result import MissionResult
@@ -89,6 +94,20 @@ def build_parser() -> OneLineParser:
         type=Path,
         metavar="FILE|NAME",
         help="environment block to fly in (a file, or a bundled one: wind, downwash, all, ...)",
+    )
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="ENTRY",
+        help="inject a fault, an entry of a faults: block in YAML flow style, e.g. "
+        "'{drone: 1, kind: silent, at: 1.0}' (repeatable; added to the scenario's faults)",
+    )
+    p.add_argument(
+        "--random-fault",
+        type=int,
+        metavar="SEED",
+        help="inject one fault whose drone, kind, time and fields are drawn from SEED",
     )
     live = p.add_mutually_exclusive_group()
     live.add_argument(
@@ -157,6 +176,23 @@ def _options(sc: Scenario, args) -> Scenario:
     return sc
 
 
+def _faults(sc: Scenario, args) -> Scenario:
+    """The scenario with the faults of --fault and --random-fault added to its own."""
+    added = []
+    for k, text in enumerate(args.fault):
+        try:
+            raw = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise ConfigError(f"--fault {text!r}: not YAML ({type(err).__name__})") from None
+        added.append(parse_fault(raw, f"--fault[{k}]", sc.n_drones))
+    if args.random_fault is not None:
+        if args.random_fault < 0:
+            raise ConfigError(f"--random-fault: expected a seed >= 0, got {args.random_fault}")
+        v_max = sc.limits.v_max
+        added.append(random_fault(sc.starts, sc.goals, v_max, args.random_fault))
+    return sc.with_faults(sc.faults + tuple(added)) if added else sc
+
+
 def _record_path(sc: Scenario, args) -> Path | None:
     if args.no_record or not sc.recording.enabled and args.record is None:
         return None
@@ -195,6 +231,15 @@ def summary(result: MissionResult, record: Path | None) -> str:
         )
     if r.environment is not None:
         lines.append(f"environment: {', '.join(r.environment)}")
+    for f in (r.faults or {}).get("flown", ()):
+        when = "" if f["time"] is None else f" at {f['time']:.2f} s"
+        lines.append(f"fault: drone {f['drone']} {f['kind']} at {f['at']:g} s → {f['outcome']}"
+                     f"{when} ({f['reason']})")  # fmt: skip
+    if r.faults is not None:
+        lines.append(
+            f"faults: {r.faults['healthy_arrived']}/{len(r.faults['healthy'])} healthy drones "
+            f"at goal, {r.faults['faulty_contacts']} contact(s) with faulty drones"
+        )
     if record is not None:
         lines.append(f"recording: {record}  (review: rerun {record})")
     return "\n".join(lines)
@@ -204,7 +249,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        sc = _options(_scenario(args), args)
+        sc = _faults(_options(_scenario(args), args), args)
         if args.environment is not None:
             sc = sc.with_environment(load_environment(args.environment))
         params: ParamSet | None = load_param_file(args.params) if args.params else None

@@ -21,7 +21,8 @@ Entity tree (N drones, `dNN` = zero-padded drone index)::
     plots/distance_to_goal/dNN, plots/speed/dNN, plots/tracking_error/dNN   m, m/s, m
     plots/thrust/dNN            four series, N per rotor
     plots/planner/{iterations,accepted,compute_ms,cpu_time_ms}/dNN, plots/planner/rejected_total
-    events                      text log: arrivals, rejected plans, resyncs, failures
+    events                      text log: arrivals, rejected plans, resyncs, failures, faults
+    world/drones/dNN/fault      with faults: a red shell on a faulty drone from its fault's time
     world/wind, world/downwash/dNN   with an environment: wind arrow (1 m per m/s) above the
                                 scene, downwash arrows at the drones (DOWNWASH_ARROW m per N)
     plots/environment/{wind,downwash/dNN,force/dNN}   m/s (x, y, z); N (z); N (x, y, z)
@@ -52,6 +53,7 @@ _LEVELS = {
     EventKind.RESYNC: "WARN",
     EventKind.DETOUR: "INFO",
     EventKind.FAILURE: "ERROR",
+    EventKind.FAULT: "WARN",
     EventKind.INFO: "DEBUG",
 }
 _RED = (230, 40, 40, 255)
@@ -110,6 +112,8 @@ def write_recording(path: str | Path, trace: MissionTrace, result: dict[str, Any
         _send_documents(rec, trace, result_json)
         if trace.environment is not None:
             _send_environment(rec, trace)
+        if result.get("faults"):
+            _send_faults(rec, trace, result["faults"]["flown"])
     finally:
         rr.set_strict_mode(strict)
         rec.flush()
@@ -418,6 +422,28 @@ def _send_events(rec: rr.RecordingStream, trace: MissionTrace) -> None:
     levels = [_LEVELS[EventKind(e.kind)] for e in events]
     times = _event_times(trace, np.array([e.time for e in events]), [e.step for e in events])
     rec.send_columns("events", indexes=times, columns=rr.TextLog.columns(text=texts, level=levels))
+
+
+def _send_faults(rec: rr.RecordingStream, trace: MissionTrace, flown: list[dict]) -> None:
+    """Mark each drone from the moment its fault struck: a red shell labelled with the fault."""
+    for f in flown:
+        if not f.get("struck"):
+            continue
+        at = float(f["at"])
+        step = np.interp(at, trace.time, trace.step) if trace.n_samples else 0.0
+        rec.set_time("sim_time", duration=at)
+        rec.set_time("step", sequence=int(np.rint(step)))
+        rec.log(
+            f"world/drones/{drone_entity(int(f['drone']))}/fault",
+            rr.Ellipsoids3D(
+                half_sizes=[[0.6 * trace.d_min] * 3],
+                colors=[_RED],
+                fill_mode="majorwireframe",
+                labels=[f"{f['kind']} fault: {f['outcome']}"],
+                show_labels=True,
+            ),
+        )
+    rec.reset_time()
 
 
 def _send_documents(rec: rr.RecordingStream, trace: MissionTrace, result_json: str) -> None:

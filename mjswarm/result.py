@@ -46,7 +46,7 @@ class MissionResult:
     compute: str  # compute model of the budget (modelled | measured)
     compute_profile: str  # compute profile that charged the iterations (its name)
     success: bool
-    reason: str | None  # collision | crash | deadlock | timeout | wall_limit | error
+    reason: str | None  # collision | crash | deadlock | timeout | wall_limit | error | fault
     detail: str  # one line on what happened
     mission_time: float | None  # s, arrival of the last drone (None unless success)
     arrival_times: tuple[float | None, ...]  # s per drone
@@ -68,10 +68,15 @@ class MissionResult:
     host: str = ""  # the CPU that flew it, "<model> (<SIMD level>)" (mjswarm.host)
     libraries: dict[str, str] | None = None  # versions deciding its bits (host.library_versions)
     code: str = ""  # the code that flew it: git commit or release (mjswarm.host.code_version)
+    # The faults flown and what came of them (mjswarm.faults.FaultFlight.outcome); None: none,
+    # and then absent from to_dict, which stays what it was before faults existed.
+    faults: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable dict (inf separation becomes None)."""
+        """JSON-serialisable dict (inf separation becomes None; no ``faults`` key if None)."""
         out = asdict(self)
+        if self.faults is None:
+            del out["faults"]
         if not math.isfinite(self.min_separation):
             out["min_separation"] = None
         out["arrival_times"] = list(self.arrival_times)

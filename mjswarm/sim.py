@@ -11,6 +11,7 @@ drone's [T, Mx, My, Mz] = A f for the commanded rotor thrusts f. Later parts
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -64,6 +65,11 @@ class Swarm:
             the physics is the same, each step a little slower).
         environment: disturbances (:mod:`mjswarm.environment`): what the controller sees and the
             external forces of each step; None (default) is the undisturbed physics.
+
+    Faults (:mod:`mjswarm.faults`) act through two attributes, None unless a fault is on:
+    ``rotor_scale`` (N, 4), the factor of each commanded rotor thrust that the rotor gives, and
+    ``observer``, a function of the (N, 3) m positions and (N, 3) m/s velocities the controller
+    would see that returns what it sees instead.
     """
 
     def __init__(
@@ -89,6 +95,9 @@ class Swarm:
         self.controller = SE3Controller(self.n, self.vehicle, gains, feedforward)
         self._index_model()
         self.environment = environment
+        self.rotor_scale: np.ndarray | None = None  # (N, 4) thrust factor per rotor (faults)
+        self.observer: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None
+        self.observer = None  # the controller's view of the state under a sensor fault
         n = self.n
         qpos = self.data.qpos.reshape(n, 7)
         qvel = self.data.qvel.reshape(n, 6)
@@ -172,11 +181,12 @@ class Swarm:
         if not isinstance(ref, Reference):
             raise ValueError(f"ref: expected a Reference, got {type(ref).__name__}")
         env = self.environment
-        if env is None:
-            thrusts = self.controller(self._pos, self._vel, self._quat, self._omega, ref)
-        else:
-            pos, vel = env.observe(self._pos, self._vel)
-            thrusts = self.controller(pos, vel, self._quat, self._omega, ref)
+        pos, vel = (self._pos, self._vel) if env is None else env.observe(self._pos, self._vel)
+        if self.observer is not None:
+            pos, vel = self.observer(pos, vel)
+        thrusts = self.controller(pos, vel, self._quat, self._omega, ref)
+        if self.rotor_scale is not None:
+            thrusts = thrusts * self.rotor_scale  # what faulty rotors give of the command
         np.matmul(thrusts, self._alloc_t, out=self._ctrl)  # rotor thrusts → body wrench
         self._thrusts = thrusts
         if env is not None:
@@ -184,6 +194,12 @@ class Swarm:
         mujoco.mj_step(self.model, self.data)
         self.steps += 1
         return thrusts
+
+    def disable_contacts(self, i: int) -> None:
+        """Drone i's geoms collide with nothing from now on (a wreck taken out of the scene)."""
+        geoms = np.flatnonzero(self._geom_drone == i)
+        self.model.geom_contype[geoms] = 0
+        self.model.geom_conaffinity[geoms] = 0
 
     def contacts(self) -> tuple[list[tuple[int, int]], list[int]]:
         """Contacts found in the last step's collision pass.

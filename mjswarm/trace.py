@@ -55,6 +55,7 @@ class EventKind(StrEnum):
     RESYNC = "resync"
     DETOUR = "detour"
     FAILURE = "failure"
+    FAULT = "fault"  # a fault struck, ended, or took its drone out (mjswarm.faults)
     INFO = "info"
 
 

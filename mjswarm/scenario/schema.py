@@ -43,6 +43,7 @@ from mjswarm.scenario.checks import (
     short,
 )
 from mjswarm.scenario.environment import EnvironmentOptions, parse_environment
+from mjswarm.scenario.faults import Fault, check_fault_drones, parse_faults
 from mjswarm.scenario.geometry import assign_base_tasks, check_points
 
 SCENARIO_DIR: Path = data_dir("scenarios")  # the bundled scenarios (mjswarm.resources)
@@ -162,6 +163,7 @@ class Scenario:
     recording: RecordingOptions = field(default_factory=RecordingOptions)
     source: str | None = None  # file it was loaded from (names it in error messages)
     environment: EnvironmentOptions = field(default_factory=EnvironmentOptions)  # off by default
+    faults: tuple[Fault, ...] = ()  # faults injected in flight (mjswarm.faults); none by default
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -200,6 +202,7 @@ class Scenario:
             room = d_min + 2.0 * math.sqrt(2.0) * self.sim.start_jitter
             _check_spacing(starts, room, where, "start", "d_min + 2√2 × simulation.start_jitter")
         self._check_param_coverage(where)
+        self._check_faults(where)
         sensing = self.environment.sensing
         if sensing is not None and self.sim.protocol == Protocol.SEQUENTIAL:
             if sensing.commit_delay > 0 or sensing.commit_drop > 0:
@@ -207,6 +210,15 @@ class Scenario:
                     f"{where}: environment.sensing.commit_delay/commit_drop: expected 0 with "
                     "simulation.protocol sequential (it has no messages to delay or drop)"
                 )
+
+    def _check_faults(self, where: str) -> None:
+        """Faults are Fault entries naming drones of this scenario, one per drone."""
+        faults = tuple(self.faults)
+        for k, f in enumerate(faults):
+            if not isinstance(f, Fault) or not 0 <= f.drone < self.n_drones:
+                raise ConfigError(f"{where}: faults[{k}]: expected a Fault of a drone 0..N-1")
+        check_fault_drones(faults, where)
+        object.__setattr__(self, "faults", faults)
 
     def _check_param_coverage(self, where: str) -> None:
         """A per-task set must cover the base task of every drone that has no own θ."""
@@ -292,6 +304,10 @@ class Scenario:
         """Copy with the ``environment:`` block replaced (an empty one turns every effect off)."""
         return dataclasses.replace(self, environment=environment)
 
+    def with_faults(self, faults: Sequence[Fault]) -> Scenario:
+        """Copy with the ``faults:`` block replaced (empty: no fault); validated."""
+        return dataclasses.replace(self, faults=tuple(faults))
+
     def initial_positions(self) -> np.ndarray:
         """(N, 3) m: starts offset by the seeded start jitter (uniform in x, y), or the starts."""
         if self.sim.start_jitter == 0:
@@ -335,6 +351,8 @@ class Scenario:
             out["recording"] = dataclasses.asdict(self.recording)
         if self.environment.enabled:
             out["environment"] = self.environment.to_dict()
+        if self.faults:
+            out["faults"] = [f.to_dict() for f in self.faults]
         return out
 
 
@@ -386,7 +404,7 @@ def parse_scenario(raw: object, where: str, base_dir: Path | None = None) -> Sce
         ConfigError: naming ``where``, the field path and what was expected.
     """
     top = ["name", "drones", "params", "params_file", "limits", "simulation", "recording",
-           "environment"]  # fmt: skip
+           "environment", "faults"]  # fmt: skip
     check_keys(raw, where, top, required=["drones"])
     assert isinstance(raw, dict)
     name = raw.get("name", Path(where).stem or "scenario")
@@ -436,6 +454,7 @@ def parse_scenario(raw: object, where: str, base_dir: Path | None = None) -> Sce
         )
     recording = _options(raw.get("recording"), where, RecordingOptions, "recording")
     environment = parse_environment(raw.get("environment"), where)
+    faults = parse_faults(raw.get("faults"), where, len(starts))
     return Scenario(
         name=name,
         starts=np.array(starts),
@@ -447,6 +466,7 @@ def parse_scenario(raw: object, where: str, base_dir: Path | None = None) -> Sce
         recording=recording,
         source=where,
         environment=environment,
+        faults=faults,
     )
 
 
