@@ -318,13 +318,14 @@ class FaultFlight:
             i = f.drone
             entry: dict[str, Any] = {**f.to_dict(), "struck": bool(self.struck[i])}
             fate = self.fates.get(i)
-            if arrivals[i] is not None:
+            if not self.struck[i]:
+                entry.update(outcome="not struck", time=None, reason="the mission ended before")
+            elif arrivals[i] is not None:
                 entry.update(outcome="arrived", time=arrivals[i], reason="reached its goal")
             elif fate is not None:
                 entry.update(outcome=fate[0], time=fate[1], reason=fate[2])
             else:
-                entry.update(outcome="flying" if self.struck[i] else "not struck", time=None,
-                             reason="neither arrived nor fell by the end")  # fmt: skip
+                entry.update(outcome="flying", time=None, reason="neither arrived nor fell")
             if f.kind == FaultKind.SILENT:
                 entry["unpublished"] = int(self.unpublished[i])
             flown.append(entry)
