@@ -213,28 +213,23 @@ class _Mission:
         self.last_pos = starts  # (N, 3) m, latest measured positions
         self.progress: list[tuple[float, np.ndarray]] = []
         self.record_path = Path(record_path) if record_path is not None else None
-        self.trace: TraceBuffer | None = None
         self.watch = watch
         self.watch_wall = 0.0  # s of wall clock spent in the watch (not held against the limit)
         self.on_commit: CommitHook | None = None  # told of every commit (run_mission's)
-        if self.record_path is not None or watch is not None:
-            self.trace = TraceBuffer(
-                scenario.name,
-                starts,
-                scenario.goals,
-                self.tasks,
-                path_crossings(scenario.starts, scenario.goals),
-                self.limits.d_min,
-                self.collision_size,
-                scenario.recording.rate_hz,
-            )
+        self._start_trace(starts)
         self.faults = None  # the faults in flight; None (no fault) runs none of their code
         if scenario.faults:
             faults = (scenario.faults, self.swarm, self.collision_size, MAX_TILT_COS, self._event)
             self.faults = FaultFlight(*faults)
-        self.env_trace = None
-        if self.trace is not None and self.env is not None:
-            self.env_trace = EnvironmentBuffer(tuple(scenario.environment.effects()), self.n)
+        self._start_reference()
+        self.last: tuple[int, Any, np.ndarray, float] | None = None  # latest observation
+        self.last_recorded = -1  # step of the latest recorded sample
+        warm_kernels()  # before the clocks: no replan or step pays for loading a kernel
+        self.wall_start = time.monotonic()
+        self.t = 0.0
+
+    def _start_reference(self) -> None:
+        """The controller's reference buffers, sampled from the commits block by block."""
         self.ref = np.zeros((5, self.n, 3))  # position..snap of every commit now, filled in place
         # Validated once: it views self.ref, which only ever holds samples of valid trajectories.
         self.reference = Reference(*self.ref, np.zeros(self.n))
@@ -242,11 +237,19 @@ class _Mission:
         self.ref_block = np.zeros((5, self.n, REFERENCE_BLOCK, 3))
         self.ref_origin = np.full(self.n, -(10**9), dtype=int)  # step at block index 0
         self.ref_fresh_until = -1  # every drone's block covers the steps before this one
-        self.last: tuple[int, Any, np.ndarray, float] | None = None  # latest observation
-        self.last_recorded = -1  # step of the latest recorded sample
-        warm_kernels()  # before the clocks: no replan or step pays for loading a kernel
-        self.wall_start = time.monotonic()
-        self.t = 0.0
+
+    def _start_trace(self, starts: np.ndarray) -> None:
+        """The buffers of the recording or the watch, from the (N, 3) m starts flown (or None)."""
+        sc = self.sc
+        self.trace: TraceBuffer | None = None
+        self.env_trace: EnvironmentBuffer | None = None
+        if self.record_path is None and self.watch is None:
+            return
+        crossings = path_crossings(sc.starts, sc.goals)
+        scene = (sc.name, starts, sc.goals, self.tasks, crossings, self.limits.d_min)
+        self.trace = TraceBuffer(*scene, self.collision_size, sc.recording.rate_hz)
+        if self.env is not None:
+            self.env_trace = EnvironmentBuffer(tuple(sc.environment.effects()), self.n)
 
     # ------------------------------------------------------------------ main loop
     def run(self) -> MissionResult:
