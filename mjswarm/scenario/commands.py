@@ -21,6 +21,7 @@ def _describe(sc: Scenario) -> str:
             f"  drone {k}: ({s[0]:.2f}, {s[1]:.2f}, {s[2]:.2f}) -> ({g[0]:.2f}, {g[1]:.2f}, "
             f"{g[2]:.2f})  crossings {counts[k]}  task {tasks[k]}"
         )
+    lines += [f"  fault: {f.describe()}" for f in sc.faults]
     return "\n".join(lines)
 
 
