@@ -15,8 +15,10 @@ it holds are not flown again), so it can be run in chunks (``--missions`` counts
 Prints per fault kind: missions, healthy drones at their goals, missions in which every healthy
 drone arrived (success), collisions among healthy drones, missions with a contact with the faulty
 drone, deadlocks, other failures, the worst separation among healthy drones and from the faulty
-one, and the extra mission time (time of the last healthy arrival minus the mission time without
-the fault, over the missions where both succeeded); ends with one JSON line.
+one, and the extra mission time of the healthy drones (their last arrival with the fault minus
+the last arrival of the same drones without it, over the missions where both succeeded: mean,
+median, max, the share of missions where it is > 0) and the mean delay of a healthy drone's own
+arrival; ends with one JSON line.
 """
 
 from __future__ import annotations
@@ -83,6 +85,9 @@ def fly(job: dict) -> dict:
         "reason": res.reason,
         "detail": res.detail[:200],
         "healthy": len(f.get("healthy", [])),
+        "healthy_ids": f.get("healthy", []),
+        "arrivals": list(res.arrival_times),
+        "base_arrivals": list(base.arrival_times),
         "healthy_arrived": f.get("healthy_arrived"),
         "healthy_time": f.get("healthy_time"),
         "healthy_min_separation": f.get("healthy_min_separation"),
@@ -113,7 +118,9 @@ def summarise(rows: list[dict]) -> list[dict]:
         if not rs:
             continue
         both = [r for r in rs if r["success"] and r["base_success"] and r["healthy_time"]]
-        extra = [r["healthy_time"] - r["base_time"] for r in both]
+        extra = [r["healthy_time"] - max(r["base_arrivals"][i] for i in r["healthy_ids"])
+                 for r in both]  # fmt: skip
+        delays = [r["arrivals"][i] - r["base_arrivals"][i] for r in both for i in r["healthy_ids"]]
         coll = sum(r["reason"] == "collision" for r in rs)
         dead = sum(r["reason"] == "deadlock" for r in rs)
         out.append({
@@ -135,6 +142,8 @@ def summarise(rows: list[dict]) -> list[dict]:
             "extra_time_mean": statistics.fmean(extra) if extra else None,
             "extra_time_median": statistics.median(extra) if extra else None,
             "extra_time_max": max(extra) if extra else None,
+            "delayed_share": sum(x > 1e-9 for x in extra) / len(extra) if extra else None,
+            "drone_delay_mean": statistics.fmean(delays) if delays else None,
         })  # fmt: skip
     return out
 
@@ -148,7 +157,8 @@ def table(summary: list[dict], markdown: bool = False) -> str:
     head = ["fault", "missions", "healthy at goal", "success", "healthy-healthy coll.",
             "missions with faulty contact", "deadlocks", "other fail.",
             "faulty drone arrived/fell/held/flying", "min sep healthy (m)",
-            "min sep to faulty (m)", "extra time mean / median (s)"]  # fmt: skip
+            "min sep to faulty (m)", "extra time mean / median / max (s)", "later",
+            "delay per healthy drone (s)"]  # fmt: skip
     lines = []
     for s in summary:
         share = s["healthy_at_goal"] / s["healthy"] if s["healthy"] else math.nan
@@ -159,7 +169,9 @@ def table(summary: list[dict], markdown: bool = False) -> str:
             "/".join(str(s["outcomes"][o]) for o in OUTCOMES[:4]),
             _f(s["healthy_min_separation"], ".3f"),
             _f(s["faulty_min_separation"], ".3f"),
-            f"{_f(s['extra_time_mean'], '+.2f')} / {_f(s['extra_time_median'], '+.2f')}",
+            f"{_f(s['extra_time_mean'], '+.2f')} / {_f(s['extra_time_median'], '+.2f')} / "
+            f"{_f(s['extra_time_max'], '+.2f')}",
+            _f(s["delayed_share"], ".0%"), _f(s["drone_delay_mean"], "+.3f"),
         ])  # fmt: skip
     if markdown:
         rows = [head, ["---"] * len(head), *lines]
