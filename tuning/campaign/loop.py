@@ -375,6 +375,7 @@ class Campaign:
             record_path=record,
             wall_limit=self.settings.eval_timeout,
             environment=self.settings.environment,
+            faults=self.settings.faults,
             compute=self.settings.compute,
             compute_profile=self.settings.compute_profile,
         )

@@ -70,6 +70,7 @@ class EvalSpec:
     wall_limit: float | None = None  # s, per-evaluation wall-clock limit
     payload: Any = None  # picklable job for objectives of the form fn(payload) (e.g. evaluation)
     environment: dict[str, Any] | None = None  # environment block (mission objectives); None: off
+    faults: bool = False  # one random fault from the mission seed (mission objectives; robust θ)
     compute: str = "modelled"  # compute model of a mission (mjswarm.compute.ComputeMode)
     compute_profile: str | None = None  # compute profile name or file; None: the shipped default
 
@@ -171,21 +172,27 @@ def evaluate_mission(
     environment: dict[str, Any] | None = None,
     compute: str = "modelled",
     compute_profile: str | None = None,
+    faults: bool = False,
 ) -> dict[str, Any]:
     """One real mission of base task ``task`` with every drone at θ (MissionResult dict).
 
     ``planner``: the ATOMICA backend (None: the scenario's default, DEFAULT_BACKEND);
-    ``compute``, ``compute_profile``: the compute model of the budget (mjswarm.compute).
+    ``compute``, ``compute_profile``: the compute model of the budget (mjswarm.compute);
+    ``faults``: fly it with one fault drawn from ``seed`` (mjswarm.scenario.faults.random_fault).
     """
     from mjswarm.mission import run_mission  # lazy: tuning imports without MuJoCo
     from mjswarm.scenario import base_task
     from mjswarm.scenario.environment import parse_environment
+    from mjswarm.scenario.faults import random_fault
 
     scenario = base_task(task).with_options(compute=compute, compute_profile=compute_profile)
     if planner is not None:
         scenario = scenario.with_options(planner=planner)
     if environment is not None:
         scenario = scenario.with_environment(parse_environment(environment, "environment"))
+    if faults:
+        drawn = random_fault(scenario.starts, scenario.goals, scenario.limits.v_max, seed)
+        scenario = scenario.with_faults([drawn])
     result = run_mission(scenario, params, seed, record_path=record_path, wall_limit=wall_limit)
     return result.to_dict()
 
@@ -204,7 +211,7 @@ def _with_planner(planner: str) -> Callable[..., dict[str, Any]]:
     ) -> dict[str, Any]:
         return evaluate_mission(
             params, task, seed, record_path, wall_limit, planner, environment, **compute
-        )
+        )  # compute: compute, compute_profile and faults, by name
 
     evaluate.__doc__ = f"One base-task mission with the {planner} backend (mission-{planner})."
     return evaluate
@@ -235,6 +242,7 @@ def run_spec(spec: EvalSpec) -> EvalRecord:
             raw = func(spec.payload)
         elif is_mission(spec.objective):
             env = {} if spec.environment is None else {"environment": spec.environment}
+            env.update({"faults": True} if spec.faults else {})
             compute = {"compute": spec.compute, "compute_profile": spec.compute_profile}
             raw = func(*args, wall_limit=spec.wall_limit, **env, **compute)
         else:

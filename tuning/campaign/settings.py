@@ -50,6 +50,7 @@ class Settings:
     recommend: str = "average"  # random: which parameter file (average: shared, single: per task)
     eval_timeout: float | None = None  # s, per-evaluation wall-clock limit
     environment: dict[str, Any] | None = None  # environment block tuned under; None: undisturbed
+    faults: bool = False  # every mission flies one random fault from its seed (robust tuning)
     compute: str = "modelled"  # compute model of the missions (mjswarm.compute.ComputeMode)
     compute_profile: str | None = None  # profile name or file (None: the shipped default)
     confirm: int = CONFIRM_CANDIDATES  # candidates flown to confirm the recommendation (0: none)
@@ -115,6 +116,8 @@ class Settings:
             if not is_mission(self.objective):
                 raise ConfigError("--environment: only with the mission objectives")
             parse_environment(self.environment, "--environment")
+        if self.faults and not is_mission(self.objective):
+            raise ConfigError("--faults: only with the mission objectives")
         if self.compute not in tuple(ComputeMode):
             modes = ", ".join(m.value for m in ComputeMode)
             raise ConfigError(f"--compute: expected one of {modes}, got {self.compute!r}")
@@ -167,6 +170,8 @@ class Settings:
             out.pop(key)
         if self.environment is None:
             out.pop("environment")  # studies from before the option resume unchanged
+        if not self.faults:
+            out.pop("faults")  # studies from before the option resume unchanged
         if "overlap" in out:
             out["overlap"] = self.rounds_ahead  # stored true equals 1 on comparison (resume)
         if "fit_method" in out:

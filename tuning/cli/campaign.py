@@ -142,6 +142,12 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--environment", type=Path, help="environment block file to tune under")
+    p.add_argument(
+        "--faults",
+        action="store_true",
+        help="score θ under faults: every mission flies one random fault drawn from its seed "
+        "(docs/flying.md#faults-in-flight); not the default",
+    )
     add_compute_flags(p)
     add_watch_flags(p)
     return p
@@ -187,6 +193,7 @@ def campaign_main(approach: Approach | str, argv: Sequence[str] | None = None) -
             environment=None
             if args.environment is None
             else load_environment(args.environment).to_dict(),
+            faults=args.faults,
             compute=args.compute,
             compute_profile=compute_profile_spec(args.compute_profile),
             confirm=args.confirm,

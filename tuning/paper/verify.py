@@ -104,6 +104,7 @@ def campaign_missions(path: Path, folder: Path) -> list[Stored]:
             spec = EvalSpec(idx, {"m": m, "T": T, "delta_opt": delta}, task, seed,
                             objective=objective, wall_limit=wall_limit,
                             environment=settings.get("environment"),
+                            faults=bool(settings.get("faults", False)),
                             compute=settings.get("compute", "modelled"),
                             compute_profile=profile)  # fmt: skip
             out.append(Stored(name, f"{name} task {task}", spec, json.loads(result)))
