@@ -151,8 +151,8 @@ class FaultFlight:
                 self.healthy_min = min(self.healthy_min, float(_pair_distances(pos[healthy]).min()))
 
     # ------------------------------------------------------------------ planning
-    def silenced(self, i: int, t: float) -> bool:
-        """True if drone i's publication at t (s) reaches no one (it is then counted)."""
+    def silenced(self, i: int) -> bool:
+        """True if drone i's publication now reaches no one (it is then counted)."""
         if not self.silent[i]:
             return False
         self.unpublished[i] += 1

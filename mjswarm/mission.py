@@ -426,7 +426,7 @@ class _Mission:
         pend = d.pending
         assert pend is not None
         d.pending = None
-        if self.faults is not None and self.faults.silenced(i, self.t):
+        if self.faults is not None and self.faults.silenced(i):
             d.next_plan = self.due[i] = pend.t_s  # lost on the way: keeps its commit
             return
         rejected = False
