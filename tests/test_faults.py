@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_record import _temporal
+from test_record import _rrd_verify, _temporal
 
 from mjswarm.mission import run_mission
 from mjswarm.record import drone_entity
@@ -198,3 +198,5 @@ def test_the_recording_marks_the_faulty_drone_from_the_time_of_its_fault(tmp_pat
     assert labels == []
     _, _, texts = _temporal(path, "/events", "TextLog:text")
     assert any("[fault]" in str(t) and "struck" in str(t) for t in texts)
+    out = _rrd_verify(path)
+    assert out.returncode == 0, out.stderr
