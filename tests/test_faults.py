@@ -53,6 +53,33 @@ def commits_of(sc: Scenario) -> tuple[MissionResult, list[tuple[int, float]]]:
     return res, log
 
 
+def commit_log(sc: Scenario) -> tuple[MissionResult, list[tuple[int, float, float, bytes]]]:
+    """The mission and every commit published: (drone, time s, t_s s, its samples' bytes)."""
+    log: list[tuple[int, float, float, bytes]] = []
+
+    def hook(i: int, t: float, t_s: float, commit: Any) -> None:
+        points = commit.sample(np.linspace(t_s, t_s + 2.0, 9), 0)[0]
+        log.append((i, t, t_s, points.tobytes()))
+
+    return run_mission(sc, on_commit=hook), log
+
+
+def test_a_sensor_offset_changes_no_commit_of_any_drone() -> None:
+    fault = {"drone": 2, "kind": "sensor", "at": 1.0, "mode": "offset",
+             "offset": [0.15, -0.1, 0.0], "duration": 1.5}  # fmt: skip
+    _, with_fault = commit_log(with_faults(base_task(4), fault))
+    assert with_fault == commit_log(base_task(4))[1]  # plans start from commits, not estimates
+
+
+def test_a_dead_rotor_changes_no_commit_until_its_drone_falls() -> None:
+    fault = {"drone": 0, "kind": "rotor", "at": 1.0, "rotor": 2, "k": 0.0}
+    res, with_fault = commit_log(with_faults(base_task(4), fault))
+    fell = res.faults["flown"][0]["time"]
+    _, without = commit_log(base_task(4))
+    assert [c for c in with_fault if c[1] < fell] == [c for c in without if c[1] < fell]
+    assert with_fault != without
+
+
 def test_a_rotor_fault_with_k_one_flies_the_same_bits_as_no_fault() -> None:
     sc = base_task(4)
     fault = {"drone": 0, "kind": "rotor", "at": 1.0, "rotor": 2, "k": 1.0}
