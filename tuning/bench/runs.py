@@ -7,8 +7,10 @@ so a killed run resumes. Optuna's samplers run ask-and-tell on the same rows: ``
 the average objective (one trial = one θ flown on every task, its value the mean over the tasks),
 ``tpe-single``/``gp-single`` one study per task (trials interleaved over the tasks). Optuna is
 given the grid itself (``suggest_float(..., step=...)``), so its model, like the campaigns', sees
-the θ that was looked up. A failed row counts for Optuna as the campaign's failure reward would:
-slightly worse than the worst success that study has seen on the task (:func:`penalty_from`).
+the θ that was looked up. Ax runs the same two ways (``ax``, ``ax-single``, an optional extra:
+:mod:`tuning.bench.axruns`), its proposals snapped to the grid. A failed row counts for Optuna
+and Ax as the campaign's failure reward would: slightly worse than the worst success that study
+has seen on the task (:func:`penalty_from`).
 
 Every run returns a :class:`RunResult`: after each evaluation the oracle regrets (shared and per
 task, :class:`tuning.tabular.truth.Truth`) and the CPU charged so far (the rows' recorded mission
@@ -29,6 +31,7 @@ import numpy as np
 
 from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams, parse_param_set
 from tuning.campaign.objective import penalty_from
+from tuning.tabular.data import Table
 from tuning.tabular.objective import table_of
 from tuning.tabular.truth import Truth
 
@@ -40,11 +43,13 @@ APPROACHES: dict[str, tuple[str, dict[str, Any]]] = {
     "random": ("shared", {"campaign": "random", "recommend": "average"}),
     "tpe": ("shared", {"optuna": "tpe"}),
     "gp": ("shared", {"optuna": "gp"}),
+    "ax": ("shared", {"ax": True}),
     "single": ("per-task", {"campaign": "single", "model": "mtgp"}),
     "single-independent": ("per-task", {"campaign": "single", "model": "independent"}),
     "random-single": ("per-task", {"campaign": "random", "recommend": "single"}),
     "tpe-single": ("per-task", {"optuna": "tpe", "per_task": True}),
     "gp-single": ("per-task", {"optuna": "gp", "per_task": True}),
+    "ax-single": ("per-task", {"ax": True, "per_task": True}),
 }
 
 
@@ -105,9 +110,13 @@ class RunResult:
 
 
 def check_approach(name: str) -> None:
-    """ValueError unless ``name`` is a benchmark approach."""
+    """ValueError unless ``name`` is a benchmark approach; ConfigError if its extra is missing."""
     if name not in APPROACHES:
         raise ValueError(f"--approaches: expected some of {', '.join(APPROACHES)}, got {name!r}")
+    if "ax" in APPROACHES[name][1]:
+        from tuning.bench.axruns import require
+
+        require(name)
 
 
 def inference_regret(truth: Truth, family: str, recommended: dict[str, Any]) -> float:
@@ -129,6 +138,10 @@ def run(spec: RunSpec, studies: Path) -> RunResult:
     wall0 = time.perf_counter()
     if "campaign" in how:
         evals, cpu, recommended, mission, decision = _campaign(spec, how, studies)
+    elif "ax" in how:
+        from tuning.bench.axruns import run_ax  # the optional extra: only when an Ax run runs
+
+        evals, cpu, recommended, mission, decision = run_ax(spec, how, truth)
     else:
         evals, cpu, recommended, mission, decision = _optuna(spec, how, truth)
     shared, per_task = truth.oracle_traces(evals)
@@ -241,15 +254,11 @@ def _optuna(
             params = grid.nearest(PlannerParams(m=m, T=t_h, delta_opt=delta))
             values = []
             for k, task in enumerate(tasks if g is None else [g]):
-                row = table.row(params, task)
-                if row["success"]:
-                    seen[task].append(-row["mission_time"])
-                    values.append(row["mission_time"])
-                else:
-                    values.append(-_penalty(seen, task))
+                value, cpu = look_up(table, params, task, seen)
+                values.append(value)
                 evals.append((params, task))
-                charged.append(row["cpu_s"] + (spent if k == 0 else 0.0))
-                mission += row["cpu_s"]
+                charged.append(cpu + (spent if k == 0 else 0.0))
+                mission += cpu
             c1 = time.process_time()
             studies[g].tell(trial, float(np.mean(values)))
             spent += time.process_time() - c1
@@ -259,6 +268,21 @@ def _optuna(
     else:
         recommended = {"params": _best(studies[None])}
     return evals, np.cumsum(charged), recommended, mission, decision
+
+
+def look_up(
+    table: Table, params: PlannerParams, task: int, seen: dict[int, list[float]]
+) -> tuple[float, float]:
+    """The row of grid point θ on ``task``: its value (s; a failure the penalty) and CPU (s).
+
+    A success is its mission time, and its reward joins ``seen`` (the successes per task); a
+    failure is minus the campaigns' failure reward on the successes seen so far (:func:`_penalty`).
+    """
+    row = table.row(params, task)
+    if row["success"]:
+        seen[task].append(-row["mission_time"])
+        return float(row["mission_time"]), float(row["cpu_s"])
+    return -_penalty(seen, task), float(row["cpu_s"])
 
 
 def _penalty(seen: dict[int, list[float]], task: int) -> float:
