@@ -24,9 +24,9 @@ HAS_AX = importlib.util.find_spec("ax") is not None
 def _ax(table, approach, seed, budget):
     from tuning.bench.axruns import run_ax
 
-    spec = RunSpec(approach, seed, budget, str(table), init_per_task=2)
     truth = Truth(table_of(table))
-    evals, cpu, recommended, _, decision = run_ax(spec, APPROACHES[approach][1], truth)
+    per_task = APPROACHES[approach][0] == "per-task"
+    evals, _, recommended, _, decision = run_ax(approach, seed, budget, per_task, truth)
     return evals, recommended, truth, decision
 
 

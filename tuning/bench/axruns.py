@@ -7,7 +7,7 @@ BoTorch's modular BO with its default surrogate and acquisition). ``ax`` has the
 Ax trial is one θ flown on every task of the table, its value the mean mission time (s) over the
 tasks; ``ax-single`` runs one Ax experiment per task, trials interleaved over the tasks (as
 ``tpe-single``). A failed row counts as the campaigns' failure reward would, slightly worse than
-the worst success seen on that task (:func:`tuning.bench.runs.look_up`). Ax minimises the value.
+the worst success seen on that task (:func:`tuning.bench.lookup.look_up`). Ax minimises the value.
 
 Search space: m an integer range parameter over the grid's m values, T and δ_opt float range
 parameters over the domain (s). Each proposal is snapped by the table's nearest-grid rule
@@ -36,7 +36,7 @@ import numpy as np
 
 from mjswarm.errors import ConfigError
 from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams
-from tuning.bench.runs import Evaluations, RunSpec, look_up
+from tuning.bench.lookup import Evaluations, look_up
 from tuning.tabular.data import Table
 from tuning.tabular.grid import Grid
 from tuning.tabular.truth import Truth
@@ -106,20 +106,24 @@ def best(client: Any, grid: Grid, seed: int) -> dict[str, float]:
 
 
 def run_ax(
-    spec: RunSpec, how: dict[str, Any], truth: Truth
+    key: str, seed: int, budget: int, per_task: bool, truth: Truth
 ) -> tuple[Evaluations, np.ndarray, dict[str, Any], float, float]:
-    """Evaluations, cumulative CPU (s), recommendation, mission and decision CPU (s) of a run."""
+    """One run of ``budget`` evaluations on the table of ``truth``, named ``key``.
+
+    Returns:
+        The evaluations (θ, task), the cumulative CPU charged after each (s), the recommendation
+        (parameter-file form), the mission CPU and the decision CPU (s).
+    """
     table: Table = truth.table
     tasks, grid = table.tasks, table.grid
-    per_task = bool(how.get("per_task"))
     groups = list(tasks) if per_task else [None]
-    seeds = {g: spec.seed * 7 + i for i, g in enumerate(groups)}
-    clients = {g: _client(grid, seeds[g], f"{spec.key}/{g}") for g in groups}
+    seeds = {g: seed * 7 + i for i, g in enumerate(groups)}
+    clients = {g: _client(grid, seeds[g], f"{key}/{g}") for g in groups}
     seen: dict[int, list[float]] = {t: [] for t in tasks}  # rewards of successes per task
     evals: Evaluations = []
     charged: list[float] = []
     decision = mission = 0.0
-    for _ in range(spec.budget // len(tasks)):
+    for _ in range(budget // len(tasks)):
         for g in groups:
             c0 = time.process_time()
             index, params = ask(clients[g], grid)

@@ -10,7 +10,7 @@ given the grid itself (``suggest_float(..., step=...)``), so its model, like the
 the θ that was looked up. Ax runs the same two ways (``ax``, ``ax-single``, an optional extra:
 :mod:`tuning.bench.axruns`), its proposals snapped to the grid. A failed row counts for Optuna
 and Ax as the campaign's failure reward would: slightly worse than the worst success that study
-has seen on the task (:func:`penalty_from`).
+has seen on the task (:func:`tuning.bench.lookup.look_up`).
 
 Every run returns a :class:`RunResult`: after each evaluation the oracle regrets (shared and per
 task, :class:`tuning.tabular.truth.Truth`) and the CPU charged so far (the rows' recorded mission
@@ -30,8 +30,7 @@ from typing import Any
 import numpy as np
 
 from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams, parse_param_set
-from tuning.campaign.objective import penalty_from
-from tuning.tabular.data import Table
+from tuning.bench.lookup import Evaluations, look_up
 from tuning.tabular.objective import table_of
 from tuning.tabular.truth import Truth
 
@@ -141,7 +140,9 @@ def run(spec: RunSpec, studies: Path) -> RunResult:
     elif "ax" in how:
         from tuning.bench.axruns import run_ax  # the optional extra: only when an Ax run runs
 
-        evals, cpu, recommended, mission, decision = run_ax(spec, how, truth)
+        per_task = bool(how.get("per_task"))
+        evals, cpu, recommended, mission, decision = run_ax(spec.key, spec.seed, spec.budget,
+                                                            per_task, truth)  # fmt: skip
     else:
         evals, cpu, recommended, mission, decision = _optuna(spec, how, truth)
     shared, per_task = truth.oracle_traces(evals)
@@ -161,9 +162,6 @@ def run(spec: RunSpec, studies: Path) -> RunResult:
         decision_cpu_s=decision,
         wall_s=time.perf_counter() - wall0,
     )
-
-
-Evaluations = list[tuple[PlannerParams, int]]
 
 
 def _campaign(
@@ -268,30 +266,6 @@ def _optuna(
     else:
         recommended = {"params": _best(studies[None])}
     return evals, np.cumsum(charged), recommended, mission, decision
-
-
-def look_up(
-    table: Table, params: PlannerParams, task: int, seen: dict[int, list[float]]
-) -> tuple[float, float]:
-    """The row of grid point θ on ``task``: its value (s; a failure the penalty) and CPU (s).
-
-    A success is its mission time, and its reward joins ``seen`` (the successes per task); a
-    failure is minus the campaigns' failure reward on the successes seen so far (:func:`_penalty`).
-    """
-    row = table.row(params, task)
-    if row["success"]:
-        seen[task].append(-row["mission_time"])
-        return float(row["mission_time"]), float(row["cpu_s"])
-    return -_penalty(seen, task), float(row["cpu_s"])
-
-
-def _penalty(seen: dict[int, list[float]], task: int) -> float:
-    """The failure reward on ``task``: the campaigns' rule on the successes seen so far."""
-    own = penalty_from(seen[task])
-    if own is not None:
-        return own
-    every = [r for v in seen.values() for r in v]
-    return penalty_from(every) if every else -100.0
 
 
 def _best(study: Any) -> dict[str, float]:
