@@ -19,7 +19,15 @@ PACKAGES = ("mjswarm", "tuning")
 ENTRY_POINTS = {
     f"tuning.{c}"
     for c in (
-        "average", "single", "random", "evaluate", "reproduce", "export", "table", "benchmark",
+        "average",
+        "single",
+        "random",
+        "tpe",
+        "evaluate",
+        "reproduce",
+        "export",
+        "table",
+        "benchmark",
     )  # fmt: skip
 }
 

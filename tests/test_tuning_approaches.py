@@ -24,6 +24,7 @@ CASES = [
     ("average", "independent"),
     ("single", "mtgp"),
     ("random", "mtgp"),
+    ("tpe", "mtgp"),
 ]
 
 
@@ -57,7 +58,7 @@ def test_every_campaign_approach_is_in_the_contract_suite():
 def test_the_registry_names_each_approach_by_its_own_name(case):
     approach, settings = case
     assert approach.name == settings.approach
-    assert isinstance(approach.uses_model, bool)
+    assert isinstance(approach.uses_model, bool) and isinstance(approach.uses_data, bool)
 
 
 def test_the_design_covers_every_task_equally_and_is_deterministic(case):

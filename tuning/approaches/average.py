@@ -93,6 +93,7 @@ class AverageApproach:
 
     name = "average"
     uses_model = True
+    uses_data = True
 
     def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
         """The Latin-hypercube initial design."""

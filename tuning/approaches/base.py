@@ -1,4 +1,4 @@
-"""The approach protocol: what an approach (average, single-task, random) gives the campaign loop.
+"""The approach protocol: what an approach (average, single-task, random, TPE) gives the loop.
 
 The loop (:mod:`tuning.campaign.loop`) knows an approach only through :class:`Approach`: the
 initial design, the budget per iteration, the batch size, the next points from the model and the
@@ -42,6 +42,7 @@ class Approach(Protocol):
 
     name: str
     uses_model: bool  # False: propose and recommend get model None
+    uses_data: bool  # False: proposals draw on no data, so every round is decided at once
 
     def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
         """Round 0: (θ, base task) pairs."""

@@ -44,6 +44,7 @@ class RandomApproach:
 
     name = "random"
     uses_model = False
+    uses_data = False
 
     def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
         """``init_per_task`` random θ, each on every task."""

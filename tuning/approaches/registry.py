@@ -24,4 +24,8 @@ def make_approach(name: str) -> Approach:
         from tuning.approaches.random import RandomApproach
 
         return RandomApproach()
+    if name == "tpe":
+        from tuning.approaches.tpe import TPEApproach
+
+        return TPEApproach()
     raise ValueError(f"approach: expected one of {', '.join(APPROACHES)}, got {name!r}")

@@ -45,6 +45,7 @@ class SingleTaskApproach:
 
     name = "single"
     uses_model = True
+    uses_data = True
 
     def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
         """The Latin-hypercube initial design."""

@@ -40,6 +40,7 @@ APPROACHES: dict[str, tuple[str, dict[str, Any]]] = {
     "average": ("shared", {"campaign": "average", "model": "mtgp"}),
     "average-independent": ("shared", {"campaign": "average", "model": "independent"}),
     "random": ("shared", {"campaign": "random", "recommend": "average"}),
+    "tpe-campaign": ("shared", {"campaign": "tpe"}),
     "tpe": ("shared", {"optuna": "tpe"}),
     "gp": ("shared", {"optuna": "gp"}),
     "ax": ("shared", {"ax": True}),

@@ -280,7 +280,7 @@ class _Rounds:
         remaining = c._total() - len(evals)
         self.spent = remaining <= 0
         # Round 1 sees the whole design. Random search decides from no data: all its rounds at once.
-        ahead = min(c.settings.rounds_ahead, last) if c.approach.uses_model else last + 1
+        ahead = min(c.settings.rounds_ahead, last) if c.approach.uses_data else last + 1
         seen = [e for e in evals if e.round <= last - ahead]
         if self.spent or any(e.record is None for e in seen):
             return

@@ -19,7 +19,7 @@ from mjswarm.scenario.environment import parse_environment
 from tuning.campaign.objective import is_mission, is_table, planner_of, resolve, table_file
 
 STUDIES_DIR = Path("studies")  # default storage folder, relative to where the command runs
-APPROACHES = ("average", "single", "random")
+APPROACHES = ("average", "single", "random", "tpe")
 CONFIRM_CANDIDATES = 4  # θ flown per recommendation group at the end (tuning.campaign.confirm)
 MODELS = ("mtgp", "independent")  # = tuning.model.MODELS, which imports torch (a test checks)
 FIT_METHODS = ("dense", "autograd")  # = tuning.model.FIT_METHODS (a test checks)
@@ -32,7 +32,7 @@ NEW_OVERLAP = 1  # rounds a new study decides ahead (stored studies: their own, 
 class Settings:
     """Everything that fixes a study's decisions (stored; a resume must match it exactly)."""
 
-    approach: str  # "average", "single" or "random"
+    approach: str  # "average", "single", "random" or "tpe"
     tasks: tuple[int, ...] = tuple(range(N_BASE_TASKS))  # base tasks tuned over
     init_per_task: int = 18  # initial design points per task
     rank: int = 2  # ICM rank
@@ -92,6 +92,8 @@ class Settings:
             raise ConfigError(f"--model: expected one of {', '.join(MODELS)}, got {self.model!r}")
         if self.recommend not in ("average", "single"):
             raise ConfigError(f"--recommend: expected average or single, got {self.recommend!r}")
+        if self.approach == "tpe" and self.recommend != "average":
+            raise ConfigError("--recommend: TPE recommends one θ for every task (average)")
         if not (math.isfinite(self.refit_z) and self.refit_z > 0):
             raise ConfigError(f"--refit-z: expected a finite number > 0, got {self.refit_z}")
         if not (math.isfinite(self.beta_scale) and self.beta_scale > 0):
@@ -161,6 +163,10 @@ class Settings:
             "random": (
                 "beta_scale", "batch", "model", "overlap", "refit_z", "fit_maxiter", "polish",
                 "rank", "fit_method",
+            ),
+            "tpe": (
+                "beta_scale", "batch", "model", "refit_z", "fit_maxiter", "polish", "rank",
+                "fit_method", "recommend",
             ),
         }[self.approach]  # fmt: skip
         for key in unused:

@@ -1,4 +1,4 @@
-"""Command line of the campaigns: ``python -m tuning.average`` / ``single`` / ``random``.
+"""Command line of the campaigns: ``python -m tuning.average`` / ``single`` / ``random`` / ``tpe``.
 
 Parsing and reporting only; the logic they drive lives in :mod:`tuning.campaign.loop` and the
 approaches. Bad input is one line on stderr and exit status 2, found before torch is imported: the
@@ -45,6 +45,9 @@ if TYPE_CHECKING:
     from tuning.approaches.base import Approach
 
 
+DESCRIPTIONS = {"random": "random search", "tpe": "Optuna's TPE"}  # the others: multi-task BO
+
+
 def _tasks(text: str) -> tuple[int, ...]:
     try:
         return tuple(int(v) for v in text.replace(",", " ").split())
@@ -53,10 +56,10 @@ def _tasks(text: str) -> tuple[int, ...]:
 
 
 def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
-    """The CLI shared by ``python -m tuning.average``, ``tuning.single`` and ``tuning.random``."""
+    """The CLI of ``python -m tuning.average``, ``single``, ``random`` and ``tpe``."""
     p = OneLineParser(
         prog=prog,
-        description=("random search" if approach == "random" else f"{approach} multi-task BO")
+        description=DESCRIPTIONS.get(approach, f"{approach} multi-task BO")
         + " of ATOMICA's θ = (m, T, δ_opt)",
         formatter_class=DefaultsHelpFormatter,
     )
@@ -74,7 +77,7 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
         "--iterations",
         type=int,
         default=350,
-        help="budget after the design (average, random: evaluations; single: rounds)",
+        help="budget after the design (average, random, tpe: evaluations; single: rounds)",
     )
     p.add_argument("--init-per-task", type=int, default=18, help="initial points per task")
     p.add_argument("--rank", type=int, default=2, help="ICM task-covariance rank")
