@@ -19,10 +19,12 @@ a θ that was looked up, as for the campaigns and Optuna.
 
 Recommendation: ``Client.get_best_parameterization()`` with model predictions (Ax ranks its
 evaluated arms by its model, or by the raw values when its cross-validation finds the model fit
-poor), mapped to the grid by the same rule (it is a grid point already: only grid points have
-data). The run's seed is the Client's ``random_seed`` (Ax generates every trial under it; the
-best-point call runs under it too), so the same seed gives the same trials. The decision CPU is
-the process time (s) of the calls to Ax, as for Optuna.
+poor), mapped to the grid by the same rule (it is a grid point already: only grid points have data).
+Ax ranks with the model it fitted for its last proposal, so the last trial's value is not in it
+(Ax's own benchmarks score their inference trace the same way). The run's seed is the Client's
+``random_seed`` (Ax generates every trial under it; the best-point call runs under it too), so the
+same seed gives the same trials. The decision CPU is the process time (s) of the calls to Ax, as for
+Optuna.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The campaign loop shared by the approaches (average, single-task, random; DESIGN §9).
+"""The campaign loop shared by the approaches (average, single-task, random, TPE; DESIGN §9).
 
 A campaign is a deterministic sequence of rounds. Round 0 is the initial design; every later round
 is one *decision*: build the GP from stored evaluations, let the approach propose a batch, store the
@@ -316,7 +316,7 @@ class Campaign:
     """One study run to its budget with an executor; see the module docstring.
 
     Args:
-        approach: the approach (average, single or random).
+        approach: the approach (average, single, random or tpe).
         settings: study settings.
         storage: SQLite file.
         study: study name.

@@ -44,7 +44,7 @@ def parser() -> argparse.ArgumentParser:
     p = OneLineParser(
         prog=PROG,
         formatter_class=DefaultsHelpFormatter,
-        description="approaches and Optuna samplers on a tabulated objective",
+        description="approaches, Optuna's samplers and Ax on a tabulated objective",
     )
     p.add_argument("--table", type=Path, required=True, help="table file (.db or .csv.gz)")
     p.add_argument("--out", type=Path, required=True, help="results folder; report DIR.md")
