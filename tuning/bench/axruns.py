@@ -3,11 +3,12 @@
 Ax (``pip install 'mjswarm[ax]'``, ax-platform ≥ 1.3.1) runs through its Client API (``from ax
 import Client``, :mod:`ax.api`) with its default generation strategy (the Client's own choice,
 ``configure_generation_strategy()``'s ``"fast"``: the centre of the space, Sobol points, then
-BoTorch's modular BO with its default surrogate and acquisition). ``ax`` has the shared goal: one
-Ax trial is one θ flown on every task of the table, its value the mean mission time (s) over the
-tasks; ``ax-single`` runs one Ax experiment per task, trials interleaved over the tasks (as
-``tpe-single``). A failed row counts as the campaigns' failure reward would, slightly worse than
-the worst success seen on that task (:func:`tuning.bench.lookup.look_up`). Ax minimises the value.
+BoTorch's modular BO with its default surrogate and acquisition; ``--init-per-task`` does not
+apply). ``ax`` has the shared goal: one Ax trial is one θ flown on every task of the table, its
+value the mean mission time (s) over the tasks; ``ax-single`` runs one Ax experiment per task,
+trials interleaved over the tasks (as ``tpe-single``). A failed row counts as the campaigns' failure
+reward would, slightly worse than the worst success seen on that task
+(:func:`tuning.bench.lookup.look_up`). Ax minimises the value.
 
 Search space: m an integer range parameter over the grid's m values, T and δ_opt float range
 parameters over the domain (s). Each proposal is snapped by the table's nearest-grid rule
