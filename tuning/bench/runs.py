@@ -7,8 +7,10 @@ so a killed run resumes. Optuna's samplers run ask-and-tell on the same rows: ``
 the average objective (one trial = one θ flown on every task, its value the mean over the tasks),
 ``tpe-single``/``gp-single`` one study per task (trials interleaved over the tasks). Optuna is
 given the grid itself (``suggest_float(..., step=...)``), so its model, like the campaigns', sees
-the θ that was looked up. A failed row counts for Optuna as the campaign's failure reward would:
-slightly worse than the worst success that study has seen on the task (:func:`penalty_from`).
+the θ that was looked up. Ax runs the same two ways (``ax``, ``ax-single``, an optional extra:
+:mod:`tuning.bench.axruns`), its proposals snapped to the grid. A failed row counts for Optuna
+and Ax as the campaign's failure reward would: slightly worse than the worst success that study
+has seen on the task (:func:`tuning.bench.lookup.look_up`).
 
 Every run returns a :class:`RunResult`: after each evaluation the oracle regrets (shared and per
 task, :class:`tuning.tabular.truth.Truth`) and the CPU charged so far (the rows' recorded mission
@@ -28,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams, parse_param_set
-from tuning.campaign.objective import penalty_from
+from tuning.bench.lookup import Evaluations, look_up
 from tuning.tabular.objective import table_of
 from tuning.tabular.truth import Truth
 
@@ -38,13 +40,16 @@ APPROACHES: dict[str, tuple[str, dict[str, Any]]] = {
     "average": ("shared", {"campaign": "average", "model": "mtgp"}),
     "average-independent": ("shared", {"campaign": "average", "model": "independent"}),
     "random": ("shared", {"campaign": "random", "recommend": "average"}),
+    "tpe-campaign": ("shared", {"campaign": "tpe"}),
     "tpe": ("shared", {"optuna": "tpe"}),
     "gp": ("shared", {"optuna": "gp"}),
+    "ax": ("shared", {"ax": True}),
     "single": ("per-task", {"campaign": "single", "model": "mtgp"}),
     "single-independent": ("per-task", {"campaign": "single", "model": "independent"}),
     "random-single": ("per-task", {"campaign": "random", "recommend": "single"}),
     "tpe-single": ("per-task", {"optuna": "tpe", "per_task": True}),
     "gp-single": ("per-task", {"optuna": "gp", "per_task": True}),
+    "ax-single": ("per-task", {"ax": True, "per_task": True}),
 }
 
 
@@ -105,9 +110,13 @@ class RunResult:
 
 
 def check_approach(name: str) -> None:
-    """ValueError unless ``name`` is a benchmark approach."""
+    """ValueError unless ``name`` is a benchmark approach; ConfigError if its extra is missing."""
     if name not in APPROACHES:
         raise ValueError(f"--approaches: expected some of {', '.join(APPROACHES)}, got {name!r}")
+    if "ax" in APPROACHES[name][1]:
+        from tuning.bench.axruns import require
+
+        require(name)
 
 
 def inference_regret(truth: Truth, family: str, recommended: dict[str, Any]) -> float:
@@ -129,6 +138,12 @@ def run(spec: RunSpec, studies: Path) -> RunResult:
     wall0 = time.perf_counter()
     if "campaign" in how:
         evals, cpu, recommended, mission, decision = _campaign(spec, how, studies)
+    elif "ax" in how:
+        from tuning.bench.axruns import run_ax  # the optional extra: only when an Ax run runs
+
+        per_task = bool(how.get("per_task"))
+        evals, cpu, recommended, mission, decision = run_ax(spec.key, spec.seed, spec.budget,
+                                                            per_task, truth)  # fmt: skip
     else:
         evals, cpu, recommended, mission, decision = _optuna(spec, how, truth)
     shared, per_task = truth.oracle_traces(evals)
@@ -148,9 +163,6 @@ def run(spec: RunSpec, studies: Path) -> RunResult:
         decision_cpu_s=decision,
         wall_s=time.perf_counter() - wall0,
     )
-
-
-Evaluations = list[tuple[PlannerParams, int]]
 
 
 def _campaign(
@@ -241,15 +253,11 @@ def _optuna(
             params = grid.nearest(PlannerParams(m=m, T=t_h, delta_opt=delta))
             values = []
             for k, task in enumerate(tasks if g is None else [g]):
-                row = table.row(params, task)
-                if row["success"]:
-                    seen[task].append(-row["mission_time"])
-                    values.append(row["mission_time"])
-                else:
-                    values.append(-_penalty(seen, task))
+                value, cpu = look_up(table, params, task, seen)
+                values.append(value)
                 evals.append((params, task))
-                charged.append(row["cpu_s"] + (spent if k == 0 else 0.0))
-                mission += row["cpu_s"]
+                charged.append(cpu + (spent if k == 0 else 0.0))
+                mission += cpu
             c1 = time.process_time()
             studies[g].tell(trial, float(np.mean(values)))
             spent += time.process_time() - c1
@@ -259,15 +267,6 @@ def _optuna(
     else:
         recommended = {"params": _best(studies[None])}
     return evals, np.cumsum(charged), recommended, mission, decision
-
-
-def _penalty(seen: dict[int, list[float]], task: int) -> float:
-    """The failure reward on ``task``: the campaigns' rule on the successes seen so far."""
-    own = penalty_from(seen[task])
-    if own is not None:
-        return own
-    every = [r for v in seen.values() for r in v]
-    return penalty_from(every) if every else -100.0
 
 
 def _best(study: Any) -> dict[str, float]:

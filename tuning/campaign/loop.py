@@ -1,4 +1,4 @@
-"""The campaign loop shared by the approaches (average, single-task, random; DESIGN §9).
+"""The campaign loop shared by the approaches (average, single-task, random, TPE; DESIGN §9).
 
 A campaign is a deterministic sequence of rounds. Round 0 is the initial design; every later round
 is one *decision*: build the GP from stored evaluations, let the approach propose a batch, store the
@@ -280,7 +280,7 @@ class _Rounds:
         remaining = c._total() - len(evals)
         self.spent = remaining <= 0
         # Round 1 sees the whole design. Random search decides from no data: all its rounds at once.
-        ahead = min(c.settings.rounds_ahead, last) if c.approach.uses_model else last + 1
+        ahead = min(c.settings.rounds_ahead, last) if c.approach.uses_data else last + 1
         seen = [e for e in evals if e.round <= last - ahead]
         if self.spent or any(e.record is None for e in seen):
             return
@@ -316,7 +316,7 @@ class Campaign:
     """One study run to its budget with an executor; see the module docstring.
 
     Args:
-        approach: the approach (average, single or random).
+        approach: the approach (average, single, random or tpe).
         settings: study settings.
         storage: SQLite file.
         study: study name.
