@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.params import DELTA_RANGE, T_RANGE, ParamSet, PlannerParams
+from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams
 from tuning.approaches.base import Data, Pending
-from tuning.approaches.random import best_average, draw
+from tuning.approaches.random import RandomApproach
 from tuning.campaign.settings import Settings
 from tuning.core.model import GPModel
 from tuning.space import M_VALUES, decode, encode
@@ -108,25 +108,16 @@ def replay(data: Data, pending: Pending, settings: Settings, round_index: int) -
     return study
 
 
-class TPEApproach:
-    """Optuna's TPE as a campaign :class:`~tuning.approaches.base.Approach` (no GP model)."""
+class TPEApproach(RandomApproach):
+    """Optuna's TPE as a campaign :class:`~tuning.approaches.base.Approach` (no GP model).
+
+    Random search's design, rounds (one θ on every task) and recommendation (the evaluated θ of
+    best mean reward over the tasks); only the proposals after the design are TPE's.
+    """
 
     name = "tpe"
     uses_model = False
     uses_data = True
-
-    def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
-        """Random search's design: ``init_per_task`` random θ, each on every task."""
-        thetas = [draw(settings, 0, k) for k in range(settings.init_per_task)]
-        return [(theta, task) for theta in thetas for task in settings.tasks]
-
-    def per_iteration(self, settings: Settings) -> int:
-        """One evaluation per iteration."""
-        return 1
-
-    def batch_size(self, settings: Settings) -> int:
-        """One θ on every task per round."""
-        return len(settings.tasks)
 
     def propose(
         self,
@@ -142,7 +133,3 @@ class TPEApproach:
         p = trial.params
         x = encode(PlannerParams(m=int(p["m"]), T=float(p["T"]), delta_opt=float(p["delta_opt"])))
         return [(x, t) for t in range(min(size, len(settings.tasks)))]
-
-    def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
-        """The evaluated θ of best mean reward over the tasks."""
-        return ParamSet(shared=decode(best_average(data, len(settings.tasks))))
