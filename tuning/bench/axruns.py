@@ -39,7 +39,7 @@ import numpy as np
 
 from mjswarm.errors import ConfigError
 from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams
-from tuning.bench.lookup import Evaluations, look_up
+from tuning.bench.lookup import Evaluations, fly_trial
 from tuning.tabular.data import Table
 from tuning.tabular.grid import Grid
 from tuning.tabular.truth import Truth
@@ -131,13 +131,9 @@ def run_ax(
             c0 = time.process_time()
             index, params = ask(clients[g], grid)
             spent = time.process_time() - c0
-            values = []
-            for k, task in enumerate(tasks if g is None else [g]):
-                value, cpu = look_up(table, params, task, seen)
-                values.append(value)
-                evals.append((params, task))
-                charged.append(cpu + (spent if k == 0 else 0.0))
-                mission += cpu
+            flown = tasks if g is None else [g]
+            values, cpu = fly_trial(table, params, flown, seen, spent, evals, charged)
+            mission += cpu
             c1 = time.process_time()
             clients[g].complete_trial(index, raw_data={METRIC: float(np.mean(values))})
             decision += spent + time.process_time() - c1

@@ -6,6 +6,8 @@ sees values, not rewards, gets the same rule on the successes it has seen so far
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from mjswarm.params import PlannerParams
 from tuning.campaign.objective import penalty_from
 from tuning.tabular.data import Table
@@ -26,6 +28,30 @@ def look_up(
         seen[task].append(-row["mission_time"])
         return float(row["mission_time"]), float(row["cpu_s"])
     return -penalty(seen, task), float(row["cpu_s"])
+
+
+def fly_trial(
+    table: Table,
+    params: PlannerParams,
+    tasks: Sequence[int],
+    seen: dict[int, list[float]],
+    decision_s: float,
+    evals: Evaluations,
+    charged: list[float],
+) -> tuple[list[float], float]:
+    """One peer trial: grid point θ looked up on ``tasks``; (values in s, mission CPU in s).
+
+    Each look-up is appended to ``evals`` and its CPU to ``charged``, the trial's decision CPU
+    ``decision_s`` charged to its first evaluation.
+    """
+    values, mission = [], 0.0
+    for k, task in enumerate(tasks):
+        value, cpu = look_up(table, params, task, seen)
+        values.append(value)
+        evals.append((params, task))
+        charged.append(cpu + (decision_s if k == 0 else 0.0))
+        mission += cpu
+    return values, mission
 
 
 def penalty(seen: dict[int, list[float]], task: int) -> float:

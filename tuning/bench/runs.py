@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams, parse_param_set
-from tuning.bench.lookup import Evaluations, look_up
+from tuning.bench.lookup import Evaluations, fly_trial
 from tuning.tabular.objective import table_of
 from tuning.tabular.truth import Truth
 
@@ -251,13 +251,9 @@ def _optuna(
             delta = trial.suggest_float("delta_opt", *DELTA_RANGE, step=d_step)
             spent = time.process_time() - c0
             params = grid.nearest(PlannerParams(m=m, T=t_h, delta_opt=delta))
-            values = []
-            for k, task in enumerate(tasks if g is None else [g]):
-                value, cpu = look_up(table, params, task, seen)
-                values.append(value)
-                evals.append((params, task))
-                charged.append(cpu + (spent if k == 0 else 0.0))
-                mission += cpu
+            flown = tasks if g is None else [g]
+            values, cpu = fly_trial(table, params, flown, seen, spent, evals, charged)
+            mission += cpu
             c1 = time.process_time()
             studies[g].tell(trial, float(np.mean(values)))
             spent += time.process_time() - c1
