@@ -11,12 +11,12 @@ from pathlib import Path
 
 
 def kill_when(cmd: Sequence[str], ready: Callable[[], bool], cwd: Path,
-              timeout: float = 900.0) -> None:  # fmt: skip
-    """Start ``cmd`` in ``cwd``, SIGKILL its process group as soon as ``ready()`` holds.
+              timeout: float = 900.0, env: dict[str, str] | None = None) -> None:  # fmt: skip
+    """Start ``cmd`` in ``cwd`` (with ``env``), SIGKILL its process group once ``ready()`` holds.
 
     Fails if the command ends first or ``ready()`` does not hold within ``timeout`` s.
     """
-    proc = subprocess.Popen(list(cmd), cwd=cwd, start_new_session=True,
+    proc = subprocess.Popen(list(cmd), cwd=cwd, env=env, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
     t0 = time.monotonic()
     try:

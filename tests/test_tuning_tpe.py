@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import signal
 import sqlite3
 import subprocess
-import time
 
 import numpy as np
+from killing import kill_when
 from test_benchmark import synthetic_table
 from test_tuning_campaign import cli, rows
 
@@ -83,23 +82,16 @@ def test_tpe_resumes_after_sigkill_to_the_rows_of_an_uninterrupted_run(tmp_path)
     killed_db, full_db = tmp_path / "killed.db", tmp_path / "full.db"
     cmd, env = cli(tmp_path, "tuning.tpe", "--study", "k", "--storage", str(killed_db),
                    "--out", str(tmp_path / "k.yaml"), *flags)  # fmt: skip
-    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)  # fmt: skip
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and proc.poll() is None:
-        if killed_db.exists():
-            try:
-                with sqlite3.connect(killed_db) as con:
-                    done = con.execute(
-                        "SELECT COUNT(*) FROM evaluations WHERE status != 'running'"
-                    ).fetchone()[0]
-            except sqlite3.OperationalError:
-                done = 0
-            if done >= 9:  # mid-way through the TPE rounds
-                break
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    def finished() -> int:  # read-only: the campaign creates its store
+        try:
+            with sqlite3.connect(f"{killed_db.as_uri()}?mode=ro", uri=True) as con:
+                return con.execute(
+                    "SELECT COUNT(*) FROM evaluations WHERE status != 'running'"
+                ).fetchone()[0]
+        except sqlite3.OperationalError:
+            return 0
+
+    kill_when(cmd, lambda: finished() >= 9, tmp_path, env=env)  # mid-way through the TPE rounds
     assert len(rows(killed_db, "k")) < 14, "the campaign should have been killed mid-way"
     for db in (killed_db, full_db):
         cmd, env = cli(tmp_path, "tuning.tpe", "--study", "k", "--storage", str(db),
