@@ -86,16 +86,10 @@ def _on_signal(signum: int, frame: object) -> None:
     _STATE.requested = signum
 
 
-@contextmanager
-def handling() -> Iterator[None]:
-    """Install the recording handlers for SIGINT and SIGTERM for the block (nested: once).
-
-    Outside the main thread (where Python allows no handler) the block runs with the handlers
-    the process has.
-    """
+def _install() -> bool:
+    """Install the handlers (the first of nested installs); False outside the main thread."""
     if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+        return False
     state = _STATE
     if state.depth == 0:
         state.read_fd, state.write_fd = os.pipe()
@@ -104,19 +98,38 @@ def handling() -> Iterator[None]:
         state.previous_wakeup = signal.set_wakeup_fd(state.write_fd, warn_on_full_buffer=False)
         state.previous = {s: signal.signal(s, _on_signal) for s in SIGNALS}
     state.depth += 1
+    return True
+
+
+def _uninstall() -> None:
+    """Undo one :func:`_install`; the last restores the previous handlers and drops the request."""
+    state = _STATE
+    state.depth -= 1
+    if state.depth > 0:
+        return
+    for s, handler in state.previous.items():
+        signal.signal(s, handler)  # type: ignore[arg-type]
+    signal.set_wakeup_fd(state.previous_wakeup)
+    for fd in (state.read_fd, state.write_fd):
+        if fd is not None:
+            os.close(fd)
+    state.read_fd = state.write_fd = None
+    state.requested = None
+
+
+@contextmanager
+def handling() -> Iterator[None]:
+    """Install the recording handlers for SIGINT and SIGTERM for the block (nested: once).
+
+    Outside the main thread (where Python allows no handler) the block runs with the handlers
+    the process has.
+    """
+    installed = _install()
     try:
         yield
     finally:
-        state.depth -= 1
-        if state.depth == 0:
-            for s, handler in state.previous.items():
-                signal.signal(s, handler)  # type: ignore[arg-type]
-            signal.set_wakeup_fd(state.previous_wakeup)
-            for fd in (state.read_fd, state.write_fd):
-                if fd is not None:
-                    os.close(fd)
-            state.read_fd = state.write_fd = None
-            state.requested = None
+        if installed:
+            _uninstall()
 
 
 def handle_from_start() -> None:
@@ -125,7 +138,7 @@ def handle_from_start() -> None:
     A signal during the imports that precede ``main`` then stops at ``main``'s first safe point
     in one line instead of a traceback from inside an import.
     """
-    handling().__enter__()
+    _install()
 
 
 def sleep(seconds: float) -> None:

@@ -128,6 +128,21 @@ def test_a_command_returns_the_status_of_the_signal_and_says_so_on_one_line(caps
     assert stop.command("prog", lambda: 0, resumable=False) == 0  # no request: main's status
 
 
+def test_a_signal_before_main_stops_at_mains_first_safe_point():
+    """A command module's first lines install the handlers: a Ctrl-C during its imports waits."""
+    script = (
+        "import os, signal, sys, time\n"
+        "from mjswarm import stop\n"
+        "stop.handle_from_start()\n"
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "time.sleep(0.2)  # the imports before main\n"
+        "sys.exit(stop.command('prog', lambda: (stop.check(), 0)[1]))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], env=env(), capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert_one_line_stop(done.returncode, done.stderr, signal.SIGINT)
+
+
 # ---- a campaign signalled at many moments, the Optuna mirror writing after every evaluation ----
 
 FLAGS = ["--tasks", "0,1", "--init-per-task", "2", "--iterations", "12", "--objective",
