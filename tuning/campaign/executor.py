@@ -174,7 +174,11 @@ def _worker_main(conn: Connection) -> None:
             return
         if spec is None:
             return
-        conn.send(run_spec(spec))
+        record = run_spec(spec)
+        try:
+            conn.send(record)
+        except OSError:  # the owner is gone (killed, or stopped without waiting): so are we
+            return
 
 
 class _Worker:
