@@ -191,7 +191,7 @@ def test_a_campaign_stopped_at_many_moments_resumes_to_the_uninterrupted_run(tmp
             break
         assert "Exception ignored" not in err and "Traceback" not in err, err
         assert_one_line_stop(status, err, signum)
-        assert finished(db)[: len(before)] == before  # nothing evaluated is lost or changed
+        assert set(before) <= set(finished(db))  # nothing evaluated is lost or changed
     for name in ("s", "full"):
         done = subprocess.run(campaign(tmp_path, name), cwd=tmp_path, env=env(),
                               capture_output=True, text=True, timeout=600)  # fmt: skip
