@@ -312,4 +312,4 @@ def _watch(args, url: str | None) -> Watches | None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    stop.exit(main())

@@ -29,7 +29,7 @@ import sys
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, NoReturn
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 Main = Callable[..., int]  # a command's main: arguments → exit status
@@ -59,6 +59,7 @@ class _State:
         self.write_fd: int | None = None
         self.previous: dict[int, object] = {}
         self.previous_wakeup = -1
+        self.stopped = False  # a command ended by a stop request (for :func:`exit`)
 
 
 _STATE = _State()
@@ -173,6 +174,7 @@ def command(prog: str, main: Callable[[], int], resumable: bool = True) -> int:
         try:
             return main()
         except Stopped as stop:
+            _STATE.stopped = True
             hint = "; run the same command again to continue" if resumable else ""
             sys.stderr.write(f"{prog}: interrupted ({stop.args[0]}){hint}\n")
             sys.stderr.flush()
@@ -190,3 +192,18 @@ def stoppable(prog: str, resumable: bool = True) -> Callable[[Main], Main]:
         return run
 
     return wrap
+
+
+def exit(status: int) -> NoReturn:  # noqa: A001 - the process's exit, as sys.exit
+    """End a ``python -m`` command with ``status``; after a stop, without the teardown.
+
+    A stop leaves threads that were deciding (a GP fit on torch's thread pool) running: the
+    teardown's static destructors would abort under them ("terminate called without an active
+    exception", SIGABRT). Everything the command finished is committed already, and its executor
+    and mirrors were closed on the way out, so the process ends at once instead.
+    """
+    if _STATE.stopped:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    sys.exit(status)

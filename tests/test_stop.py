@@ -178,14 +178,13 @@ def test_a_campaign_stopped_at_many_moments_resumes_to_the_uninterrupted_run(tmp
 
     rng = random.Random(7)
     db = tmp_path / "s.db"
-    moments = [0, 0, 1, 3, 5, 7, 9, 11, 13]  # finished evaluations before the signal (0: imports)
+    moments = [0, 0, 1, 3, 5, 7, 9, 11, 13]  # evaluations finished at the signal (0: imports)
     for k, after in enumerate(moments):
         before = finished(db)
         signum = SIGNALS[k % 2]
         delay = 0.0 if k == 0 else rng.uniform(0.0, 0.3)
-        target = len(before) + after
         status, err = interrupt(campaign(tmp_path, "s"), tmp_path,
-                                lambda n=target: len(finished(db)) >= n, signum, delay)  # fmt: skip
+                                lambda n=after: len(finished(db)) >= n, signum, delay)  # fmt: skip
         if status == 0:  # the campaign finished before the signal: nothing to stop any more
             assert len(finished(db)) == BUDGET
             break

@@ -7,7 +7,6 @@ from mjswarm import stop
 if __name__ == "__main__":
     stop.handle_from_start()  # a signal during the imports below stops in one line too
 
-import sys
 from collections.abc import Sequence
 
 from tuning.cli.benchmark import main as benchmark_main
@@ -19,4 +18,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    stop.exit(main())

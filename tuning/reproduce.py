@@ -7,9 +7,8 @@ from mjswarm import stop
 if __name__ == "__main__":
     stop.handle_from_start()  # a signal during the imports below stops in one line too
 
-import sys
 
 from tuning.cli.reproduce import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    stop.exit(main())

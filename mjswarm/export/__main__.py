@@ -6,4 +6,4 @@ stop.handle_from_start()  # a signal during the imports below stops in one line 
 
 from mjswarm.export.cli import main  # noqa: E402 - after the handlers
 
-raise SystemExit(main())
+stop.exit(main())
