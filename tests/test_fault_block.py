@@ -3,18 +3,16 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
+from test_play import play
 
 from mjswarm.errors import ConfigError
 from mjswarm.scenario import load_scenario, parse_scenario, write_scenario
 from mjswarm.scenario.faults import Fault, FaultKind, SensorMode
 
-REPO = Path(__file__).resolve().parent.parent
 TWO = {
     "drones": [
         {"start": [-4, 0, 1.5], "goal": [4, 0, 1.5]},
@@ -97,14 +95,6 @@ def test_bad_blocks_are_one_line_errors(faults: object, needle: str) -> None:
     assert "\n" not in str(info.value)
 
 
-def play(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "mjswarm.play", *args],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
 
 
 @pytest.mark.parametrize(
