@@ -6,9 +6,10 @@ decisions, confirmation and recommendation as on MuJoCo, in-process) in a study 
 so a killed run resumes. Optuna's samplers run ask-and-tell on the same rows: ``tpe``/``gp`` on
 the average objective (one trial = one θ flown on every task, its value the mean over the tasks),
 ``tpe-single``/``gp-single`` one study per task (trials interleaved over the tasks). Optuna is
-given the grid itself (``suggest_float(..., step=...)``), so its model, like the campaigns', sees
-the θ that was looked up. Ax runs the same two ways (``ax``, ``ax-single``, an optional extra:
-:mod:`tuning.bench.axruns`), its proposals snapped to the grid. A failed row counts for Optuna
+given the grid itself (m, and the indices of T and δ_opt on the grid, as ordered integers), so
+its model, like the campaigns', sees the θ that was looked up. Ax runs the same two ways
+(``ax``, ``ax-single``, an optional extra: :mod:`tuning.bench.axruns`), its proposals snapped to
+the grid. A failed row counts for Optuna
 and Ax as the campaign's failure reward would: slightly worse than the worst success that study
 has seen on the task (:func:`tuning.bench.lookup.look_up`).
 
@@ -29,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams, parse_param_set
+from mjswarm.params import PlannerParams, parse_param_set
 from tuning.bench.lookup import Evaluations, fly_trial
 from tuning.tabular.objective import table_of
 from tuning.tabular.truth import Truth
@@ -236,8 +237,6 @@ def _optuna(
         )
         for i, g in enumerate(groups)
     }
-    t_step = (T_RANGE[1] - T_RANGE[0]) / (len(grid.t_values) - 1)
-    d_step = (DELTA_RANGE[1] - DELTA_RANGE[0]) / (len(grid.delta_values) - 1)
     seen: dict[int, list[float]] = {t: [] for t in tasks}  # rewards of successes per task
     evals: Evaluations = []
     charged: list[float] = []
@@ -247,10 +246,13 @@ def _optuna(
             c0 = time.process_time()
             trial = studies[g].ask()
             m = trial.suggest_int("m", min(grid.m_values), max(grid.m_values))
-            t_h = trial.suggest_float("T", *T_RANGE, step=t_step)
-            delta = trial.suggest_float("delta_opt", *DELTA_RANGE, step=d_step)
+            # grid indices, not suggest_float(step=...): a step that does not divide the range
+            # in floating point makes Optuna drop the range's last value (δ_opt 0.2 s, here)
+            i_t = trial.suggest_int("T_index", 0, len(grid.t_values) - 1)
+            i_d = trial.suggest_int("delta_opt_index", 0, len(grid.delta_values) - 1)
             spent = time.process_time() - c0
-            params = grid.nearest(PlannerParams(m=m, T=t_h, delta_opt=delta))
+            theta = PlannerParams(m=m, T=grid.t_values[i_t], delta_opt=grid.delta_values[i_d])
+            params = grid.nearest(theta)
             flown = tasks if g is None else [g]
             values, cpu = fly_trial(table, params, flown, seen, spent, evals, charged)
             mission += cpu
@@ -259,12 +261,14 @@ def _optuna(
             spent += time.process_time() - c1
             decision += spent
     if per_task:
-        recommended = {"per_task": {t: _best(studies[t]) for t in tasks}}
+        recommended = {"per_task": {t: _best(studies[t], grid) for t in tasks}}
     else:
-        recommended = {"params": _best(studies[None])}
+        recommended = {"params": _best(studies[None], grid)}
     return evals, np.cumsum(charged), recommended, mission, decision
 
 
-def _best(study: Any) -> dict[str, float]:
+def _best(study: Any, grid: Any) -> dict[str, float]:
+    """The study's best trial as θ on the grid."""
     p = study.best_params
-    return {"m": int(p["m"]), "T": float(p["T"]), "delta_opt": float(p["delta_opt"])}
+    return {"m": int(p["m"]), "T": float(grid.t_values[p["T_index"]]),
+            "delta_opt": float(grid.delta_values[p["delta_opt_index"]])}  # fmt: skip
