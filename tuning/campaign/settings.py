@@ -177,7 +177,7 @@ class Settings:
         if self.environment is None:
             out.pop("environment")  # studies from before the option resume unchanged
         if not self.faults:
-            out.pop("faults")  # studies from before the option resume unchanged
+            out.pop("faults")  # no key without --faults: stored studies match
         if "overlap" in out:
             out["overlap"] = self.rounds_ahead  # stored true equals 1 on comparison (resume)
         if "fit_method" in out:
