@@ -121,7 +121,7 @@ def test_every_committed_study_keeps_its_profile_identity() -> None:
             tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master")}
             if "meta" in tables:
                 rows = dict(db.execute("SELECT key, value FROM meta").fetchall())
-                if "compute_profile" in rows:  # an evaluation's store (a benchmark's names its table)
+                if "compute_profile" in rows:  # an evaluation's (a benchmark's names its table)
                     stored.append(json.loads(rows["compute_profile"]))
             if "studies" in tables:
                 for (settings,) in db.execute("SELECT settings FROM studies"):
