@@ -17,7 +17,7 @@ from tuning.campaign.loop import Campaign, Data, Settings, confirm_seed
 from tuning.space import encode
 from tuning.synthetic import true_time
 
-CHEAP = dict(fit_maxiter=20, polish=1, init_per_task=2)
+CHEAP = dict(fit_maxiter=20, polish=1, init_per_task=2, confirm=4)  # confirmation on
 
 
 class Spy(InProcessExecutor):

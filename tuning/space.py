@@ -38,17 +38,23 @@ def decode(x: np.ndarray) -> PlannerParams:
     return PlannerParams(m=m, T=t_val, delta_opt=d_val)
 
 
-def initial_design(tasks: list[int], per_task: int, seed: int) -> list[tuple[PlannerParams, int]]:
+def initial_design(
+    tasks: list[int], per_task: int, seed: int, m_rule: str = "cycle"
+) -> list[tuple[PlannerParams, int]]:
     """Latin-hypercube initial design: ``per_task`` points per task, in task-cyclic order.
 
-    T and δ_opt come from one scipy LHS per task; m cycles through M_VALUES within each task (a
-    counter shared with the task cycle would confound them: a task would only ever see one m).
-    The order interleaves tasks (t0, t1, …, t0, t1, …) so that an interrupted design stays balanced.
+    T and δ_opt come from one scipy LHS per task. m, with ``m_rule`` ``cycle`` (the paper's),
+    cycles through M_VALUES within each task (a counter shared with the task cycle would confound
+    them: a task would only ever see one m), so fewer than 6 points per task never reach the
+    largest m; with ``strata`` it is a third column of the task's LHS (stratum i of ``per_task``
+    mapped to its m), so every task's points spread over the range of m. The order interleaves
+    tasks (t0, t1, …, t0, t1, …) so that an interrupted design stays balanced.
 
     Args:
         tasks: base-task indices to cover.
         per_task: points per task (≥ 1).
         seed: seed of the Latin hypercubes.
+        m_rule: ``cycle`` or ``strata``.
 
     Returns:
         List of (θ, task) of length ``len(tasks) * per_task``.
@@ -57,13 +63,20 @@ def initial_design(tasks: list[int], per_task: int, seed: int) -> list[tuple[Pla
         raise ValueError(f"per_task: expected ≥ 1, got {per_task}")
     if not tasks:
         raise ValueError("tasks: expected at least one task")
+    if m_rule not in ("cycle", "strata"):
+        raise ValueError(f"m_rule: expected cycle or strata, got {m_rule!r}")
     columns: dict[int, list[PlannerParams]] = {}
     for k, task in enumerate(tasks):
         sampler = qmc.LatinHypercube(d=2, seed=np.random.default_rng([seed, k, 7919]))
         unit = sampler.random(per_task)  # (per_task, 2) in [0, 1)
+        if m_rule == "cycle":
+            level = [i % len(M_VALUES) for i in range(per_task)]
+        else:
+            strata = qmc.LatinHypercube(d=1, seed=np.random.default_rng([seed, k, 104729]))
+            level = [min(int(u * len(M_VALUES)), len(M_VALUES) - 1)
+                     for u in strata.random(per_task)[:, 0]]  # fmt: skip
         columns[task] = [
-            decode(np.array([M_ENCODED[i % len(M_VALUES)], unit[i, 0], unit[i, 1]]))
-            for i in range(per_task)
+            decode(np.array([M_ENCODED[level[i]], unit[i, 0], unit[i, 1]])) for i in range(per_task)
         ]
     return [(columns[task][i], task) for i in range(per_task) for task in tasks]
 

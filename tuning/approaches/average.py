@@ -12,6 +12,12 @@ points (parallel workers), and the points still flying, are handled by kriging b
 added as a pending observation at its posterior mean before the next point is chosen. The
 recommendation follows :func:`tuning.core.acquire.recommend` on the average (never worse in
 posterior mean than the best evaluated θ, and where the posterior is confident).
+
+The paper's method is that (``--method paper``). The levers of the other methods
+(:class:`tuning.campaign.settings.Method`): the model fitted on −ln T_m (``log``), and racing
+(``race``): before a new θ, a flown θ whose imputed average beats the best θ flown on every task
+is flown on its missing tasks (:func:`race_point`), and the recommendation is the best θ flown
+on every task (:func:`best_complete`).
 """
 
 from __future__ import annotations
@@ -88,6 +94,47 @@ def choose_task(
     return int(torch.argmax(values))
 
 
+def race_point(model: GPModel, data: Data, believed: Pending) -> tuple[np.ndarray, int] | None:
+    """The next flight of a race, or None: every θ that may beat the incumbent is flown.
+
+    The incumbent is the best task average over the θ flown on every task. A θ not yet flown on
+    every task whose observed-or-imputed average (model units) beats it is a challenger; the
+    best challenger is flown on the missing task (not already flying) where the posterior is
+    least sure, so a challenger that is worse somewhere is found out early. This is SMAC's
+    intensification on instances: a θ becomes the recommendation only once it is flown on every
+    task, so the recommendation is never a belief about tasks it was not flown on.
+    """
+    unique, table = imputed_table(model, data)
+    flown = np.zeros(table.shape, dtype=bool)
+    index = {tuple(x): k for k, x in enumerate(unique)}
+    for x, t in zip(data.x, data.task, strict=True):
+        flown[index[tuple(x)], t] = True
+    average = table.mean(axis=1)
+    complete = flown.all(axis=1)
+    best = float(average[complete].max()) if complete.any() else -np.inf
+    for k in np.argsort(-average, kind="stable"):
+        if average[k] <= best:
+            return None
+        missing = sorted(set(np.flatnonzero(~flown[k])) - flown_tasks(unique[k], data, believed))
+        if missing:
+            sd = [model.predict_scalar(unique[k][None], np.eye(model.n_tasks)[t])[1][0]
+                  for t in missing]  # fmt: skip
+            return unique[k].copy(), int(missing[int(np.argmax(sd))])
+    return None
+
+
+def best_complete(data: Data, n_tasks: int) -> np.ndarray | None:
+    """Encoded θ (3,) of best mean reward in seconds among θ flown on every task (None: none)."""
+    rewards: dict[tuple[float, ...], dict[int, list[float]]] = {}
+    for x, t, y in zip(data.x, data.task, data.seconds, strict=True):
+        rewards.setdefault(tuple(x), {}).setdefault(int(t), []).append(float(y))
+    scored = [(np.mean([np.mean(v) for v in per.values()]), key)
+              for key, per in rewards.items() if len(per) == n_tasks]  # fmt: skip
+    if not scored:
+        return None
+    return np.array(max(scored, key=lambda s: s[0])[1])
+
+
 class AverageApproach:
     """The average approach as a campaign :class:`~tuning.approaches.base.Approach`."""
 
@@ -97,7 +144,8 @@ class AverageApproach:
 
     def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
         """The Latin-hypercube initial design."""
-        return initial_design(list(settings.tasks), settings.init_per_task, settings.seed)
+        return initial_design(list(settings.tasks), settings.init_per_task, settings.seed,
+                              settings.levers.design)  # fmt: skip
 
     def per_iteration(self, settings: Settings) -> int:
         """One evaluation per iteration."""
@@ -123,6 +171,11 @@ class AverageApproach:
         points: list[tuple[np.ndarray, int]] = []
         for _ in range(size):
             believed = list(pending) + points
+            if settings.levers.race:
+                raced = race_point(model, data, believed)
+                if raced is not None:
+                    points.append(raced)
+                    continue
             current = (
                 model
                 if not believed
@@ -138,5 +191,9 @@ class AverageApproach:
     def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
         """One θ for all tasks (see :func:`tuning.core.acquire.recommend`)."""
         assert model is not None
+        if settings.levers.race:
+            complete = best_complete(data, model.n_tasks)
+            if complete is not None:
+                return ParamSet(shared=decode(complete))
         weights = np.full(model.n_tasks, 1.0 / model.n_tasks)
         return ParamSet(shared=decode(recommend(model, weights, data.x, M_ENCODED)))

@@ -23,15 +23,27 @@ if TYPE_CHECKING:  # the protocol module stays light: the models import torch
 
 @dataclass
 class Data:
-    """Finished evaluations as model data: encoded θ (n, 3), model task (n,), reward (n,) −s."""
+    """Finished evaluations as model data: encoded θ (n, 3), model task (n,), model reward (n,).
+
+    ``y`` is what the model is fitted on: the reward −T_m (s), or its warped form under a
+    method that warps (:class:`tuning.campaign.settings.Method`); ``reward`` the reward in
+    seconds where it differs from ``y`` (None: ``y`` is in seconds). ``penalty``: the failure
+    reward in seconds.
+    """
 
     x: np.ndarray
     task: np.ndarray
     y: np.ndarray
     penalty: float | None
+    reward: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.y)
+
+    @property
+    def seconds(self) -> np.ndarray:
+        """Rewards in seconds (−T_m; the failure penalty on failures), (n,)."""
+        return self.y if self.reward is None else self.reward
 
 
 Pending = list[tuple[np.ndarray, int]]  # (encoded θ (3,), model task index) still being flown

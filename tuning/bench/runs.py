@@ -35,11 +35,25 @@ from tuning.bench.lookup import Evaluations, fly_trial
 from tuning.tabular.objective import table_of
 from tuning.tabular.truth import Truth
 
+# the average approach's methods besides the default (tuning.campaign.settings.Method): the
+# paper's, each lever alone and the default without each lever
+ABLATION = ("paper", "design", "log", "race", "log+race", "design+race", "design+log")
 # approach → (family, how it runs): "shared" approaches recommend one θ for every task, "per-task"
 # ones one θ per task; each is scored by the regret of its own goal.
 APPROACHES: dict[str, tuple[str, dict[str, Any]]] = {
     "average": ("shared", {"campaign": "average", "model": "mtgp"}),
+    **{
+        f"average-{method.replace('+', '-')}": (
+            "shared",
+            {"campaign": "average", "model": "mtgp", "method": method},
+        )
+        for method in ABLATION
+    },
     "average-independent": ("shared", {"campaign": "average", "model": "independent"}),
+    "average-independent-paper": (
+        "shared",
+        {"campaign": "average", "model": "independent", "method": "paper"},
+    ),
     "random": ("shared", {"campaign": "random", "recommend": "average"}),
     "tpe-campaign": ("shared", {"campaign": "tpe"}),
     "tpe": ("shared", {"optuna": "tpe"}),
@@ -179,7 +193,7 @@ def _campaign(
     design = spec.init_per_task * len(tasks)
     per_iter = len(tasks) if name == "single" else 1
     iterations = max(0, (spec.budget - design) // per_iter)
-    options = {k: how[k] for k in ("model", "recommend") if k in how}
+    options = {k: how[k] for k in ("model", "recommend", "method") if k in how}
     rank = min(2, len(tasks))
     settings = Settings(
         approach=name,

@@ -58,7 +58,14 @@ from mjswarm.params import ParamSet, PlannerParams, write_param_file
 from tuning.approaches.base import Approach, Data
 from tuning.campaign import confirm
 from tuning.campaign.executor import Executor, Feed, noting
-from tuning.campaign.objective import EvalRecord, EvalSpec, penalty_from, reward, snap
+from tuning.campaign.objective import (
+    EvalRecord,
+    EvalSpec,
+    log_rewards,
+    penalty_from,
+    reward,
+    snap,
+)
 from tuning.campaign.plot import plot_convergence
 from tuning.campaign.progress import finished_line
 from tuning.campaign.progress import fmt_theta as _fmt_theta  # noqa: F401 (re-exported)
@@ -107,7 +114,12 @@ def data_from(evals: Sequence[StoredEval], settings: Settings) -> Data:
     x = np.array([encode(e.spec.planner_params) for e in done]).reshape(-1, DIM)
     task = np.array([position[e.spec.task] for e in done], dtype=int)
     y = np.array([reward(e.record, penalty if penalty is not None else 0.0) for e in done])
-    return Data(x=x, task=task, y=y.astype(float), penalty=penalty)
+    y = y.astype(float)
+    if settings.approach == "average" and settings.levers.warp == "log":
+        times = [e.record.mission_time for e in done]
+        warped = log_rewards(times, [e.round == 0 for e in done], settings.penalty)
+        return Data(x=x, task=task, y=warped, penalty=penalty, reward=y)
+    return Data(x=x, task=task, y=y, penalty=penalty)
 
 
 def innovation_score(model: GPModel, since: int) -> float:
@@ -453,7 +465,7 @@ class Campaign:
 
     def _confirm(self) -> None:
         """Fly the shortlist of the finished budget (the stored one when resuming)."""
-        if self.settings.confirm < 1:
+        if self.settings.confirmations < 1:
             return
         n_evals = len(self.db.evaluations())
         db = self._confirmation(n_evals)
@@ -461,7 +473,9 @@ class Campaign:
             if not db.rounds():
                 model, data, rule, cpu_s = self._final()
                 tasks = self.settings.tasks
-                candidates = confirm.shortlist(rule, model, data, tasks, self.settings.confirm)
+                candidates = confirm.shortlist(
+                    rule, model, data, tasks, self.settings.confirmations
+                )
                 specs = [
                     self._confirm_spec(i, candidates[c].x, p)
                     for i, (c, p) in enumerate(confirm.flights(candidates))
@@ -494,7 +508,7 @@ class Campaign:
         """The finished confirmation of the spent budget (None: not confirmed or not finished)."""
         n_evals = len(self.db.evaluations())
         name = confirm.study_name(self.study, n_evals)
-        if self.settings.confirm < 1 or not confirm.finished(self.storage, name):
+        if self.settings.confirmations < 1 or not confirm.finished(self.storage, name):
             return None
         db = self._confirmation(n_evals)
         try:

@@ -25,6 +25,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mjswarm.params import DEFAULT_BACKEND, PlannerParams
 
 STATUSES = ("ok", "failed", "crashed", "hung")  # final statuses of an evaluation
@@ -285,6 +287,29 @@ def penalty_from(success_rewards: Sequence[float]) -> float | None:
     worst, best = min(success_rewards), max(success_rewards)
     margin = 0.1 * (best - worst) if best > worst else max(0.1 * abs(worst), 0.1)
     return float(worst - margin)
+
+
+def log_rewards(
+    times: Sequence[float | None], design: Sequence[bool], penalty: float | None
+) -> np.ndarray:
+    """−ln T_m of each evaluation (T_m in s; None: failed), failures at a penalty on that scale.
+
+    The penalty is :func:`penalty_from` the warped successes of the initial design (``design``
+    true), else of all, so a failure sits just below the worst success on the model's own scale
+    (a 30 s mission is 1.8 units below a 5 s one, not 25); an explicit ``penalty`` P (a reward,
+    −s) becomes −ln(−P).
+    """
+    warped = [None if t is None else -math.log(t) for t in times]
+    value = 0.0
+    if penalty is not None:
+        value = -math.log(max(-penalty, 1e-3))
+    else:
+        for pool in ([w for w, d in zip(warped, design, strict=True) if d], warped):
+            found = penalty_from([w for w in pool if w is not None])
+            if found is not None:
+                value = found
+                break
+    return np.array([value if w is None else w for w in warped], dtype=float)
 
 
 def reward(record: EvalRecord, penalty: float | None) -> float | None:

@@ -29,6 +29,42 @@ NEW_OVERLAP = 1  # rounds a new study decides ahead (stored studies: their own, 
 
 
 @dataclass(frozen=True)
+class Method:
+    """How the average approach designs, models and recommends: the levers measured on the tables.
+
+    ``design``: the initial design's m, ``cycle`` (the paper's: m cycles 2, 3, … within each
+    task, so a design of 3 points per task never flies m ≥ 5) or ``strata`` (m a third column of
+    each task's Latin hypercube: every design covers the range of m). ``warp``: the rewards the
+    model sees, ``none`` (−T_m s, the paper's) or ``log`` (−ln T_m: a 30 s mission beside a 5 s
+    optimum no longer sets the model's scale). ``race``: a θ whose observed-or-imputed task
+    average beats the best θ flown on every task is flown on its missing tasks before a new θ is
+    chosen, and the recommendation is the best θ flown on every task (the paper's: the model's
+    rule over the domain).
+    """
+
+    design: str
+    warp: str
+    race: bool
+
+    @classmethod
+    def named(cls, name: str) -> Method:
+        """``paper`` or levers joined by ``+`` (``design``, ``log``, ``race``); ValueError else."""
+        levers = set() if name == "paper" else set(name.split("+"))
+        if not levers <= set(LEVERS) or (name != "paper" and len(levers) != name.count("+") + 1):
+            raise ValueError(name)
+        return cls(
+            design="strata" if "design" in levers else "cycle",
+            warp="log" if "log" in levers else "none",
+            race="race" in levers,
+        )
+
+
+LEVERS = ("design", "log", "race")  # in the order of a method's name
+NEW_METHOD = "design+log+race"  # the average approach of a new study
+STORED_METHOD = "paper"  # that of a study stored before the setting existed
+
+
+@dataclass(frozen=True)
 class Settings:
     """Everything that fixes a study's decisions (stored; a resume must match it exactly)."""
 
@@ -53,7 +89,9 @@ class Settings:
     faults: bool = False  # every mission flies one random fault from its seed (robust tuning)
     compute: str = "modelled"  # compute model of the missions (mjswarm.compute.ComputeMode)
     compute_profile: str | None = None  # profile name or file (None: the shipped default)
-    confirm: int = CONFIRM_CANDIDATES  # candidates flown to confirm the recommendation (0: none)
+    confirm: int | None = None  # candidates flown to confirm the recommendation (0: none; None:
+    # CONFIRM_CANDIDATES, none for a racing average approach: its recommendation is flown already)
+    method: str | None = None  # average: Method.named; None: the stored study's (for_stored)
 
     def __post_init__(self) -> None:
         if self.approach not in APPROACHES:
@@ -69,7 +107,7 @@ class Settings:
             raise ConfigError(
                 f"--tasks: expected distinct base tasks in 0..{N_BASE_TASKS - 1}, got {tasks}"
             )
-        if not (isinstance(self.confirm, int) and self.confirm >= 0):
+        if self.confirm is not None and not (isinstance(self.confirm, int) and self.confirm >= 0):
             raise ConfigError(f"--confirm: expected an integer ≥ 0, got {self.confirm}")
         for name in ("init_per_task", "batch", "fit_maxiter", "polish"):
             if int(getattr(self, name)) < 1:
@@ -89,6 +127,14 @@ class Settings:
             raise ConfigError(
                 f"--fit-method: expected one of {', '.join(FIT_METHODS)}, got {self.fit_method!r}"
             )
+        if self.method is not None:
+            try:
+                Method.named(self.method)
+            except ValueError:
+                raise ConfigError(
+                    f"--method: expected paper or levers joined by + ({', '.join(LEVERS)}), "
+                    f"got {self.method!r}"
+                ) from None
         if self.model not in MODELS:
             raise ConfigError(f"--model: expected one of {', '.join(MODELS)}, got {self.model!r}")
         if self.recommend not in ("average", "single"):
@@ -134,16 +180,29 @@ class Settings:
         return self.fit_method or NEW_FIT_METHOD
 
     @property
+    def levers(self) -> Method:
+        """The average approach's method (``method``, a new study's if unset)."""
+        return Method.named(self.method or NEW_METHOD)
+
+    @property
+    def confirmations(self) -> int:
+        """Candidates of the confirmation flights (``confirm``; unset: see the field)."""
+        if self.confirm is not None:
+            return self.confirm
+        return 0 if self.approach == "average" and self.levers.race else CONFIRM_CANDIDATES
+
+    @property
     def rounds_ahead(self) -> int:
         """Rounds decided ahead of the finished ones (``overlap``, a new study's if unset)."""
         return NEW_OVERLAP if self.overlap is None else self.overlap
 
     def for_stored(self, stored: dict[str, Any] | None) -> Settings:
-        """These settings with ``fit_method`` and ``overlap`` unset taken from the stored study's.
+        """These settings with ``fit_method``, ``overlap``, ``method`` unset: the stored study's.
 
         ``stored``: the settings stored for the study (None: a new study, which fits ``dense``
         and decides ``NEW_OVERLAP`` rounds ahead). A study stored before a setting existed keeps
-        what it was decided with: the ``autograd`` fit, its overlap (true: one round ahead).
+        what it was decided with: the ``autograd`` fit, its overlap (true: one round ahead), the
+        paper's method.
         """
         new = stored is None
         changes: dict[str, Any] = {}
@@ -153,6 +212,8 @@ class Settings:
             )
         if self.overlap is None:
             changes["overlap"] = NEW_OVERLAP if new else int(stored.get("overlap", 1))
+        if self.method is None:
+            changes["method"] = NEW_METHOD if new else stored.get("method", STORED_METHOD)
         return dataclasses.replace(self, **changes) if changes else self
 
     def identity(self) -> dict[str, Any]:
@@ -162,14 +223,14 @@ class Settings:
         out.pop("approach")
         unused = {
             "average": ("beta_scale", "recommend"),
-            "single": ("recommend", "batch"),
+            "single": ("recommend", "batch", "method"),
             "random": (
                 "beta_scale", "batch", "model", "overlap", "refit_z", "fit_maxiter", "polish",
-                "rank", "fit_method",
+                "rank", "fit_method", "method",
             ),
             "tpe": (
                 "beta_scale", "batch", "model", "refit_z", "fit_maxiter", "polish", "rank",
-                "fit_method", "recommend",
+                "fit_method", "recommend", "method",
             ),
         }[self.approach]  # fmt: skip
         for key in unused:
@@ -178,6 +239,10 @@ class Settings:
             out.pop("environment")  # studies from before the option resume unchanged
         if not self.faults:
             out.pop("faults")  # no key without --faults: stored studies match
+        if "method" in out:
+            out["method"] = self.method or NEW_METHOD
+            if out["method"] == STORED_METHOD:
+                out.pop("method")  # studies from before the option resume unchanged
         if "overlap" in out:
             out["overlap"] = self.rounds_ahead  # stored true equals 1 on comparison (resume)
         if "fit_method" in out:

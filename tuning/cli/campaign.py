@@ -32,7 +32,9 @@ from tuning.campaign.objective import OBJECTIVES
 from tuning.campaign.settings import (
     CONFIRM_CANDIDATES,
     FIT_METHODS,
+    LEVERS,
     MODELS,
+    NEW_METHOD,
     STUDIES_DIR,
     Settings,
     compute_profile_spec,
@@ -130,6 +132,12 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
         help="hyperparameter fit: dense (analytic gradient on at most 500 observations; new "
         "studies) or autograd (gpytorch's on all of them; studies stored before the option)",
     )
+    p.add_argument(
+        "--method",
+        default=None,
+        help=f"tuning.average's method: paper, or levers joined by + ({', '.join(LEVERS)}); "
+        f"default: a new study {NEW_METHOD}, a stored study its own (docs/tuning.md)",
+    )
     p.add_argument("--polish", type=int, default=3, help="grid maxima polished by gradient")
     p.add_argument(
         "--recommend",
@@ -140,9 +148,10 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
     p.add_argument(
         "--confirm",
         type=int,
-        default=CONFIRM_CANDIDATES,
+        default=None,
         help="θ flown on the objective at the end to choose the recommendation (rule's θ and "
-        "the next-ranked evaluated ones; 0: the rule's θ unflown)",
+        f"the next-ranked evaluated ones; 0: the rule's θ unflown; default {CONFIRM_CANDIDATES}, "
+        "0 for tuning.average's racing methods, whose recommendation is flown on every task)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--environment", type=Path, help="environment block file to tune under")
@@ -197,6 +206,7 @@ def _campaign_main(
             refit_z=args.refit_z,
             fit_maxiter=args.fit_maxiter,
             fit_method=args.fit_method,
+            method=args.method,
             polish=args.polish,
             recommend=args.recommend,
             eval_timeout=args.eval_timeout,

@@ -87,7 +87,7 @@ def section(
         "## Recommendations flown on their own objective",
         "",
         "A recommendation rule states what the model believes; at the end of each campaign the "
-        f"rule's θ and the {repro.first('average').confirm - 1} evaluated θ the campaign "
+        f"rule's θ and the {repro.first('average').confirmations - 1} evaluated θ the campaign "
         "ranks next (posterior mean; random search: observed mean) were flown on the base tasks "
         "they are for, every candidate on the same mission seed per task, and the "
         "recommendation is the candidate of best flown mean reward "

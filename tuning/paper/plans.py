@@ -189,6 +189,7 @@ def settings_of(
         compute=compute,
         compute_profile=profile,
         confirm=scale.confirm if confirm is None else confirm,
+        method="paper" if plan.approach == "average" else None,
     )
 
 

@@ -360,7 +360,7 @@ class Reproduction:
 
     def confirmed(self, plan: CampaignPlan, evaluations: int) -> bool:
         """Whether ``plan``'s campaign is confirmed after ``evaluations`` (or needs no flights)."""
-        if self.settings[plan.name].confirm < 1:
+        if self.settings[plan.name].confirmations < 1:
             return True
         name = confirm.study_name(plan.name, evaluations)
         return confirm.finished(study_path(self.out, plan.name), name)
