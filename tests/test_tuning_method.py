@@ -20,7 +20,7 @@ from tuning.campaign.loop import Campaign, build_model
 from tuning.campaign.objective import log_rewards, penalty_from
 from tuning.campaign.settings import (
     CONFIRM_CANDIDATES,
-    NEW_METHOD,
+    NEW_METHODS,
     STORED_METHOD,
     Method,
     Settings,
@@ -35,7 +35,7 @@ REPO = Path(__file__).resolve().parents[1]
 def test_a_method_is_the_paper_or_levers_joined_by_plus():
     assert Method.named("paper") == Method(design="cycle", warp="none", race=False)
     assert Method.named("log+race") == Method(design="cycle", warp="log", race=True)
-    assert Method.named(NEW_METHOD).design == "strata"
+    assert Method.named(NEW_METHODS["average"]).design == "strata"
     for bad in ("", "fast", "log+log", "paper+log", "log+", "race+fast"):
         with pytest.raises(ConfigError, match="--method"):
             Settings(approach="average", method=bad)
@@ -43,12 +43,18 @@ def test_a_method_is_the_paper_or_levers_joined_by_plus():
 
 def test_a_stored_study_keeps_the_papers_method_and_a_new_one_gets_the_default():
     settings = Settings(approach="average")
-    assert settings.for_stored(None).method == NEW_METHOD
+    assert settings.for_stored(None).method == NEW_METHODS["average"]
     assert settings.for_stored({"seed": 0}).method == STORED_METHOD == "paper"
     paper = Settings(approach="average", method="paper")
     assert "method" not in paper.identity()  # identical to a study stored before the option
-    assert settings.for_stored(None).identity()["method"] == NEW_METHOD
+    assert settings.for_stored(None).identity()["method"] == NEW_METHODS["average"]
     assert "method" not in Settings(approach="random").identity()
+    single = Settings(approach="single")
+    assert single.for_stored(None).levers.design == "strata"  # a new single-task study
+    assert single.for_stored({"seed": 0}).levers == Method.named("paper")  # a stored one
+    assert "method" not in Settings(approach="single", method="paper").identity()
+    with pytest.raises(ConfigError, match="tuning.single"):
+        Settings(approach="single", method="design+log")  # the single-task approach has no warp
 
 
 def test_the_racing_methods_fly_no_confirmation_unless_asked():

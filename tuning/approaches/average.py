@@ -61,6 +61,7 @@ def incumbent(model: GPModel, data: Data) -> float:
     return float(table.mean(axis=1).max())
 
 
+RACE_KAPPA = 1.0  # race: posterior sds of the missing tasks' mean added to a challenger's score
 FLOWN_TOL = 1e-9  # encoded θ this close to a flown (or flying) one on a task is a repeat of it
 
 
@@ -98,11 +99,14 @@ def race_point(model: GPModel, data: Data, believed: Pending) -> tuple[np.ndarra
     """The next flight of a race, or None: every θ that may beat the incumbent is flown.
 
     The incumbent is the best task average over the θ flown on every task. A θ not yet flown on
-    every task whose observed-or-imputed average (model units) beats it is a challenger; the
-    best challenger is flown on the missing task (not already flying) where the posterior is
-    least sure, so a challenger that is worse somewhere is found out early. This is SMAC's
-    intensification on instances: a θ becomes the recommendation only once it is flown on every
-    task, so the recommendation is never a belief about tasks it was not flown on.
+    every task is a challenger if its observed-or-imputed average (model units) plus
+    ``RACE_KAPPA`` posterior sds of the imputed part beats it: it may be better, not only
+    believed better. The best challenger is flown on the missing task (not already flying) where
+    the posterior is least sure, so a challenger that is worse somewhere is found out early.
+    This is SMAC's intensification on instances: a θ becomes the recommendation only once it is
+    flown on every task, so the recommendation is never a belief about tasks it was not flown
+    on. κ = 1 was chosen on the orin-nano table at the reduced budget (20 seeds: regret 0.22 s
+    at κ = 0, 0.20 at 0.5, 0.17 at 1, 0.19 at 2; docs/benchmark.md).
     """
     unique, table = imputed_table(model, data)
     flown = np.zeros(table.shape, dtype=bool)
@@ -112,6 +116,10 @@ def race_point(model: GPModel, data: Data, believed: Pending) -> tuple[np.ndarra
     average = table.mean(axis=1)
     complete = flown.all(axis=1)
     best = float(average[complete].max()) if complete.any() else -np.inf
+    n = model.n_tasks
+    sd = np.array([model.predict_scalar(u[None], (~f) / n)[1][0] if (~f).any() else 0.0
+                   for u, f in zip(unique, flown, strict=True)])  # fmt: skip
+    average = average + RACE_KAPPA * sd
     for k in np.argsort(-average, kind="stable"):
         if average[k] <= best:
             return None

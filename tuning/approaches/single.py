@@ -48,8 +48,9 @@ class SingleTaskApproach:
     uses_data = True
 
     def design(self, settings: Settings) -> list[tuple[PlannerParams, int]]:
-        """The Latin-hypercube initial design."""
-        return initial_design(list(settings.tasks), settings.init_per_task, settings.seed)
+        """The Latin-hypercube initial design (m by the method's rule)."""
+        return initial_design(list(settings.tasks), settings.init_per_task, settings.seed,
+                              settings.levers.design)  # fmt: skip
 
     def per_iteration(self, settings: Settings) -> int:
         """One round of every task per iteration."""

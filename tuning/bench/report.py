@@ -23,6 +23,14 @@ from typing import Any
 
 import numpy as np
 
+from tuning.bench.diagnosis import (
+    ABLATED,
+    DESIGN_SEEDS,
+    ablation_lines,
+    design_lines,
+    recommendation_lines,
+    verdict_lines,
+)
 from tuning.bench.landscape import bound_sentence, landscape, markdown
 from tuning.bench.runs import APPROACHES, RunResult
 from tuning.paper.replicates import Across, Spread, trace_band
@@ -32,6 +40,7 @@ THRESHOLDS = (0.1, 0.05)  # s, regrets whose first reach is counted
 FAMILIES = {"shared": "one θ for every task", "per-task": "one θ per task"}
 MANY_SEEDS, FEW_SEEDS = 20, 10  # seeds asked of cheap and of costly runs
 CHEAP_DECISIONS_S = 60.0  # s of decision CPU per run below which a run is cheap
+DESIGN_SIZES = (3, 18)  # design per task of the reduced and the paper's budget
 DODGE = 0.012  # share of the budget between the inference markers of neighbouring approaches
 
 
@@ -225,7 +234,8 @@ def _pairs(groups: dict[tuple[str, int], list[RunResult]]) -> list[str]:
     budgets = sorted({b for _, b in groups})
     for family in FAMILIES:
         for b in budgets:
-            names = [a for (a, bb) in groups if bb == b and APPROACHES[a][0] == family]
+            names = [a for (a, bb) in groups if bb == b and APPROACHES[a][0] == family
+                     and a not in ABLATED]  # fmt: skip
             if len(names) < 2:
                 continue
             lines += [f"**{family}, budget {b}** (a − b regret per seed; negative: a better)", ""]
@@ -268,10 +278,12 @@ def _head(truth: Truth, info: dict[str, Any], figure_link: str) -> list[str]:
         "Regret (s): shared approaches are scored by one θ for every task against the best "
         "task-average score, per-task ones by one θ per task against each task's optimum; "
         "failing θ score their task's worst success + 10 % of its range. *Oracle*: the best θ "
-        "flown so far; *inference*: the campaign's confirmed recommendation (its confirmation "
-        "flies up to 4 candidates per group after the budget, outside the budget and its CPU, "
-        "so it can beat the oracle), Optuna's best trial. Cells: mean ± SE over seeds (median, "
-        "IQR, range); in the paired lines “faster” reads “lower regret”.",
+        "flown so far; *inference*: the campaign's recommendation — under the average "
+        "approach's racing methods (the default) the best θ flown on every task inside the "
+        "budget; under the others (the paper's) the confirmed recommendation, whose "
+        "confirmation flies up to 4 candidates per group after the budget, outside the budget "
+        "and its CPU, so it can beat the oracle — and Optuna's best trial. Cells: mean ± SE over "
+        "seeds (median, IQR, range); in the paired lines “faster” reads “lower regret”.",
         "",
         f"![regret]({figure_link})",
         "",
@@ -310,6 +322,27 @@ def write(
         "",
         *_final_table(groups),
         "",
+        "## The defaults against their peers",
+        "",
+        *verdict_lines(groups),
+        "## Diagnosis: where the recommendation lands",
+        "",
+        f"The initial design's m (share of the design's points over {len(DESIGN_SEEDS)} seeds, "
+        "six tasks): the paper's rule cycles m within each task, so a design of 3 per task "
+        "never flies m ≥ 5, where the optimum lies; the strata rule spreads every task's "
+        "points over the range of m.",
+        "",
+        *design_lines(len(truth.table.tasks), DESIGN_SIZES),
+        "",
+        "Where the shared approaches' recommendations land, and the regret the recommendation "
+        "adds to the best θ the run flew (negative: the recommendation beat every flown θ, as "
+        "a confirmation outside the budget can):",
+        "",
+        *recommendation_lines(groups, truth.average_argmin().m),
+        "",
+        "## Ablation: the average approach's levers",
+        "",
+        *ablation_lines(groups),
         "## Evaluations to reach a regret (oracle)",
         "",
         *_reach_table(groups),

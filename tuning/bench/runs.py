@@ -60,6 +60,7 @@ APPROACHES: dict[str, tuple[str, dict[str, Any]]] = {
     "gp": ("shared", {"optuna": "gp"}),
     "ax": ("shared", {"ax": True}),
     "single": ("per-task", {"campaign": "single", "model": "mtgp"}),
+    "single-paper": ("per-task", {"campaign": "single", "model": "mtgp", "method": "paper"}),
     "single-independent": ("per-task", {"campaign": "single", "model": "independent"}),
     "random-single": ("per-task", {"campaign": "random", "recommend": "single"}),
     "tpe-single": ("per-task", {"optuna": "tpe", "per_task": True}),

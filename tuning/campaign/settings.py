@@ -30,7 +30,9 @@ NEW_OVERLAP = 1  # rounds a new study decides ahead (stored studies: their own, 
 
 @dataclass(frozen=True)
 class Method:
-    """How the average approach designs, models and recommends: the levers measured on the tables.
+    """How an MTBO approach designs, models and recommends: the levers measured on the tables.
+
+    The average approach has every lever, the single-task approach ``design``.
 
     ``design``: the initial design's m, ``cycle`` (the paper's: m cycles 2, 3, … within each
     task, so a design of 3 points per task never flies m ≥ 5) or ``strata`` (m a third column of
@@ -60,7 +62,8 @@ class Method:
 
 
 LEVERS = ("design", "log", "race")  # in the order of a method's name
-NEW_METHOD = "design+log+race"  # the average approach of a new study
+NEW_METHODS = {"average": "design+log+race", "single": "design"}  # those of a new study
+APPROACH_LEVERS = {"average": LEVERS, "single": ("design",)}  # the levers each approach has
 STORED_METHOD = "paper"  # that of a study stored before the setting existed
 
 
@@ -91,7 +94,7 @@ class Settings:
     compute_profile: str | None = None  # profile name or file (None: the shipped default)
     confirm: int | None = None  # candidates flown to confirm the recommendation (0: none; None:
     # CONFIRM_CANDIDATES, none for a racing average approach: its recommendation is flown already)
-    method: str | None = None  # average: Method.named; None: the stored study's (for_stored)
+    method: str | None = None  # average, single: Method.named; None: the stored study's
 
     def __post_init__(self) -> None:
         if self.approach not in APPROACHES:
@@ -128,12 +131,15 @@ class Settings:
                 f"--fit-method: expected one of {', '.join(FIT_METHODS)}, got {self.fit_method!r}"
             )
         if self.method is not None:
+            levers = APPROACH_LEVERS.get(self.approach, ())
             try:
                 Method.named(self.method)
+                if self.method != "paper" and not set(self.method.split("+")) <= set(levers):
+                    raise ValueError(self.method)
             except ValueError:
                 raise ConfigError(
-                    f"--method: expected paper or levers joined by + ({', '.join(LEVERS)}), "
-                    f"got {self.method!r}"
+                    f"--method: expected paper or levers joined by + ({', '.join(levers)}) for "
+                    f"tuning.{self.approach}, got {self.method!r}"
                 ) from None
         if self.model not in MODELS:
             raise ConfigError(f"--model: expected one of {', '.join(MODELS)}, got {self.model!r}")
@@ -181,8 +187,8 @@ class Settings:
 
     @property
     def levers(self) -> Method:
-        """The average approach's method (``method``, a new study's if unset)."""
-        return Method.named(self.method or NEW_METHOD)
+        """The approach's method (``method``; unset: a new study's, else the paper's)."""
+        return Method.named(self.method or NEW_METHODS.get(self.approach, STORED_METHOD))
 
     @property
     def confirmations(self) -> int:
@@ -213,7 +219,8 @@ class Settings:
         if self.overlap is None:
             changes["overlap"] = NEW_OVERLAP if new else int(stored.get("overlap", 1))
         if self.method is None:
-            changes["method"] = NEW_METHOD if new else stored.get("method", STORED_METHOD)
+            fresh = NEW_METHODS.get(self.approach, STORED_METHOD)
+            changes["method"] = fresh if new else stored.get("method", STORED_METHOD)
         return dataclasses.replace(self, **changes) if changes else self
 
     def identity(self) -> dict[str, Any]:
@@ -223,7 +230,7 @@ class Settings:
         out.pop("approach")
         unused = {
             "average": ("beta_scale", "recommend"),
-            "single": ("recommend", "batch", "method"),
+            "single": ("recommend", "batch"),
             "random": (
                 "beta_scale", "batch", "model", "overlap", "refit_z", "fit_maxiter", "polish",
                 "rank", "fit_method", "method",
@@ -240,7 +247,7 @@ class Settings:
         if not self.faults:
             out.pop("faults")  # no key without --faults: stored studies match
         if "method" in out:
-            out["method"] = self.method or NEW_METHOD
+            out["method"] = self.method or NEW_METHODS[self.approach]
             if out["method"] == STORED_METHOD:
                 out.pop("method")  # studies from before the option resume unchanged
         if "overlap" in out:

@@ -34,7 +34,7 @@ from tuning.campaign.settings import (
     FIT_METHODS,
     LEVERS,
     MODELS,
-    NEW_METHOD,
+    NEW_METHODS,
     STUDIES_DIR,
     Settings,
     compute_profile_spec,
@@ -135,8 +135,9 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
     p.add_argument(
         "--method",
         default=None,
-        help=f"tuning.average's method: paper, or levers joined by + ({', '.join(LEVERS)}); "
-        f"default: a new study {NEW_METHOD}, a stored study its own (docs/tuning.md)",
+        help=f"the method: paper, or levers joined by + ({', '.join(LEVERS)}; tuning.single: "
+        f"design); default: a new study {NEW_METHODS['average']} (tuning.single "
+        f"{NEW_METHODS['single']}), a stored study its own (docs/tuning.md)",
     )
     p.add_argument("--polish", type=int, default=3, help="grid maxima polished by gradient")
     p.add_argument(
