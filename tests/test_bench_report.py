@@ -187,3 +187,25 @@ def test_the_verdict_sentence_says_whether_the_table_reproduces_mujoco():
     scoring = verdict_sentence(random_faster, none, none)
     assert "accounts for the difference" in scoring
     assert "no paired" in verdict_sentence(random_faster, Across("average", "random", {}), none)
+
+
+def test_the_ablation_pairs_each_method_with_the_papers_and_the_default_on_the_same_seeds(tmp_path):
+    truth = table(tmp_path / "t.db", on_bound)
+    rs = runs(("average", "average-paper", "average-design", "random"), seeds=5, budgets=(20,))
+    for r in rs:  # each run recommends one θ; the paper's at m = 4, the others at m = 7
+        r.recommended["params"] = {"m": 4 if r.approach == "average-paper" else 7, "T": 1.15,
+                                   "delta_opt": 0.105}  # fmt: skip
+    text, _ = _write(tmp_path, truth, rs)
+    ablation = text.split("## Ablation")[1].split("## ")[0]
+    by = {r.approach: {x.seed: x.inference for x in rs if x.approach == r.approach} for r in rs}
+    gap = np.mean([by["average-design"][s] - by["average-paper"][s] for s in range(5)])
+    row = next(line for line in ablation.splitlines() if line.startswith("| average-design |"))
+    assert f"{gap:+.3f} [" in row  # the paired difference over the five common seeds
+    assert "average-design" not in text.split("## Paired across seeds")[1].split("## ")[0]
+    where = text.split("## Diagnosis")[1].split("## ")[0]
+    assert "| average-paper | 20 | 4.0 ± 0.0 | 0% |" in where  # none of its five at m = 7
+    # the design's m: the paper's cycle never reaches m ≥ 5 with 3 points per task
+    cycle = next(line for line in where.splitlines() if line.startswith("| 3 | cycle |"))
+    assert cycle.endswith("| 0% | 0% | 0% |")
+    verdicts = text.split("## The defaults against their peers")[1].split("## ")[0]
+    assert "- − random:" in verdicts and "- − average-paper" not in verdicts

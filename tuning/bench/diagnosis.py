@@ -70,11 +70,12 @@ def recommendation_lines(groups: Groups, optimum_m: int) -> list[str]:
     for (a, b), rs in groups.items():
         if APPROACHES[a][0] != "shared":
             continue
-        ms = np.array([r.recommended["params"]["m"] for r in rs], dtype=float)
-        se = ms.std(ddof=1) / math.sqrt(len(ms)) if len(ms) > 1 else math.nan
+        ms = np.array([r.recommended["params"]["m"] for r in rs
+                       if "m" in r.recommended.get("params", {})], dtype=float)  # fmt: skip
         loss = Spread(tuple(r.inference - r.oracle[-1] for r in rs if math.isfinite(r.oracle[-1])))
-        lines.append(f"| {a} | {b} | {ms.mean():.1f} ± {se:.1f} | "
-                     f"{np.mean(ms == optimum_m):.0%} | {loss.text()} |")  # fmt: skip
+        where = (f"{Spread(tuple(ms)).mean:.1f} ± {Spread(tuple(ms)).se:.1f} | "
+                 f"{np.mean(ms == optimum_m):.0%}" if len(ms) else "— | —")  # fmt: skip
+        lines.append(f"| {a} | {b} | {where} | {loss.text()} |")
     return lines
 
 
