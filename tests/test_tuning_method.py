@@ -62,6 +62,8 @@ def test_the_racing_methods_fly_no_confirmation_unless_asked():
     assert Settings(approach="average", method="race").confirmations == 0
     assert Settings(approach="average", method="race", confirm=2).confirmations == 2
     assert Settings(approach="random").confirmations == CONFIRM_CANDIDATES
+    assert Settings(approach="single", method="design").confirmations == CONFIRM_CANDIDATES
+    assert Settings(approach="single", method="design+race").confirmations == 0
 
 
 def test_the_strata_design_spans_m_on_every_task_where_the_cycle_cannot():
@@ -151,3 +153,19 @@ def test_a_bad_method_flag_is_one_line_and_exit_2(tmp_path):
     res = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert res.returncode == 2, res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and "--method" in res.stderr
+
+
+def test_a_racing_single_task_campaign_recommends_each_tasks_best_flown_theta(tmp_path):
+    from tuning.approaches.single import SingleTaskApproach
+
+    settings = Settings(approach="single", init_per_task=2, method="design+race", **CHEAP)
+    camp = Campaign(SingleTaskApproach(), settings, tmp_path / "db.sqlite", "s", 2,
+                    InProcessExecutor(), progress=False)  # fmt: skip
+    summary = camp.run()
+    recommended = parse_param_set(summary["recommended"], "recommended")
+    for task in settings.tasks:
+        mine = [e for e in camp.db.evaluations() if e.spec.task == task]
+        best = min(mine, key=lambda e: e.record.mission_time)
+        got, flown = recommended.for_task(task).as_dict(), best.spec.planner_params.as_dict()
+        assert got == pytest.approx(flown, rel=1e-12)
+    assert summary["confirmation"] is None

@@ -81,11 +81,19 @@ class SingleTaskApproach:
         return [(x, t) for t, (x, _) in enumerate(best)]
 
     def recommend(self, model: GPModel | None, data: Data, settings: Settings) -> ParamSet:
-        """One θ per task (:func:`tuning.core.acquire.recommend`), from that task's evaluations."""
+        """One θ per task: its best flown θ (racing methods), else the model's rule.
+
+        The rule is :func:`tuning.core.acquire.recommend` over the task's evaluations; under a
+        method with ``race`` a task's recommendation is the θ of best reward flown on it (every
+        peer's rule: on the per-task goal a θ flown on its task is flown everywhere it counts).
+        """
         assert model is not None
         per_task = {}
         for t, task in enumerate(settings.tasks):
             mine = data.x[data.task == t]
+            if settings.levers.race and len(mine):
+                per_task[task] = decode(mine[int(np.argmax(data.seconds[data.task == t]))])
+                continue
             evaluated = mine if len(mine) else data.x
             x = recommend(model, np.eye(model.n_tasks)[t], evaluated, M_ENCODED)
             per_task[task] = decode(x)

@@ -61,6 +61,7 @@ APPROACHES: dict[str, tuple[str, dict[str, Any]]] = {
     "ax": ("shared", {"ax": True}),
     "single": ("per-task", {"campaign": "single", "model": "mtgp"}),
     "single-paper": ("per-task", {"campaign": "single", "model": "mtgp", "method": "paper"}),
+    "single-design": ("per-task", {"campaign": "single", "model": "mtgp", "method": "design"}),
     "single-independent": ("per-task", {"campaign": "single", "model": "independent"}),
     "random-single": ("per-task", {"campaign": "random", "recommend": "single"}),
     "tpe-single": ("per-task", {"optuna": "tpe", "per_task": True}),

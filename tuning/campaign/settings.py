@@ -32,7 +32,8 @@ NEW_OVERLAP = 1  # rounds a new study decides ahead (stored studies: their own, 
 class Method:
     """How an MTBO approach designs, models and recommends: the levers measured on the tables.
 
-    The average approach has every lever, the single-task approach ``design``.
+    The average approach has every lever, the single-task approach ``design`` and ``race`` (its
+    recommendation for a task is the best θ flown on that task).
 
     ``design``: the initial design's m, ``cycle`` (the paper's: m cycles 2, 3, … within each
     task, so a design of 3 points per task never flies m ≥ 5) or ``strata`` (m a third column of
@@ -62,8 +63,8 @@ class Method:
 
 
 LEVERS = ("design", "log", "race")  # in the order of a method's name
-NEW_METHODS = {"average": "design+log+race", "single": "design"}  # those of a new study
-APPROACH_LEVERS = {"average": LEVERS, "single": ("design",)}  # the levers each approach has
+NEW_METHODS = {"average": "design+log+race", "single": "design+race"}  # those of a new study
+APPROACH_LEVERS = {"average": LEVERS, "single": ("design", "race")}  # the levers of each
 STORED_METHOD = "paper"  # that of a study stored before the setting existed
 
 
@@ -195,7 +196,8 @@ class Settings:
         """Candidates of the confirmation flights (``confirm``; unset: see the field)."""
         if self.confirm is not None:
             return self.confirm
-        return 0 if self.approach == "average" and self.levers.race else CONFIRM_CANDIDATES
+        racing = self.approach in APPROACH_LEVERS and self.levers.race
+        return 0 if racing else CONFIRM_CANDIDATES
 
     @property
     def rounds_ahead(self) -> int:

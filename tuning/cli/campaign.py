@@ -136,7 +136,7 @@ def campaign_parser(prog: str, approach: str) -> argparse.ArgumentParser:
         "--method",
         default=None,
         help=f"the method: paper, or levers joined by + ({', '.join(LEVERS)}; tuning.single: "
-        f"design); default: a new study {NEW_METHODS['average']} (tuning.single "
+        f"design, race); default: a new study {NEW_METHODS['average']} (tuning.single "
         f"{NEW_METHODS['single']}), a stored study its own (docs/tuning.md)",
     )
     p.add_argument("--polish", type=int, default=3, help="grid maxima polished by gradient")
