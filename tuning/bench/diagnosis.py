@@ -21,7 +21,8 @@ from tuning.space import M_VALUES, initial_design
 
 Groups = dict[tuple[str, int], list[RunResult]]
 DESIGN_SEEDS = range(20)  # campaign seeds over which the design's reach of m is counted
-ABLATED = tuple(f"average-{m.replace('+', '-')}" for m in ABLATION)  # the ablation's approaches
+SINGLE_ABLATED = ("single-paper", "single-design")  # the single-task approach's other methods
+ABLATED = (*(f"average-{m.replace('+', '-')}" for m in ABLATION), *SINGLE_ABLATED)
 
 
 def _paired(a: Sequence[RunResult], b: Sequence[RunResult], what: str) -> Across:
@@ -80,15 +81,17 @@ def recommendation_lines(groups: Groups, optimum_m: int) -> list[str]:
 
 
 def ablation_lines(groups: Groups) -> list[str]:
-    """Each method of the average approach against the paper's and the default, same seeds."""
+    """Each method of an MTBO approach against the paper's and the default, on the same seeds."""
     lines = []
-    for b in sorted({b for _, b in groups}):
-        names = [a for a in ("average", *ABLATED) if (a, b) in groups]
+    families = (("average", [a for a in ABLATED if a.startswith("average-")]),
+                ("single", list(SINGLE_ABLATED)))  # fmt: skip
+    for (default, others), b in ((f, b) for f in families for b in sorted({b for _, b in groups})):
+        names = [a for a in (default, *others) if (a, b) in groups]
         if len(names) < 2:
             continue
         lines += [
-            f"**Budget {b}** (final inference regret; differences a − b per seed with the 95 % "
-            "interval over seeds, Wilcoxon p; negative: a better)",
+            f"**{default}, budget {b}** (final inference regret; differences a − b per seed "
+            "with the 95 % interval over seeds, Wilcoxon p; negative: a better)",
             "",
             "| method | seeds | inference regret (s) | oracle regret (s) | − the paper's | "
             "− the default |",
@@ -98,12 +101,11 @@ def ablation_lines(groups: Groups) -> list[str]:
             rs = groups[(a, b)]
             inference = Spread(tuple(r.inference for r in rs))
             oracle = Spread(tuple(r.oracle[-1] for r in rs if math.isfinite(r.oracle[-1])))
-            paper = groups.get(("average-paper", b))
-            default = groups.get(("average", b))
-            vs_paper = _diff(_paired(rs, paper, "inference")) if paper and a != "average-paper" \
-                else "—"  # fmt: skip
-            vs_default = _diff(_paired(rs, default, "inference")) if default and a != "average" \
-                else "—"  # fmt: skip
+            paper = groups.get((f"{default}-paper", b))
+            ours = groups.get((default, b))
+            vs_paper = (_diff(_paired(rs, paper, "inference"))
+                        if paper and a != f"{default}-paper" else "—")  # fmt: skip
+            vs_default = _diff(_paired(rs, ours, "inference")) if ours and a != default else "—"
             lines.append(f"| {a} | {len(rs)} | {inference.text()} | {oracle.text()} | "
                          f"{vs_paper} | {vs_default} |")  # fmt: skip
         lines.append("")

@@ -340,7 +340,7 @@ def write(
         "",
         *recommendation_lines(groups, truth.average_argmin().m),
         "",
-        "## Ablation: the average approach's levers",
+        "## Ablation: the MTBO approaches' levers",
         "",
         *ablation_lines(groups),
         "## Evaluations to reach a regret (oracle)",
