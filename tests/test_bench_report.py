@@ -165,8 +165,11 @@ def test_the_replicates_section_reads_the_stored_reproduction(tmp_path):
     if not (replicates / "evaluation.db").is_file():
         pytest.skip("no replicated reproduction stored")
     truth = table(tmp_path / "t.db", interior)
-    text, _ = _write(tmp_path, truth, runs(("average", "random"), budgets=(53,)), replicates)
+    rs = runs(("average", "average-paper", "random"), budgets=(53,))
+    text, _ = _write(tmp_path, truth, rs, replicates)
     section = text.split("## Beside the MuJoCo replicates")[1]
+    # the reproduction's campaigns flew the paper's method: its runs on the table are compared
+    assert "the average approach's are `average-paper`" in section
     assert "53 evaluations (the reduced scale: 3 per task × 6 tasks + 35)" in section
     assert "- MuJoCo, recommendation on the circles, all sizes: " in section
     assert "- Table, inference regret at 53: " in section and "over 4 seeds" in section

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from mjswarm.errors import ConfigError
 from tuning.bench.runs import RunResult, inference_regret
-from tuning.campaign.settings import Settings
+from tuning.campaign.settings import NEW_METHODS, STORED_METHOD, Settings
 from tuning.campaign.store import Study, stored_settings
 from tuning.paper import replicates as rp
 from tuning.paper.evalstore import EvaluationStore, read_meta, read_missions
@@ -62,15 +62,28 @@ def budget_of(folder: Path, seed: int) -> tuple[int, str]:
     return budget, "the budget of no scale of the reproduction"
 
 
-def _table_across(runs: Sequence[RunResult], budget: int, what: str) -> rp.Across:
-    """Average − random on the table at ``budget``: ``what`` ("inference"/"oracle") per seed."""
+def bench_approach(folder: Path, seed: int) -> str:
+    """The benchmark approach of the reproduction's average campaigns' method (stored study).
+
+    A study stored without a method flew the paper's (``average-paper`` on the table); the
+    default method is ``average``; any other is its ablation approach.
+    """
+    name = seed_name(A, seed)
+    method = (stored_settings(study_path(folder, name), name) or {}).get("method", STORED_METHOD)
+    if method == NEW_METHODS[A]:
+        return A
+    return f"{A}-{method.replace('+', '-')}"
+
+
+def _table_across(runs: Sequence[RunResult], budget: int, what: str, mine_a: str) -> rp.Across:
+    """``mine_a`` − random on the table at ``budget``: ``what`` ("inference"/"oracle") per seed."""
 
     def value(r: RunResult) -> float:
         return r.inference if what == "inference" else r.oracle[-1]
 
     mine = {
-        name: {r.seed: value(r) for r in runs if r.approach == name and r.budget == budget}
-        for name in (A, B)
+        name: {r.seed: value(r) for r in runs if r.approach == key and r.budget == budget}
+        for name, key in ((A, mine_a), (B, B))
     }
     seeds = sorted(mine[A].keys() & mine[B].keys())
     diffs = {s: mine[A][s] - mine[B][s] for s in seeds if math.isfinite(mine[A][s] - mine[B][s])}
@@ -163,7 +176,8 @@ def section(folder: Path, truth: Truth, runs: Sequence[RunResult]) -> list[str]:
     mujoco = {
         span: rp.across(missions, A, B, seeds, KEYS, span_sizes(span, sizes)) for span in SPANS
     }
-    table = {what: _table_across(runs, budget, what) for what in ("inference", "oracle")}
+    approach = bench_approach(folder, seeds[0])
+    table = {what: _table_across(runs, budget, what, approach) for what in ("inference", "oracle")}
     scored = _scored(folder, truth, seeds)
     differences = _differences(folder, truth, seeds[0])
     return [
@@ -173,7 +187,8 @@ def section(folder: Path, truth: Truth, runs: Sequence[RunResult]) -> list[str]:
         f"this table at its budget, {budget} evaluations ({scale}). {differences} "
         "Average − random across seeds (s; negative: the average approach better). The "
         f"benchmark's runs are matched by budget only: they are the table's runs of budget "
-        f"{budget}, whatever their design per task.",
+        f"{budget}, whatever their design per task; the average approach's are `{approach}`, "
+        "the runs of the method the reproduction's average campaigns flew.",
         "",
         *[
             f"- MuJoCo, recommendation on the circles, {span_label(s, sizes)}: {mujoco[s].text()}"
