@@ -131,7 +131,8 @@ def figure(runs: Sequence[RunResult], path: Path) -> None:
     """Regret against evaluations and CPU, one row per family that has runs.
 
     Lines: the oracle regret (s) of the largest budget run, mean ± SE band over seeds, median
-    dashed; diamonds: the inference regret (s) at each budget run, mean ± SE over seeds.
+    dashed; diamonds: the inference regret (s) at each budget run, mean ± SE over seeds. The
+    ablation's methods are left to the report's tables (unless nothing else ran).
     """
     import matplotlib  # noqa: PLC0415 - plotting only when a report is written
 
@@ -140,7 +141,8 @@ def figure(runs: Sequence[RunResult], path: Path) -> None:
     from matplotlib.lines import Line2D  # noqa: PLC0415
     from matplotlib.ticker import NullFormatter  # noqa: PLC0415
 
-    groups = _groups(runs)
+    drawn = [r for r in runs if r.approach not in ABLATED] or list(runs)  # the ablation: tables
+    groups = _groups(drawn)
     families = _families(groups)
     largest = {a: max(b for (x, b) in groups if x == a) for a, _ in groups}
     fig, axes = plt.subplots(len(families), 2, figsize=(12, 4.3 * len(families)), squeeze=False)
