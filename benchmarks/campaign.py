@@ -57,7 +57,7 @@ def data(n: int, seed: int = 0) -> Data:
 
 def _evals(d: Data) -> list[StoredEval]:
     """The synthetic data as stored evaluations, as a campaign's decision reads them."""
-    from mjswarm.params import PlannerParams  # noqa: F401 - decode validates
+    from mjswarm.atomica.params import PlannerParams  # noqa: F401 - decode validates
     from tuning.campaign.objective import EvalRecord, EvalSpec
     from tuning.space import decode
 

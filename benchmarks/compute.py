@@ -16,8 +16,9 @@ import argparse
 import dataclasses
 import json
 
-from mjswarm import atomica, calibrate
-from mjswarm.compute import load_profile
+from mjswarm import atomica
+from mjswarm.atomica.compute import load_profile
+from mjswarm.cli import calibrate
 
 
 def main() -> None:

@@ -30,13 +30,13 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from mjswarm.control import Reference  # noqa: E402
-from mjswarm.environment import Environment  # noqa: E402
+from mjswarm.atomica.params import load_param_file  # noqa: E402
+from mjswarm.flight.control import Reference  # noqa: E402
+from mjswarm.flight.disturbances import Disturbances  # noqa: E402
+from mjswarm.flight.sim import Swarm  # noqa: E402
 from mjswarm.mission import run_mission  # noqa: E402
-from mjswarm.params import load_param_file  # noqa: E402
 from mjswarm.scenario import SCENARIO_DIR, load_scenario  # noqa: E402
 from mjswarm.scenario.environment import EnvironmentOptions, load_environment  # noqa: E402
-from mjswarm.sim import Swarm  # noqa: E402
 
 ENV_DIR = SCENARIO_DIR / "environments"
 EFFECTS = ("downwash", "wind", "drag", "ground_effect", "sensing", "all")
@@ -72,8 +72,8 @@ def time_steps(env: EnvironmentOptions | None, refs: list[Reference]) -> tuple[f
     """Seconds per ``Swarm.step`` over ``refs`` (after a warm-up that also compiles kernels)."""
     starts = ring(N_DRONES)
     probe = Swarm(starts)
-    environment = None if env is None else Environment(env, N_DRONES, probe.vehicle, probe.dt, 0)
-    swarm = Swarm(starts, environment=environment)
+    environment = None if env is None else Disturbances(env, N_DRONES, probe.vehicle, probe.dt, 0)
+    swarm = Swarm(starts, disturbances=environment)
     for ref in refs[:100]:
         swarm.step(ref)
     t0 = time.perf_counter()

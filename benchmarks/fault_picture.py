@@ -24,7 +24,7 @@ import numpy as np
 from rerun.chunk import RrdReader
 
 from mjswarm.mission import run_mission
-from mjswarm.record import drone_entity
+from mjswarm.review.record import drone_entity
 from mjswarm.scenario import load_scenario
 from mjswarm.scenario.faults import parse_faults
 from mjswarm.scenario.schema import SCENARIO_DIR

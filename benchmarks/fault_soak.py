@@ -3,12 +3,12 @@
 Run: python benchmarks/fault_soak.py [--missions 300] [--out fault_soak.jsonl] [--families a,b]
      python benchmarks/fault_soak.py --summarise fault_soak.jsonl [--markdown]
 
-Every mission of benchmarks/soak.py's families (mjswarm/encounters.py; seeds from 1000, the soak's)
-is flown twice in this process, one after the other, on the QP planner in modelled compute mode
-on the default compute profile: once with one fault drawn by ``random_fault`` from the mission's
-seed and family (fault seed = mission seed × 6 + the family's index; the kind cycles rotor,
-silent, frozen, sensor over the missions, so that every kind gets a quarter of them; drone, time
-and the kind's fields are random), and once without it. Rows are
+Every mission of benchmarks/soak.py's families (mjswarm/scenario/encounters.py; seeds from 1000,
+the soak's) is flown twice in this process, one after the other, on the QP planner in modelled
+compute mode on the default compute profile: once with one fault drawn by ``random_fault`` from the
+mission's seed and family (fault seed = mission seed × 6 + the family's index; the kind cycles
+rotor, silent, frozen, sensor over the missions, so that every kind gets a quarter of them; drone,
+time and the kind's fields are random), and once without it. Rows are
 appended to ``--out`` as missions finish; a run that stops resumes from that file (the missions
 it holds are not flown again), so it can be run in chunks (``--missions`` counts the whole run).
 
@@ -37,9 +37,9 @@ from pathlib import Path
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
-from mjswarm.compute import DEFAULT_PROFILE
-from mjswarm.encounters import FAMILIES, draw, straight_time
+from mjswarm.atomica.compute import DEFAULT_PROFILE
 from mjswarm.mission import run_mission
+from mjswarm.scenario.encounters import FAMILIES, draw, straight_time
 from mjswarm.scenario.faults import FaultKind, random_fault
 
 SEED0 = 1000  # the soak's seeds (benchmarks/soak.py)

@@ -32,8 +32,8 @@ import sys
 import time
 from pathlib import Path
 
-from mjswarm.compute import shipped_profiles
-from mjswarm.params import DEFAULT_BACKEND, N_BASE_TASKS
+from mjswarm.atomica.compute import shipped_profiles
+from mjswarm.atomica.params import DEFAULT_BACKEND, N_BASE_TASKS
 
 GRID_M = (3, 5, 7)
 GRID_T = (0.6, 1.0, 1.5)  # s
@@ -47,8 +47,8 @@ def thetas() -> list[tuple[int, float, float]]:
 
 def fly(job: tuple[str, float, str, int, int, float, float]) -> dict:
     """One base-task mission of the grid; its row (a failure is a row, never an exception)."""
+    from mjswarm.atomica.params import PlannerParams
     from mjswarm.mission import run_mission
-    from mjswarm.params import PlannerParams
     from mjswarm.scenario import base_task
 
     profile, scale, backend, task, m, T, delta = job

@@ -103,9 +103,9 @@ def child(
     """
     import casadi  # noqa: PLC0415 - only the child measures
 
-    from mjswarm import sim  # noqa: PLC0415
+    from mjswarm.atomica.params import DEFAULT_PARAMS  # noqa: PLC0415
+    from mjswarm.flight import sim  # noqa: PLC0415
     from mjswarm.mission import run_mission  # noqa: PLC0415
-    from mjswarm.params import DEFAULT_PARAMS  # noqa: PLC0415
     from mjswarm.scenario import base_task, circle_scenario  # noqa: PLC0415
 
     def options(sc, w: int):  # the workers option, where the code has it (a baseline may not)

@@ -27,9 +27,10 @@ import time
 import casadi as ca
 import numpy as np
 
-from mjswarm import atomica, bernstein
-from mjswarm.params import PlannerLimits, PlannerParams
-from mjswarm.trajectory import DEGREE, Trajectory
+from mjswarm import atomica
+from mjswarm.atomica.params import PlannerLimits, PlannerParams
+from mjswarm.curves import bernstein
+from mjswarm.curves.trajectory import DEGREE, Trajectory
 
 LIM = PlannerLimits()
 ALTITUDE = 1.5  # m, of the scenes (above the socp backend's floor, params.FLOOR_Z)

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import rerun_cli
 
-from mjswarm.record import write_recording
-from mjswarm.trace import TraceBuffer, synthetic_trace
+from mjswarm.review.record import write_recording
+from mjswarm.review.trace import TraceBuffer, synthetic_trace
 
 
 def append_cost_us(n_drones: int, samples: int = 20_000) -> float:

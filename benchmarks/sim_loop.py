@@ -22,8 +22,8 @@ import time  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjswarm.control import HAVE_NUMBA, Reference, SE3Controller  # noqa: E402
-from mjswarm.sim import Swarm  # noqa: E402
+from mjswarm.flight.control import HAVE_NUMBA, Reference, SE3Controller  # noqa: E402
+from mjswarm.flight.sim import Swarm  # noqa: E402
 
 
 def ring(n):

@@ -4,7 +4,7 @@ Run: python benchmarks/soak.py [--missions N] [--limit ipopt=N] [--workers W] [-
                                [--profile NAME|FILE] [--backends qp,socp] [--cases antipodal24]
      python benchmarks/soak.py --summarise soak.jsonl   (the table of a partial or finished run)
 
-Families (mjswarm/encounters.py): random circles (2–24 drones, r 3–15 m), antipodal circles
+Families (mjswarm/scenario/encounters.py): random circles (2–24 drones, r 3–15 m), antipodal circles
 (every path through the centre), random 3-D boxes (altitudes 0.5–3 m), swaps, rotations and
 vertical encounters; and named single encounters (``encounters.CASES``: the 24-drone antipodal
 swap on which Ipopt crashed), once per backend. Every mission flies with every backend (or those
@@ -34,9 +34,9 @@ _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
 from mjswarm.atomica import BACKENDS
-from mjswarm.compute import DEFAULT_PROFILE, resolve_profile
-from mjswarm.encounters import CASES, FAMILIES
-from mjswarm.params import PlannerLimits
+from mjswarm.atomica.compute import DEFAULT_PROFILE, resolve_profile
+from mjswarm.atomica.params import PlannerLimits
+from mjswarm.scenario.encounters import CASES, FAMILIES
 from tuning.campaign.executor import make_executor
 from tuning.campaign.objective import EvalSpec
 
@@ -160,7 +160,7 @@ def main() -> None:
              for case in cases for b in per]  # fmt: skip
     specs = [
         EvalSpec(i, {"m": 4, "T": 1.5, "delta_opt": 0.1}, 0, j["seed"],
-                 objective="mjswarm.encounters:fly", payload=j)
+                 objective="mjswarm.mission.soak:fly", payload=j)
         for i, j in enumerate(todo)
     ]  # fmt: skip
     t0 = time.monotonic()

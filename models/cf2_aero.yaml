@@ -1,5 +1,5 @@
 # Aerodynamic coefficients of the cf2 (Crazyflie 2.x), the one source of the numbers that
-# mjswarm.environment uses when a scenario's environment: block leaves a field null.
+# mjswarm.flight.disturbances uses when a scenario's environment: block leaves a field null.
 # Sources:
 #   [G] utiasDSL/gym-pybullet-drones, gym_pybullet_drones/assets/cf2x.urdf <properties> and
 #       envs/BaseAviary.py (_downwash, _drag, _groundEffect): the coefficients and model forms.

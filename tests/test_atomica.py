@@ -8,11 +8,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mjswarm import atomica, bernstein
+from mjswarm import atomica
 from mjswarm.atomica import PlanResult, ipopt, linearise, plan, problem, qp
 from mjswarm.atomica import rows as separation_rows
-from mjswarm.params import PlannerLimits, PlannerParams
-from mjswarm.trajectory import Trajectory
+from mjswarm.atomica.params import PlannerLimits, PlannerParams
+from mjswarm.curves import bernstein
+from mjswarm.curves.trajectory import Trajectory
 
 LIM = PlannerLimits()
 TOL = 1e-6

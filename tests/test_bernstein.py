@@ -7,7 +7,7 @@ import pytest
 from numpy.polynomial import Polynomial
 from scipy.optimize import nnls
 
-from mjswarm import bernstein
+from mjswarm.curves import bernstein
 
 DEGREES = list(range(1, 10))
 GL_X, GL_W = np.polynomial.legendre.leggauss(20)

@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjswarm import bernstein, separation
 from mjswarm.atomica import linearise
-from mjswarm.params import DEFAULT_PARAMS, PlannerLimits
-from mjswarm.trajectory import DEGREE, Trajectory, common_intervals
+from mjswarm.atomica.params import DEFAULT_PARAMS, PlannerLimits
+from mjswarm.curves import bernstein, separation
+from mjswarm.curves.trajectory import DEGREE, Trajectory, common_intervals
 
 
 def curve(rng: np.random.Generator, centre: np.ndarray, t0: float) -> Trajectory:

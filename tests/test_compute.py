@@ -15,7 +15,7 @@ import yaml
 
 from mjswarm import atomica
 from mjswarm.atomica.backend import SolverWork
-from mjswarm.compute import (
+from mjswarm.atomica.compute import (
     DEFAULT_PROFILE,
     FEATURES,
     load_profile,
@@ -23,12 +23,12 @@ from mjswarm.compute import (
     shipped_profiles,
     write_profile,
 )
+from mjswarm.atomica.params import PlannerParams
+from mjswarm.curves.trajectory import Trajectory
 from mjswarm.errors import ConfigError
 from mjswarm.host import cpu_flags
 from mjswarm.mission import run_mission
-from mjswarm.params import PlannerParams
 from mjswarm.scenario import base_task
-from mjswarm.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parent.parent
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mjswarm.control import (
+from mjswarm.flight.control import (
     HAVE_NUMBA,
     Gains,
     Reference,
@@ -14,7 +14,7 @@ from mjswarm.control import (
     allocate,
     quat_to_rotation,
 )
-from mjswarm.vehicle import GRAVITY, default_vehicle, vehicle_mjcf
+from mjswarm.flight.vehicle import GRAVITY, default_vehicle, vehicle_mjcf
 
 V = default_vehicle()
 
@@ -242,7 +242,7 @@ def test_each_drone_command_is_independent_of_the_others(compiled):
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
 def test_feedforward_limit_test_decides_as_the_numpy_sum_of_squares_does():
     """The compiled ‖jerk‖², ‖snap‖² test sums as np.einsum does: limits one ulp either side."""
-    from mjswarm.control import _within_feedforward
+    from mjswarm.flight.control import _within_feedforward
 
     rng = np.random.default_rng(3)
     for _ in range(2000):

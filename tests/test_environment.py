@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from mjswarm.control import Gains, Reference, quat_to_rotation
-from mjswarm.environment import Environment
-from mjswarm.environment.aero import (
+from mjswarm.errors import ConfigError
+from mjswarm.flight.control import Gains, Reference, quat_to_rotation
+from mjswarm.flight.disturbances import Disturbances
+from mjswarm.flight.disturbances.aero import (
     _wrench_kernel,
     default_coefficients,
     downwash_force,
@@ -24,14 +25,14 @@ from mjswarm.environment.aero import (
     rotor_speeds,
     wrench_kernel,
 )
-from mjswarm.environment.sensing import CommitLink
-from mjswarm.environment.wind import WindField, dryden_lengths
-from mjswarm.errors import ConfigError
-from mjswarm.mission import MissionResult, run_mission
+from mjswarm.flight.disturbances.sensing import CommitLink
+from mjswarm.flight.disturbances.wind import WindField, dryden_lengths
+from mjswarm.flight.sim import Swarm
+from mjswarm.flight.vehicle import GRAVITY, default_vehicle
+from mjswarm.mission import run_mission
+from mjswarm.mission.result import MissionResult
 from mjswarm.scenario import SCENARIO_DIR, base_task, load_scenario, parse_scenario
 from mjswarm.scenario.environment import EnvironmentOptions, load_environment, parse_environment
-from mjswarm.sim import Swarm
-from mjswarm.vehicle import GRAVITY, default_vehicle
 
 REPO = Path(__file__).resolve().parent.parent
 GOLDEN = Path(__file__).resolve().parent / "data" / "undisturbed_results.json"
@@ -44,14 +45,14 @@ DW_MODEL = (AERO.downwash, AERO.prop_radius, AERO.downwash_range, AERO.downwash_
             AERO.downwash_min_dz)  # fmt: skip
 
 
-def env_of(block: dict, n: int, seed: int = 0) -> Environment:
-    return Environment(parse_environment(block, "test"), n, VEHICLE, DT, seed)
+def env_of(block: dict, n: int, seed: int = 0) -> Disturbances:
+    return Disturbances(parse_environment(block, "test"), n, VEHICLE, DT, seed)
 
 
 def hover(starts: np.ndarray, block: dict, steps: int = 4000) -> tuple[Swarm, np.ndarray]:
     """Hold every drone at its start under ``block``; the swarm and the last rotor thrusts."""
     env = env_of(block, len(starts))
-    swarm = Swarm(starts, environment=env)
+    swarm = Swarm(starts, disturbances=env)
     ref = Reference.hover(starts)
     for _ in range(steps):
         thrusts = swarm.step(ref)
@@ -162,7 +163,7 @@ def test_steady_wind_gives_the_offset_the_position_gain_predicts() -> None:
 def test_drag_makes_a_drone_lag_a_constant_velocity_reference_by_its_amount() -> None:
     v = np.array([[1.0, 0.0, 0.0]])  # m/s
     start = np.array([[0.0, 0.0, 1.5]])
-    swarm = Swarm(start, environment=env_of({"drag": {}}, 1))
+    swarm = Swarm(start, disturbances=env_of({"drag": {}}, 1))
     zeros = np.zeros((1, 3))
     for k in range(4000):
         ref = Reference(start + v * k * DT, v, zeros, zeros, zeros, np.zeros(1))
@@ -442,7 +443,7 @@ def test_options_built_in_code_are_validated_too() -> None:
 def test_recording_holds_the_wind_vector_and_the_downwash_per_drone(tmp_path: Path) -> None:
     from test_record import _rrd_verify, _temporal
 
-    from mjswarm.record import drone_entity
+    from mjswarm.review.record import drone_entity
 
     block = {"wind": {"mean": [1.0, 0.0, 0.0], "sigma": [0.2, 0.2, 0.1]}, "downwash": {}}
     sc = base_task(2).with_options(deterministic_iterations=3)
@@ -494,7 +495,7 @@ def test_every_shipped_environment_file_loads() -> None:
 
 
 def test_evaluate_flies_its_jobs_under_the_environment(tmp_path: Path) -> None:
-    from mjswarm.params import DEFAULT_PARAMS, ParamSet
+    from mjswarm.atomica.params import DEFAULT_PARAMS, ParamSet
     from tuning.paper.evaluate import plan_jobs
 
     env = load_environment(ENV_DIR / "wind.yaml")

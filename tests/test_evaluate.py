@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from mjswarm.params import (
+from mjswarm.atomica.params import (
     DEFAULT_BACKEND,
     DEFAULT_PARAMS,
     N_BASE_TASKS,

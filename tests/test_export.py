@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from mjswarm import bernstein
+from mjswarm.curves import bernstein
+from mjswarm.curves.trajectory import DEGREE, Trajectory
 from mjswarm.export import crazyswarm
 from mjswarm.export.cflib_bytes import poly4d_bytes
 from mjswarm.export.checks import (
@@ -37,8 +38,7 @@ from mjswarm.export.poly import (
 )
 from mjswarm.export.reference import Commit, active_span, flown_reference
 from mjswarm.export.refit import Refit, refit
-from mjswarm.trajectory import DEGREE, Trajectory
-from mjswarm.vehicle import default_vehicle
+from mjswarm.flight.vehicle import default_vehicle
 
 LIMITS = Limits.for_vehicle(default_vehicle())
 

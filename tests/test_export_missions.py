@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from mjswarm.export import cli
+from mjswarm.cli import export as cli
+from mjswarm.curves.trajectory import Trajectory
 from mjswarm.export.checks import refusals
 from mjswarm.export.crazyswarm import read_csv
 from mjswarm.export.firmware import MAX_PIECES, MIN_PIECES, REFIT_BOUND, SEPARATION_MARGIN
@@ -15,9 +16,9 @@ from mjswarm.export.flyback import fly_back, warnings
 from mjswarm.export.pipeline import export_mission
 from mjswarm.export.poly import poly4d_pieces
 from mjswarm.export.reference import CommitLog
-from mjswarm.mission import ARRIVAL_RADIUS, run_mission
+from mjswarm.mission import run_mission
+from mjswarm.mission.loop import ARRIVAL_RADIUS
 from mjswarm.scenario import load_scenario
-from mjswarm.trajectory import Trajectory
 
 pytestmark = pytest.mark.slow
 
@@ -63,7 +64,8 @@ def test_keeping_the_commits_leaves_the_mission_unchanged():
 
 
 class _KeepTrace:
-    """A watch (mjswarm.trace.Watch) that keeps the mission's trace: what the drones tracked."""
+    """A watch (mjswarm.review.trace.Watch) that keeps the mission's trace: what the drones
+    tracked."""
 
     trace = None
 

@@ -10,11 +10,11 @@ import pytest
 from test_record import _rrd_verify, _temporal
 
 from mjswarm.mission import run_mission
-from mjswarm.record import drone_entity
-from mjswarm.result import MissionResult
+from mjswarm.mission.result import MissionResult
+from mjswarm.review.record import drone_entity
+from mjswarm.review.trace import MissionTrace
 from mjswarm.scenario import Scenario, base_task
 from mjswarm.scenario.faults import FaultKind, parse_faults, random_fault
-from mjswarm.trace import MissionTrace
 
 D_MIN = 0.4  # m, the default limits' d_min
 TRACKING = 0.02  # m, tracking margin allowed below d_min in flown separation

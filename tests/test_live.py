@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from mjswarm.errors import ConfigError
-from mjswarm.live import connect_url
+from mjswarm.review.live import connect_url
 
 REPO = Path(__file__).resolve().parent.parent
 HEADLESS = {

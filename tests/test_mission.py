@@ -7,8 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjswarm.mission import ARRIVAL_RADIUS, MissionResult, run_mission
-from mjswarm.params import DEFAULT_PARAMS, ParamSet, PlannerParams, load_param_file
+from mjswarm.atomica.params import DEFAULT_PARAMS, ParamSet, PlannerParams, load_param_file
+from mjswarm.mission import run_mission
+from mjswarm.mission.loop import ARRIVAL_RADIUS
+from mjswarm.mission.result import MissionResult
 from mjswarm.scenario import (
     Protocol,
     Scenario,
@@ -151,7 +153,7 @@ def test_unknown_planner_backend_is_bad_input() -> None:
 def test_a_mission_sets_the_older_objects_aside_from_the_collector_and_gives_them_back():
     import gc
 
-    from mjswarm import mission as mission_module
+    from mjswarm.mission import loop as mission_module
 
     seen = []
     orig = mission_module._Mission.run

@@ -14,10 +14,11 @@ import numpy as np
 import pytest
 from test_mission import assert_safe_success
 
-from mjswarm import atomica, encounters, mission
+from mjswarm import atomica
+from mjswarm.atomica.params import DEFAULT_PARAMS, PlannerParams
+from mjswarm.mission import loop as mission
 from mjswarm.mission import run_mission
-from mjswarm.params import DEFAULT_PARAMS, PlannerParams
-from mjswarm.scenario import Scenario, base_task, circle_scenario
+from mjswarm.scenario import Scenario, base_task, circle_scenario, encounters
 
 PAPER_CIRCLE = circle_scenario(12, radius=10.0, seed=0)
 

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from mjswarm import monitor
+from mjswarm.mission import monitor
 
 
 @pytest.mark.parametrize("n", [1, 2, 5, 24])
@@ -29,7 +29,7 @@ def test_monitor_separation_is_nan_for_a_non_finite_position():
 
 
 def _state(n, rng):
-    from mjswarm.sim import SwarmState
+    from mjswarm.flight.sim import SwarmState
 
     quat = rng.normal(size=(n, 4))
     quat /= np.linalg.norm(quat, axis=1)[:, None]

@@ -16,8 +16,9 @@ from pathlib import Path
 
 import pytest
 
-from mjswarm.cli import EXIT_WRITE_FAILED, check_outputs, publish
+from mjswarm.cli.parsing import EXIT_WRITE_FAILED
 from mjswarm.errors import ConfigError
+from mjswarm.outputs import check_outputs, publish
 from mjswarm.scenario import SCENARIO_DIR
 
 REPO = Path(__file__).resolve().parent.parent

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from mjswarm import mission, planpool
-from mjswarm.mission import run_mission
-from mjswarm.params import DEFAULT_PARAMS
-from mjswarm.result import outcome_of
+from mjswarm.atomica.params import DEFAULT_PARAMS
+from mjswarm.mission import loop as mission
+from mjswarm.mission import planpool, run_mission
+from mjswarm.mission.result import outcome_of
 from mjswarm.scenario import circle_scenario
 from mjswarm.scenario.environment import parse_environment
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from mjswarm.params import ParamSet, PlannerParams, write_param_file
+from mjswarm.atomica.params import ParamSet, PlannerParams, write_param_file
 from mjswarm.scenario import SCENARIO_DIR
 
 REPO = Path(__file__).resolve().parent.parent

@@ -17,7 +17,7 @@ import pytest
 
 from mjswarm.host import LIBRARIES, code_version, library_versions
 from mjswarm.mission import run_mission
-from mjswarm.result import HOST_FIELDS, outcome_of
+from mjswarm.mission.result import HOST_FIELDS, outcome_of
 from mjswarm.scenario import load_scenario
 from tuning.campaign.objective import EvalRecord, EvalSpec
 from tuning.paper.verify import Stored, compare, print_summary

@@ -12,8 +12,8 @@ import pytest
 import rerun_cli
 from rerun.chunk import RrdReader
 
-from mjswarm.record import drone_entity, write_recording
-from mjswarm.trace import (
+from mjswarm.review.record import drone_entity, write_recording
+from mjswarm.review.trace import (
     EventRecord,
     MissionTrace,
     PlanRecord,

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 from test_record import _rrd_verify, _temporal
 
-from mjswarm.mission import MissionResult, run_mission
-from mjswarm.params import DEFAULT_PARAMS
-from mjswarm.record import drone_entity
+from mjswarm.atomica.params import DEFAULT_PARAMS
+from mjswarm.mission import run_mission
+from mjswarm.mission.result import MissionResult
+from mjswarm.review.record import drone_entity
 from mjswarm.scenario import RecordingOptions, base_task
 
 PHYSICS_HZ = 500

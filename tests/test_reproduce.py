@@ -17,7 +17,7 @@ import killing
 import pytest
 from scipy import stats
 
-from mjswarm.params import load_param_file
+from mjswarm.atomica.params import load_param_file
 from tuning.campaign.store import Study
 from tuning.paper import campaigns, compare, plans
 from tuning.paper import report as rp

@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 
 from mjswarm import resources
-from mjswarm.compute import PROFILES_DIR, resolve_profile
+from mjswarm.atomica.compute import PROFILES_DIR, resolve_profile
 from mjswarm.errors import ConfigError
+from mjswarm.flight.vehicle import DEFAULT_VEHICLE_FILE, MODELS_DIR
 from mjswarm.scenario import SCENARIO_DIR, load_scenario
 from mjswarm.scenario.environment import load_environment
-from mjswarm.vehicle import DEFAULT_VEHICLE_FILE, MODELS_DIR
 
 REPO = Path(__file__).resolve().parent.parent
 

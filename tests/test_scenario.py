@@ -11,8 +11,15 @@ import yaml
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
+from mjswarm.atomica.params import (
+    DEFAULT_PARAMS,
+    ParamSet,
+    PlannerLimits,
+    PlannerParams,
+    load_param_file,
+)
+from mjswarm.cli.scenario import main
 from mjswarm.errors import ConfigError
-from mjswarm.params import DEFAULT_PARAMS, ParamSet, PlannerLimits, PlannerParams, load_param_file
 from mjswarm.scenario import (
     CROSSING_TOL,
     SCENARIO_DIR,
@@ -26,7 +33,6 @@ from mjswarm.scenario import (
     circle_scenario,
     crossing_counts,
     load_scenario,
-    main,
     parse_scenario,
     path_crossings,
     write_scenario,

@@ -2,8 +2,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjswarm.scene import FLOOR_NAME, TIMESTEP, build_scene, compile_scene
-from mjswarm.vehicle import default_vehicle
+from mjswarm.flight.scene import FLOOR_NAME, TIMESTEP, build_scene, compile_scene
+from mjswarm.flight.vehicle import default_vehicle
 
 
 def _starts(n):

@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from mjswarm.control import Reference
-from mjswarm.params import PlannerLimits
-from mjswarm.sim import Swarm, SwarmState
-from mjswarm.vehicle import default_vehicle
+from mjswarm.atomica.params import PlannerLimits
+from mjswarm.flight.control import Reference
+from mjswarm.flight.sim import Swarm, SwarmState
+from mjswarm.flight.vehicle import default_vehicle
 
 V = default_vehicle()
 

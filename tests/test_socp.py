@@ -17,11 +17,11 @@ import yaml
 from test_atomica import assert_valid_plan, moving_neighbours
 
 from mjswarm.atomica import plan, socp
-from mjswarm.calibrate import Sample, extend
-from mjswarm.compute import ComputeProfile, load_profile, resolve_profile
+from mjswarm.atomica.compute import ComputeProfile, load_profile, resolve_profile
+from mjswarm.atomica.params import DEFAULT_BACKEND, FLOOR_Z, PlannerLimits, PlannerParams
+from mjswarm.cli.calibrate import Sample, extend
+from mjswarm.curves.trajectory import Trajectory
 from mjswarm.errors import ConfigError
-from mjswarm.params import DEFAULT_BACKEND, FLOOR_Z, PlannerLimits, PlannerParams
-from mjswarm.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parent.parent
 LIM = PlannerLimits()
@@ -121,7 +121,7 @@ def test_every_committed_study_keeps_its_profile_identity() -> None:
             tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master")}
             if "meta" in tables:
                 rows = dict(db.execute("SELECT key, value FROM meta").fetchall())
-                if "compute_profile" in rows:  # an evaluation's store (a benchmark's names its table)
+                if "compute_profile" in rows:  # an evaluation's store (not a benchmark's)
                     stored.append(json.loads(rows["compute_profile"]))
             if "studies" in tables:
                 for (settings,) in db.execute("SELECT settings FROM studies"):

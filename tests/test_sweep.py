@@ -19,7 +19,7 @@ import pytest
 from scipy import stats
 from test_reproduce import _table, count, finished_rows, mission_rows
 
-from mjswarm.compute import load_profile
+from mjswarm.atomica.compute import load_profile
 from tuning.cli import reproduce as reproduce_command
 from tuning.paper import plans, sweep_report
 from tuning.paper import reproduce as rr

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjswarm.params import PlannerParams
+from mjswarm.atomica.params import PlannerParams
 from tuning.approaches.registry import make_approach
 from tuning.campaign.executor import InProcessExecutor
 from tuning.campaign.loop import Campaign

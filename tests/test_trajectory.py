@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from mjswarm import bernstein
-from mjswarm.trajectory import DEGREE, Trajectory, common_intervals
+from mjswarm.curves import bernstein
+from mjswarm.curves.trajectory import DEGREE, Trajectory, common_intervals
 
 
 def random_traj(seed: int, m: int = 3, t0: float = 0.2) -> Trajectory:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjswarm.params import ParamSet
+from mjswarm.atomica.params import ParamSet
 from tuning.approaches.base import Data
 from tuning.approaches.registry import make_approach
 from tuning.campaign.loop import build_model

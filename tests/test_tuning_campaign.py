@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjswarm.compute import resolve_profile, write_profile
+from mjswarm.atomica.compute import resolve_profile, write_profile
+from mjswarm.atomica.params import load_param_file
 from mjswarm.errors import ConfigError
-from mjswarm.params import load_param_file
 from tuning.approaches.average import AverageApproach
 from tuning.approaches.random import RandomApproach
 from tuning.approaches.single import SingleTaskApproach, beta

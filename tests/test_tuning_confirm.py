@@ -6,8 +6,8 @@ import sqlite3
 import numpy as np
 import pytest
 
+from mjswarm.atomica.params import ParamSet, PlannerParams, parse_param_set
 from mjswarm.errors import ConfigError
-from mjswarm.params import ParamSet, PlannerParams, parse_param_set
 from tuning.approaches.average import AverageApproach
 from tuning.approaches.random import RandomApproach
 from tuning.approaches.single import SingleTaskApproach

@@ -1,6 +1,6 @@
 import pytest
 
-from mjswarm.params import DEFAULT_BACKEND
+from mjswarm.atomica.params import DEFAULT_BACKEND
 from tuning.campaign.objective import (
     EvalSpec,
     is_mission,

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams
+from mjswarm.atomica.params import DELTA_RANGE, T_RANGE, PlannerParams
 from tuning.space import M_VALUES, decode, encode, initial_design
 
 

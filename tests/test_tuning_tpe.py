@@ -10,7 +10,7 @@ from killing import kill_when
 from test_benchmark import synthetic_table
 from test_tuning_campaign import cli, rows
 
-from mjswarm.params import load_param_file, parse_param_set
+from mjswarm.atomica.params import load_param_file, parse_param_set
 from tuning.approaches.random import RandomApproach
 from tuning.approaches.tpe import TPEApproach, rounds_of
 from tuning.bench.runs import RunSpec, run

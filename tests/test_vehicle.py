@@ -3,13 +3,13 @@ import numpy as np
 import pytest
 import yaml
 
+from mjswarm.cli.vehicle import main
 from mjswarm.errors import ConfigError
-from mjswarm.vehicle import (
+from mjswarm.flight.vehicle import (
     DEFAULT_MJCF_FILE,
     DEFAULT_VEHICLE_FILE,
     default_vehicle,
     load_vehicle,
-    main,
     vehicle_mjcf,
 )
 

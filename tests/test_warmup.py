@@ -6,22 +6,22 @@ import importlib
 
 import pytest
 
-from mjswarm import bernstein
+from mjswarm.atomica.params import DEFAULT_PARAMS
+from mjswarm.curves import bernstein
 from mjswarm.mission import run_mission
-from mjswarm.params import DEFAULT_PARAMS
+from mjswarm.mission.warmup import warm_kernels
 from mjswarm.scenario import base_task
-from mjswarm.warmup import warm_kernels
 
 MODULES = (
     "mjswarm.atomica.linearise",
     "mjswarm.atomica.problem",
     "mjswarm.atomica.qp",
     "mjswarm.atomica.rows",
-    "mjswarm.bernstein",
-    "mjswarm.control",
-    "mjswarm.monitor",
-    "mjswarm.separation",
-    "mjswarm.trajectory",
+    "mjswarm.curves.bernstein",
+    "mjswarm.flight.control",
+    "mjswarm.mission.monitor",
+    "mjswarm.curves.separation",
+    "mjswarm.curves.trajectory",
 )
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import qmc
 
-from mjswarm.params import DELTA_RANGE, M_RANGE, T_RANGE, PlannerParams
+from mjswarm.atomica.params import DELTA_RANGE, M_RANGE, T_RANGE, PlannerParams
 from tuning.core.space import DIM, Space
 
 SPACE = Space(M_RANGE, (T_RANGE, DELTA_RANGE), int_name="m")

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.params import PlannerParams
+from mjswarm.atomica.params import PlannerParams
 from tuning.space import M_ENCODED, encode, initial_design, random_params
 
 N_TASKS = 6

@@ -3,8 +3,8 @@
 One call plans one drone once (DESIGN §5). The loop is backend-agnostic: a backend (``ipopt``,
 ``qp``) proposes candidates for each linearised subproblem; the loop accepts the first one that
 passes independent verification with a cost no higher than the current iterate's, charges the
-iteration against the budget (compute model, ``mjswarm.compute``) and stops when the budget is
-spent, the cost has converged or a candidate is rejected. An iteration whose charge ends past
+iteration against the budget (compute model, ``mjswarm.atomica.compute``) and stops when the budget
+is spent, the cost has converged or a candidate is rejected. An iteration whose charge ends past
 the budget is discarded, as if interrupted: the anytime unit is one CCP iteration.
 """
 
@@ -18,7 +18,9 @@ from typing import Any
 import numpy as np
 
 from mjswarm.atomica.backend import Backend, Session, SolverWork, Step
+from mjswarm.atomica.compute import ComputeMode, ComputeProfile, resolve_profile
 from mjswarm.atomica.linearise import linearise
+from mjswarm.atomica.params import DEFAULT_BACKEND, PlannerLimits, PlannerParams
 from mjswarm.atomica.problem import (
     ABS_TOL,
     REL_TOL,
@@ -29,9 +31,7 @@ from mjswarm.atomica.problem import (
     va_ok,
 )
 from mjswarm.atomica.registry import BACKENDS
-from mjswarm.compute import ComputeMode, ComputeProfile, resolve_profile
-from mjswarm.params import DEFAULT_BACKEND, PlannerLimits, PlannerParams
-from mjswarm.trajectory import Trajectory
+from mjswarm.curves.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjswarm import bernstein
-from mjswarm.params import PlannerLimits
-from mjswarm.separation import BOX_MARGIN, UNIT_SCALE, beyond_boxes
-from mjswarm.trajectory import DEGREE, KNOT_TOL, Trajectory
+from mjswarm.atomica.params import PlannerLimits
+from mjswarm.curves import bernstein
+from mjswarm.curves.separation import BOX_MARGIN, UNIT_SCALE, beyond_boxes
+from mjswarm.curves.trajectory import DEGREE, KNOT_TOL, Trajectory
 
 N = DEGREE
 NP = DEGREE + 1

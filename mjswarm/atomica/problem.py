@@ -28,10 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm import bernstein
 from mjswarm.atomica.linearise import Intervals, intervals, separation
-from mjswarm.params import M_RANGE, PlannerLimits, PlannerParams
-from mjswarm.trajectory import DEGREE, Trajectory
+from mjswarm.atomica.params import M_RANGE, PlannerLimits, PlannerParams
+from mjswarm.curves import bernstein
+from mjswarm.curves.trajectory import DEGREE, Trajectory
 
 N = DEGREE
 NP = DEGREE + 1

@@ -25,7 +25,6 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from mjswarm import bernstein
 from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
 from mjswarm.atomica.ipopt import IpoptBackend, IpoptSession
 from mjswarm.atomica.problem import (
@@ -38,6 +37,7 @@ from mjswarm.atomica.problem import (
     layout,
 )
 from mjswarm.atomica.rows import SeparationRows
+from mjswarm.curves import bernstein
 
 
 def ball_polytope(frequency: int = 3) -> tuple[np.ndarray, float]:

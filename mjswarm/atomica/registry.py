@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from mjswarm.atomica.backend import Backend
 from mjswarm.atomica.ipopt import IpoptBackend
+from mjswarm.atomica.params import PLANNER_BACKENDS
 from mjswarm.atomica.qp import QPBackend
 from mjswarm.atomica.socp import SOCPBackend
-from mjswarm.params import PLANNER_BACKENDS
 
 _IPOPT = IpoptBackend()
 BACKENDS: dict[str, Backend] = {"ipopt": _IPOPT, "qp": QPBackend(_IPOPT), "socp": SOCPBackend()}

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjswarm import bernstein
 from mjswarm.atomica.problem import NP, SEP_MARGIN, Subproblem
+from mjswarm.curves import bernstein
 
 
 class SeparationRows:

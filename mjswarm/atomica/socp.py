@@ -29,10 +29,10 @@ import numpy as np
 from scipy import sparse
 
 from mjswarm.atomica.backend import Pattern, ShapeCache, SolverWork, Step
+from mjswarm.atomica.params import FLOOR_Z
 from mjswarm.atomica.problem import NP, Fixed, Subproblem
 from mjswarm.atomica.qp import KEEP_SLACK, WS_ROUNDS, WS_TOL, QPShape
 from mjswarm.atomica.rows import SeparationRows
-from mjswarm.params import FLOOR_Z
 
 SOLVED = {clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved}
 MAX_ITER = 60  # interior-point iterations per solve (Ipopt's cap, ipopt.py)

@@ -9,5 +9,5 @@
 - :mod:`~mjswarm.export.cflib_bytes`: the pieces as cflib packs them (the ``crazyflie`` extra);
 - :mod:`~mjswarm.export.flyback`: the export flown back in MuJoCo, tracked without replanning;
 - :mod:`~mjswarm.export.pipeline`: the steps in order, for the command and tests;
-- :mod:`~mjswarm.export.cli`: ``python -m mjswarm.export`` (nothing here imports it).
+- :mod:`~mjswarm.cli.export`: ``python -m mjswarm.export`` (nothing here imports it).
 """

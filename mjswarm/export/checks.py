@@ -25,7 +25,7 @@ from mjswarm.export.firmware import (
 )
 from mjswarm.export.poly import evaluate32, evaluate64
 from mjswarm.export.refit import CHECK_DT, Refit
-from mjswarm.vehicle import VehicleParams
+from mjswarm.flight.vehicle import VehicleParams
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ commander's rate (100 Hz); crazyswarm2's ``uav_trajectory.py`` (a one-piece CSV 
 
 from __future__ import annotations
 
-from mjswarm.trajectory import DEGREE
+from mjswarm.curves.trajectory import DEGREE
 
 PP_SIZE = DEGREE + 1  # coefficients of one degree-7 polynomial
 PIECE_FLOATS = 4 * PP_SIZE + 1  # float32 x, y, z, yaw coefficients and the duration: 33

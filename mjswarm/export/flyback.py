@@ -1,9 +1,9 @@
 """The export flown back in MuJoCo: every drone tracks its exported pieces, nothing replans.
 
-The same vehicle, physics and SE(3) controller as the mission (:class:`mjswarm.sim.Swarm`, the
-scenario's motor lag and environment). The reference is what the Crazyflie's high-level commander
-gives its controller: the float32 pieces evaluated by Horner (:func:`~.poly.evaluate32`) once
-per commander period and held in between; after its last piece a drone holds the end. The
+The same vehicle, physics and SE(3) controller as the mission (:class:`mjswarm.flight.sim.Swarm`,
+the scenario's motor lag and environment). The reference is what the Crazyflie's high-level
+commander gives its controller: the float32 pieces evaluated by Horner (:func:`~.poly.evaluate32`)
+once per commander period and held in between; after its last piece a drone holds the end. The
 flight reports the minimum separation, arrivals at the goals and the worst tracking error; a
 contact, crash or instability ends it early, as a result, not an exception.
 """
@@ -16,14 +16,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from mjswarm import monitor
-from mjswarm.control import Reference
-from mjswarm.environment import environment_for
 from mjswarm.export.firmware import COMMANDER_PERIOD, SEPARATION_MARGIN
 from mjswarm.export.poly import evaluate32
-from mjswarm.mission import ARRIVAL_RADIUS, ARRIVAL_SPEED, MAX_TILT_COS
+from mjswarm.flight.control import Reference
+from mjswarm.flight.disturbances import disturbances_for
+from mjswarm.flight.sim import Swarm, SwarmState
+from mjswarm.mission.loop import ARRIVAL_RADIUS, ARRIVAL_SPEED, MAX_TILT_COS, monitor
 from mjswarm.scenario import Scenario
-from mjswarm.sim import Swarm, SwarmState
 
 SETTLE_TIME = 2.0  # s flown after the longest trajectory ends (the drones hold their ends)
 
@@ -102,7 +101,7 @@ def fly_back(
     pos0 = scenario.initial_positions() if starts is None else np.asarray(starts, dtype=float)
     duration = max(float(np.sum(r[:, 0], dtype=np.float64)) for r in rows) + SETTLE_TIME
     swarm = Swarm(pos0, motor_lag=scenario.sim.motor_lag)
-    swarm.environment = environment_for(
+    swarm.disturbances = disturbances_for(
         scenario.environment, n, swarm.vehicle, swarm.dt, scenario.sim.seed
     )
     per_tick = round(COMMANDER_PERIOD / swarm.dt)

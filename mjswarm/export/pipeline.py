@@ -1,8 +1,8 @@
 """An export's steps in order: fly the mission, refit, convert, check, fly back, write.
 
-:func:`export_mission` flies the scenario (the planner as in ``mjswarm.play``), keeps every
-commit, refits each drone's flown reference into at most 31 C³ pieces (:mod:`.refit`), converts
-them to float32 ``poly4d`` rows (:mod:`.poly`), measures and checks them (:mod:`.checks`:
+:func:`export_mission` flies the scenario (the planner as in ``python -m mjswarm.play``), keeps
+every commit, refits each drone's flown reference into at most 31 C³ pieces (:mod:`.refit`),
+converts them to float32 ``poly4d`` rows (:mod:`.poly`), measures and checks them (:mod:`.checks`:
 :class:`ExportRefused` lists the refusals, one line per drone and check), and flies the rows back
 in MuJoCo (:mod:`.flyback`). :func:`write_export` writes the files (:mod:`.crazyswarm`) and
 ``export.json``; nothing is written for a refused export.
@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mjswarm.atomica.params import ParamSet, PlannerParams
+from mjswarm.curves.trajectory import Trajectory
 from mjswarm.errors import ConfigError
 from mjswarm.export import crazyswarm
 from mjswarm.export.checks import Figures, Limits, measure, refusals
@@ -24,12 +26,10 @@ from mjswarm.export.flyback import Flyback, fly_back, warnings
 from mjswarm.export.poly import poly4d_pieces
 from mjswarm.export.reference import CommitLog, active_span
 from mjswarm.export.refit import Refit, RefitError, refit
+from mjswarm.flight.vehicle import default_vehicle
 from mjswarm.mission import run_mission
-from mjswarm.params import ParamSet, PlannerParams
-from mjswarm.result import MissionResult
+from mjswarm.mission.result import MissionResult
 from mjswarm.scenario import Scenario
-from mjswarm.trajectory import Trajectory
-from mjswarm.vehicle import default_vehicle
 
 SUMMARY_FILE = "export.json"
 HOVER_SPAN = 1.0  # s, exported for a drone that never moves (it hovers at its start)

@@ -16,8 +16,8 @@ from math import comb
 
 import numpy as np
 
+from mjswarm.curves.trajectory import DEGREE, Trajectory
 from mjswarm.export.firmware import PIECE_FLOATS, PP_SIZE
-from mjswarm.trajectory import DEGREE, Trajectory
 
 
 @cache

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mjswarm.trajectory import KNOT_TOL, Trajectory
+from mjswarm.curves.trajectory import KNOT_TOL, Trajectory
 
 REST_TOL = 1e-9  # m, control points this close to a segment's first count as not moving
 

@@ -20,10 +20,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from mjswarm import bernstein
 from mjswarm.atomica.qp import QP_SOLVER
+from mjswarm.curves import bernstein
+from mjswarm.curves.trajectory import DEGREE, Trajectory
 from mjswarm.export.firmware import MAX_PIECES, MIN_PIECES
-from mjswarm.trajectory import DEGREE, Trajectory
 
 N = DEGREE  # degree of every piece
 NP = DEGREE + 1  # control points per piece

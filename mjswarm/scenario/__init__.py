@@ -3,10 +3,11 @@
 - :mod:`~mjswarm.scenario.schema`: the typed options and :class:`Scenario`, validation, YAML I/O;
 - :mod:`~mjswarm.scenario.geometry`: path crossings and base-task assignment (DESIGN §7);
 - :mod:`~mjswarm.scenario.generators`: the base task files and random circle scenarios;
-- :mod:`~mjswarm.scenario.commands`: the ``python -m mjswarm.scenario`` command line.
+- :mod:`~mjswarm.scenario.encounters`: the hard encounter families of the soak benchmark.
+
+Its command line (``python -m mjswarm.scenario``) is :mod:`mjswarm.cli.scenario`.
 """
 
-from mjswarm.scenario.commands import main
 from mjswarm.scenario.generators import base_task, base_task_path, circle_scenario
 from mjswarm.scenario.geometry import (
     ANTIPARALLEL_DEG,
@@ -44,7 +45,6 @@ __all__ = [
     "circle_scenario",
     "crossing_counts",
     "load_scenario",
-    "main",
     "parse_scenario",
     "path_crossings",
     "write_scenario",

@@ -1,5 +1,5 @@
-"""Entry point of ``python -m mjswarm.scenario`` (see :mod:`mjswarm.scenario.commands`)."""
+"""Entry point of ``python -m mjswarm.scenario`` (see :mod:`mjswarm.cli.scenario`)."""
 
-from mjswarm.scenario.commands import main
+from mjswarm.cli.scenario import main
 
 raise SystemExit(main())

@@ -2,9 +2,10 @@
 
 Every effect is off unless its key is given; ``key: {}`` (or ``key: true``) turns it on with the
 vehicle's published coefficients (``models/cf2_aero.yaml``), and any field overrides one of them.
-A field left ``null`` means "the vehicle's value" (resolved by :mod:`mjswarm.environment`), so the
-numbers live in one place. With no block at all the physics is exactly the undisturbed one. The
-physics of each effect is in :mod:`mjswarm.environment`; ``scenarios/README.md`` has the block.
+A field left ``null`` means "the vehicle's value" (resolved by :mod:`mjswarm.flight.disturbances`),
+so the numbers live in one place. With no block at all the physics is exactly the undisturbed one.
+The physics of each effect is in :mod:`mjswarm.flight.disturbances`; ``scenarios/README.md`` has
+the block.
 """
 
 from __future__ import annotations

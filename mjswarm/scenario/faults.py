@@ -10,8 +10,8 @@ A list of entries, each ``{drone: i, kind: K, at: t}`` plus the kind's own field
   ``dropout`` (it holds its last value), for ``duration`` s.
 
 Validation is that of the other blocks: one :class:`ConfigError` line naming the entry and the
-field. What each fault does in flight is :mod:`mjswarm.faults`; :func:`random_fault` draws one
-reproducibly from a seed (soaks, ``--random-fault``).
+field. What each fault does in flight is :mod:`mjswarm.mission.faults`; :func:`random_fault` draws
+one reproducibly from a seed (soaks, ``--random-fault``).
 """
 
 from __future__ import annotations

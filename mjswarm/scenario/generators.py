@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjswarm.params import N_BASE_TASKS, PlannerLimits
+from mjswarm.atomica.params import N_BASE_TASKS, PlannerLimits
 from mjswarm.scenario.checks import is_number
 from mjswarm.scenario.schema import (
     SCENARIO_DIR,

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.params import N_BASE_TASKS
+from mjswarm.atomica.params import N_BASE_TASKS
 
 CROSSING_TOL: float = 1e-6  # m, ground-plane distance at which two paths count as touching
 ANTIPARALLEL_DEG: float = 150.0  # deg, angle above which a single crossing is head-on (task 2)

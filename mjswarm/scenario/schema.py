@@ -20,9 +20,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mjswarm.compute import ComputeMode, resolve_profile
-from mjswarm.errors import ConfigError, read_yaml
-from mjswarm.params import (
+from mjswarm.atomica.compute import ComputeMode, resolve_profile
+from mjswarm.atomica.params import (
     DEFAULT_BACKEND,
     DEFAULT_PARAMS,
     PLANNER_BACKENDS,
@@ -32,6 +31,7 @@ from mjswarm.params import (
     load_param_file,
     params_from_mapping,
 )
+from mjswarm.errors import ConfigError, read_yaml
 from mjswarm.resources import data_dir, resolve
 from mjswarm.scenario.checks import (
     check_keys,
@@ -163,7 +163,7 @@ class Scenario:
     recording: RecordingOptions = field(default_factory=RecordingOptions)
     source: str | None = None  # file it was loaded from (names it in error messages)
     environment: EnvironmentOptions = field(default_factory=EnvironmentOptions)  # off by default
-    faults: tuple[Fault, ...] = ()  # faults injected in flight (mjswarm.faults); none by default
+    faults: tuple[Fault, ...] = ()  # injected in flight (mjswarm.mission.faults); none by default
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from mjswarm.params import ParamSet, PlannerParams
+from mjswarm.atomica.params import ParamSet, PlannerParams
 from tuning.approaches.base import Data, Pending
 from tuning.campaign.settings import Settings
 from tuning.core.acquire import log_ei, maximise, recommend

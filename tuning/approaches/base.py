@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from mjswarm.params import ParamSet, PlannerParams
+from mjswarm.atomica.params import ParamSet, PlannerParams
 from tuning.campaign.settings import Settings
 
 if TYPE_CHECKING:  # the protocol module stays light: the models import torch

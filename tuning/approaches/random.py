@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjswarm.params import ParamSet, PlannerParams
+from mjswarm.atomica.params import ParamSet, PlannerParams
 from tuning.approaches.base import Data, Pending
 from tuning.campaign.settings import Settings
 from tuning.core.model import GPModel

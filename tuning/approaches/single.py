@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from mjswarm.params import ParamSet, PlannerParams
+from mjswarm.atomica.params import ParamSet, PlannerParams
 from tuning.approaches.base import Data, Pending
 from tuning.campaign.settings import Settings
 from tuning.core.acquire import maximise, recommend, ucb

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams
+from mjswarm.atomica.params import DELTA_RANGE, T_RANGE, PlannerParams
 from tuning.approaches.base import Data, Pending
 from tuning.approaches.random import RandomApproach
 from tuning.campaign.settings import Settings

@@ -37,8 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from mjswarm.atomica.params import DELTA_RANGE, T_RANGE, PlannerParams
 from mjswarm.errors import ConfigError
-from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams
 from tuning.bench.lookup import Evaluations, fly_trial
 from tuning.tabular.data import Table
 from tuning.tabular.grid import Grid

@@ -22,7 +22,7 @@ from itertools import combinations
 
 import numpy as np
 
-from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams
+from mjswarm.atomica.params import DELTA_RANGE, T_RANGE, PlannerParams
 from tuning.space import M_VALUES
 from tuning.tabular.truth import Truth
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from mjswarm.params import PlannerParams
+from mjswarm.atomica.params import PlannerParams
 from tuning.campaign.objective import penalty_from
 from tuning.tabular.data import Table
 

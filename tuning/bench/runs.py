@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.params import PlannerParams, parse_param_set
+from mjswarm.atomica.params import PlannerParams, parse_param_set
 from tuning.bench.lookup import Evaluations, fly_trial
 from tuning.tabular.objective import table_of
 from tuning.tabular.truth import Truth

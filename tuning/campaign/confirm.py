@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.params import ParamSet
+from mjswarm.atomica.params import ParamSet
 from tuning.campaign.objective import EvalRecord, reward
 from tuning.campaign.store import StoredEval, Study, StudyObserver
 from tuning.space import decode, encode

@@ -53,8 +53,8 @@ import torch
 from threadpoolctl import threadpool_limits
 
 from mjswarm import stop
+from mjswarm.atomica.params import ParamSet, PlannerParams, write_param_file
 from mjswarm.errors import ConfigError
-from mjswarm.params import ParamSet, PlannerParams, write_param_file
 from tuning.approaches.base import Approach, Data
 from tuning.campaign import confirm
 from tuning.campaign.executor import Executor, Feed, noting
@@ -569,7 +569,7 @@ class Campaign:
 
     def write_outputs(self, summary: dict[str, Any], out: Path) -> Path:
         """Write the parameter file ``out`` and the convergence plot next to it; returns the PNG."""
-        from mjswarm.params import parse_param_set
+        from mjswarm.atomica.params import parse_param_set
 
         param_set = parse_param_set(summary["recommended"], "recommendation")
         comment = (

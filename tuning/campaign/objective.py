@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mjswarm.params import DEFAULT_BACKEND, PlannerParams
+from mjswarm.atomica.params import DEFAULT_BACKEND, PlannerParams
 
 STATUSES = ("ok", "failed", "crashed", "hung")  # final statuses of an evaluation
 TABLE_PREFIX = "table:"  # objective ``table:FILE``: the tabulated base tasks in FILE

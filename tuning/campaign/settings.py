@@ -12,9 +12,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from mjswarm.compute import ComputeMode, resolve_profile
+from mjswarm.atomica.compute import ComputeMode, resolve_profile
+from mjswarm.atomica.params import DEFAULT_BACKEND, N_BASE_TASKS
 from mjswarm.errors import ConfigError
-from mjswarm.params import DEFAULT_BACKEND, N_BASE_TASKS
 from mjswarm.scenario.environment import parse_environment
 from tuning.campaign.objective import is_mission, is_table, planner_of, resolve, table_file
 

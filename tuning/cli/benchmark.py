@@ -16,8 +16,9 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_outputs
+from mjswarm.cli.parsing import DefaultsHelpFormatter, OneLineParser, bad_input
 from mjswarm.errors import ConfigError
+from mjswarm.outputs import check_outputs
 from mjswarm.stop import stoppable
 
 PROG = "python -m tuning.benchmark"

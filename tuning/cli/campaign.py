@@ -15,15 +15,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mjswarm.cli import (
-    DefaultsHelpFormatter,
-    OneLineParser,
-    bad_input,
-    check_outputs,
-    write_failed,
-)
+from mjswarm.atomica.params import N_BASE_TASKS
+from mjswarm.cli.parsing import DefaultsHelpFormatter, OneLineParser, bad_input, write_failed
 from mjswarm.errors import ConfigError
-from mjswarm.params import N_BASE_TASKS
+from mjswarm.outputs import check_outputs
 from mjswarm.scenario.environment import load_environment
 from mjswarm.stop import command
 from tuning.approaches.registry import make_approach

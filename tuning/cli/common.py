@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from mjswarm.compute import ComputeMode
+from mjswarm.atomica.compute import ComputeMode
 from mjswarm.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -57,7 +57,7 @@ def watch_from_args(args: argparse.Namespace) -> Watch:
         ConfigError: --optuna and --no-optuna together, --optuna without optuna installed,
             --optuna not an SQLAlchemy URL, or a live view that cannot work here.
     """
-    from mjswarm.live import check_live
+    from mjswarm.review.live import check_live
     from tuning.watch.observers import Watch, has_optuna
 
     if args.optuna is not None:

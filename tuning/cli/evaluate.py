@@ -14,10 +14,11 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from mjswarm.cli import OneLineParser, bad_input, check_outputs, publish_folder, write_failed
-from mjswarm.compute import resolve_profile
+from mjswarm.atomica.compute import resolve_profile
+from mjswarm.atomica.params import DEFAULT_BACKEND, PLANNER_BACKENDS, load_param_file
+from mjswarm.cli.parsing import OneLineParser, bad_input, write_failed
 from mjswarm.errors import ConfigError
-from mjswarm.params import DEFAULT_BACKEND, PLANNER_BACKENDS, load_param_file
+from mjswarm.outputs import check_outputs, publish_folder
 from mjswarm.scenario.environment import load_environment
 from mjswarm.stop import stoppable
 from tuning.campaign.executor import EXECUTORS, make_executor

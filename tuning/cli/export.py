@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input
+from mjswarm.cli.parsing import DefaultsHelpFormatter, OneLineParser, bad_input
 from mjswarm.errors import ConfigError
 from mjswarm.stop import stoppable
 
@@ -85,7 +85,7 @@ def _record(args: argparse.Namespace, names: Sequence[str]) -> int:
     """The Rerun view of one stored campaign (``--record-campaign``)."""
     import yaml
 
-    from mjswarm.cli import check_outputs
+    from mjswarm.outputs import check_outputs
     from tuning.watch.rerun_view import record_study
 
     if args.optuna is not None or args.importance:

@@ -13,8 +13,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_outputs
+from mjswarm.cli.parsing import DefaultsHelpFormatter, OneLineParser, bad_input
 from mjswarm.errors import ConfigError
+from mjswarm.outputs import check_outputs
 from mjswarm.stop import stoppable
 from tuning.campaign.executor import EXECUTORS, make_executor
 from tuning.campaign.settings import CONFIRM_CANDIDATES, compute_profile_spec

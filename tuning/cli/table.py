@@ -12,9 +12,10 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from mjswarm.cli import DefaultsHelpFormatter, OneLineParser, bad_input, check_outputs
+from mjswarm.atomica.params import DEFAULT_BACKEND, N_BASE_TASKS, PLANNER_BACKENDS
+from mjswarm.cli.parsing import DefaultsHelpFormatter, OneLineParser, bad_input
 from mjswarm.errors import ConfigError
-from mjswarm.params import DEFAULT_BACKEND, N_BASE_TASKS, PLANNER_BACKENDS
+from mjswarm.outputs import check_outputs
 from mjswarm.stop import stoppable
 from tuning.space import M_VALUES
 

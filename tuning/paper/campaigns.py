@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mjswarm.params import N_BASE_TASKS
+from mjswarm.atomica.params import N_BASE_TASKS
 from tuning.campaign.store import StoredEval, Study
 from tuning.paper.plans import CampaignPlan, study_path
 

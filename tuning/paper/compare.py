@@ -12,8 +12,8 @@ from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from mjswarm.atomica.params import ParamSet
 from mjswarm.errors import read_yaml
-from mjswarm.params import ParamSet
 from tuning.paper import evaluate as ev
 from tuning.paper.evalstore import StoredMission
 

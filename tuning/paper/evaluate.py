@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.params import DEFAULT_BACKEND, ParamSet
+from mjswarm.atomica.params import DEFAULT_BACKEND, ParamSet
 from tuning.campaign.executor import Executor
 from tuning.campaign.objective import EvalRecord, EvalSpec
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.params import load_param_file, parse_param_set
+from mjswarm.atomica.params import load_param_file, parse_param_set
 from tuning.paper import evaluate as ev
 from tuning.paper.campaigns import CampaignData
 from tuning.paper.compare import (
@@ -24,7 +24,7 @@ from tuning.paper.evalstore import StoredMission
 
 
 def _bound_note(theta: dict[str, Any]) -> str:
-    from mjswarm.params import DELTA_RANGE, T_RANGE
+    from mjswarm.atomica.params import DELTA_RANGE, T_RANGE
 
     notes = []
     for key, (lo, hi), name in (("T", T_RANGE, "T"), ("delta_opt", DELTA_RANGE, "δ_opt")):
@@ -77,7 +77,7 @@ def budget_findings(
     sets: dict[str, dict[str, Any]], missions: Sequence[StoredMission]
 ) -> list[str]:
     """Why a tuned δ_opt sits at the domain's lower bound, from the evaluation's planner stats."""
-    from mjswarm.params import DELTA_RANGE
+    from mjswarm.atomica.params import DELTA_RANGE
 
     out = []
     for name in PAPER_SETS:

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mjswarm.compute import resolve_profile
+from mjswarm.atomica.compute import resolve_profile
+from mjswarm.atomica.params import DEFAULT_BACKEND
 from mjswarm.errors import ConfigError
-from mjswarm.params import DEFAULT_BACKEND
 from tuning.campaign.settings import CONFIRM_CANDIDATES, Settings
 from tuning.paper import evaluate as ev
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from mjswarm.compute import resolve_profile, shipped_profiles
-from mjswarm.params import DEFAULT_BACKEND
+from mjswarm.atomica.compute import resolve_profile, shipped_profiles
+from mjswarm.atomica.params import DEFAULT_BACKEND
 from tuning.paper import compare, plans, replicates_report
 from tuning.paper import replicates as rp
 from tuning.paper import sweep_report as sr

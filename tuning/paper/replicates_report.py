@@ -80,7 +80,7 @@ def code_versions(repro: Reproduction) -> dict[int, list[str]]:
 
 def _theta_rows(repro: Reproduction, sets: dict[str, dict[str, Any]]) -> list[str]:
     """Table: per approach, the recommended θ over seeds (mean ± SE, range)."""
-    from mjswarm.params import parse_param_set
+    from mjswarm.atomica.params import parse_param_set
 
     lines = ["| approach | seeds | m | T [s] | δ_opt [s] |", "|---|---:|---|---|---|"]
     for plan in CAMPAIGNS:

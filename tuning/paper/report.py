@@ -20,8 +20,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mjswarm.compute import resolve_profile
-from mjswarm.params import (
+from mjswarm.atomica.compute import resolve_profile
+from mjswarm.atomica.params import (
     DEFAULT_BACKEND,
     PlannerLimits,
     load_param_file,
@@ -258,7 +258,7 @@ def _libraries_of(result: dict[str, Any]) -> str:
 def setup_differences(repro: Reproduction) -> list[str]:
     """What the reproduction does differently from the paper, from the code's own settings."""
     avg, single = repro.first('average'), repro.first('single')
-    from mjswarm.scene import TIMESTEP
+    from mjswarm.flight.scene import TIMESTEP
 
     profile = resolve_profile(repro.compute_profile)
     charged = (

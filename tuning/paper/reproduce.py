@@ -31,9 +31,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mjswarm.cli import check_outputs
+from mjswarm.atomica.params import ParamSet, load_param_file, parse_param_set
 from mjswarm.errors import ConfigError
-from mjswarm.params import ParamSet, load_param_file, parse_param_set
+from mjswarm.outputs import check_outputs
 from tuning.approaches.registry import make_approach
 from tuning.campaign import confirm
 from tuning.campaign.executor import Executor, Feed, OnDone, noting

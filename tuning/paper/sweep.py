@@ -35,8 +35,7 @@ import dataclasses
 import math
 from pathlib import Path
 
-from mjswarm.cli import check_outputs
-from mjswarm.compute import (
+from mjswarm.atomica.compute import (
     DEFAULT_PROFILE,
     ComputeProfile,
     load_profile,
@@ -44,6 +43,7 @@ from mjswarm.compute import (
     write_profile,
 )
 from mjswarm.errors import ConfigError
+from mjswarm.outputs import check_outputs
 from tuning.campaign.settings import compute_profile_spec
 from tuning.paper import plans
 from tuning.paper import reproduce as rr

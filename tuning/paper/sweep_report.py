@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.compute import load_profile, resolve_profile
+from mjswarm.atomica.compute import load_profile, resolve_profile
+from mjswarm.atomica.params import parse_param_set
 from mjswarm.errors import ConfigError
-from mjswarm.params import parse_param_set
 from tuning.paper import compare, plans, replicates
 from tuning.paper import report as rp
 from tuning.paper import reproduce as rr

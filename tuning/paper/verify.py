@@ -26,11 +26,11 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.compute import parse_profile, write_profile
+from mjswarm.atomica.compute import parse_profile, write_profile
+from mjswarm.atomica.params import parse_param_set
 from mjswarm.errors import ConfigError
 from mjswarm.host import code_version, cpu_description
-from mjswarm.params import parse_param_set
-from mjswarm.result import outcome_of
+from mjswarm.mission.result import outcome_of
 from tuning.campaign.objective import EvalRecord, EvalSpec
 from tuning.paper.evalstore import EvaluationStore
 

@@ -24,10 +24,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mjswarm.compute import resolve_profile
+from mjswarm.atomica.compute import resolve_profile
+from mjswarm.atomica.params import DEFAULT_BACKEND, N_BASE_TASKS, PLANNER_BACKENDS, PlannerParams
 from mjswarm.errors import ConfigError
 from mjswarm.host import code_version, library_versions
-from mjswarm.params import DEFAULT_BACKEND, N_BASE_TASKS, PLANNER_BACKENDS, PlannerParams
 from tuning.campaign.executor import Executor
 from tuning.campaign.objective import EvalRecord, EvalSpec
 from tuning.tabular.data import FORMAT, VERSION, connect, read_meta

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.params import PlannerParams
+from mjswarm.atomica.params import PlannerParams
 from tuning.tabular.grid import Grid
 
 FORMAT = "mjswarm-table"  # meta["format"] of every table

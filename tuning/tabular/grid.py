@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjswarm.params import DELTA_RANGE, T_RANGE, PlannerParams
+from mjswarm.atomica.params import DELTA_RANGE, T_RANGE, PlannerParams
 from tuning.space import M_VALUES
 
 DECIMALS = 6  # grid values are rounded to 1 µs so that they print and compare as written

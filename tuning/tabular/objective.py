@@ -15,7 +15,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from mjswarm.params import PlannerParams
+from mjswarm.atomica.params import PlannerParams
 from tuning.tabular.data import Table, load
 
 CHARGED_CPU = "charged_cpu_s"  # result key: the CPU (s) an evaluation is charged

@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from mjswarm.params import PlannerParams
+from mjswarm.atomica.params import PlannerParams
 from tuning.tabular.data import Table
 
 FAILURE_MARGIN = 0.1  # failure time = worst success + this × the range of successes

@@ -38,7 +38,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mjswarm.params import DELTA_RANGE, M_RANGE, T_RANGE
+from mjswarm.atomica.params import DELTA_RANGE, M_RANGE, T_RANGE
 
 if TYPE_CHECKING:
     from optuna.distributions import BaseDistribution

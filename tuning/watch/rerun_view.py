@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mjswarm.params import DELTA_RANGE, M_RANGE, T_RANGE
+from mjswarm.atomica.params import DELTA_RANGE, M_RANGE, T_RANGE
 
 if TYPE_CHECKING:
     from tuning.campaign.store import StoredEval, Study
@@ -129,7 +129,7 @@ class CampaignRecording:
     def _open(self, tasks: Sequence[int]) -> None:
         import rerun as rr
 
-        from mjswarm.live import rerun_viewer
+        from mjswarm.review.live import rerun_viewer
 
         self.rec = rr.RecordingStream(
             APPLICATION_ID, recording_id=str(uuid.uuid4()), send_properties=False

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from mjswarm import bernstein
+from mjswarm.curves import bernstein
 
 DEGREE = 7
 KNOT_TOL = 1e-9  # s, knots closer than this are the same knot
@@ -284,7 +284,7 @@ class Trajectory:
     def __reduce__(self) -> tuple[type[Trajectory], tuple[np.ndarray, np.ndarray]]:
         """Pickled as its knots and control points (caches are rebuilt on use, the same values).
 
-        A plan request sent to another process (:mod:`mjswarm.planpool`) stays small.
+        A plan request sent to another process (:mod:`mjswarm.mission.planpool`) stays small.
         """
         return (Trajectory, (self.knots, self.ctrl))
 

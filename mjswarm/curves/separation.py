@@ -15,8 +15,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from mjswarm import bernstein
-from mjswarm.trajectory import DEGREE, Trajectory, common_intervals
+from mjswarm.curves import bernstein
+from mjswarm.curves.trajectory import DEGREE, Trajectory, common_intervals
 
 HOVER_TAIL = 1.0  # s checked past the later end: both curves are constant there
 UNIT_SCALE = np.ones(3)  # the separation metric's scale when it is the round one (S = I)

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from mjswarm.errors import ConfigError, read_yaml
-from mjswarm.vehicle import MODELS_DIR
+from mjswarm.flight.vehicle import MODELS_DIR
 
 try:
     import numba

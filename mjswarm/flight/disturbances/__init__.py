@@ -1,8 +1,8 @@
 """Disturbances in the 500 Hz loop: the effects of a scenario's ``environment:`` block, per step.
 
-:class:`Environment` is built once per mission from the validated options
+:class:`Disturbances` is built once per mission from the validated options
 (:mod:`mjswarm.scenario.environment`) and the vehicle's coefficients (``models/cf2_aero.yaml``).
-:class:`mjswarm.sim.Swarm` calls it twice per physics step, vectorised over the drones:
+:class:`mjswarm.flight.sim.Swarm` calls it twice per physics step, vectorised over the drones:
 
 1. ``observe(pos, vel)`` → the state the controller sees (sensing noise and latency);
 2. ``apply(xfrc, pos, vel, quat, thrusts)`` after the controller: wind for this step, then the
@@ -12,7 +12,7 @@
 Wind acts through drag (a force needs the air to push on something): with ``wind`` and no
 ``drag`` entry, drag is on with the vehicle's coefficients. Randomness (gusts, sensing noise,
 commit losses) comes from per-effect streams of ``numpy.random.SeedSequence([seed, effect])`` with
-the effect's ``seed`` or, if null, the mission seed. An environment with no effect is never built:
+the effect's ``seed`` or, if null, the mission seed. Disturbances with no effect are never built:
 the undisturbed physics does not call any of this.
 """
 
@@ -23,13 +23,13 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from mjswarm.environment.aero import AeroCoefficients, default_coefficients, wrench_kernel
-from mjswarm.environment.sensing import CommitLink, StateSensor
-from mjswarm.environment.wind import WindField, dryden_lengths
+from mjswarm.flight.disturbances.aero import AeroCoefficients, default_coefficients, wrench_kernel
+from mjswarm.flight.disturbances.sensing import CommitLink, StateSensor
+from mjswarm.flight.disturbances.wind import WindField, dryden_lengths
+from mjswarm.flight.vehicle import VehicleParams
 from mjswarm.scenario.environment import EnvironmentOptions
-from mjswarm.vehicle import VehicleParams
 
-__all__ = ["Environment", "CommitLink", "StateSensor", "WindField"]
+__all__ = ["Disturbances", "CommitLink", "StateSensor", "WindField"]
 
 T = TypeVar("T")
 _STREAM = {"wind": 1, "sensing": 2, "commits": 3}  # SeedSequence keys of the random streams
@@ -40,7 +40,7 @@ def _pick(value: T | None, default: T) -> T:
     return default if value is None else value
 
 
-class Environment:
+class Disturbances:
     """The disturbances of one mission, stepped with the physics.
 
     Args:
@@ -65,7 +65,7 @@ class Environment:
         coefficients: AeroCoefficients | None = None,
     ) -> None:
         if not options.enabled:
-            raise ValueError("options: no effect is on; fly without an Environment")
+            raise ValueError("options: no effect is on; fly without an Disturbances")
         self.options = options
         self.n = n
         self.dt = dt
@@ -212,12 +212,12 @@ class Environment:
         return "environment: " + ", ".join(self.options.effects())
 
 
-def environment_for(
+def disturbances_for(
     options: EnvironmentOptions, n: int, vehicle: VehicleParams, dt: float, seed: int
-) -> Environment | None:
-    """An Environment if any effect is on, else None (the undisturbed physics)."""
+) -> Disturbances | None:
+    """The disturbances if any effect is on, else None (the undisturbed physics)."""
     if not options.enabled:
         return None
     if not math.isfinite(dt) or dt <= 0:
         raise ValueError(f"dt: expected a finite number > 0 (s), got {dt!r}")
-    return Environment(options, n, vehicle, dt, seed)
+    return Disturbances(options, n, vehicle, dt, seed)

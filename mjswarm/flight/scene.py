@@ -1,6 +1,6 @@
 """Compose N drones, a floor and lights into one MuJoCo model with dm_control.mjcf.
 
-Each drone is the vehicle MJCF of :mod:`mjswarm.vehicle`, attached to the world through an
+Each drone is the vehicle MJCF of :mod:`mjswarm.flight.vehicle`, attached to the world through an
 attachment frame that carries the free joint (a free joint inside an attached model is rejected).
 Collision filtering: drone collision boxes have contype = conaffinity = 1 and the floor has
 contype = 0, conaffinity = 1, so only drone–drone and drone–floor pairs are ever checked; visual
@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
-from mjswarm.vehicle import GRAVITY, VehicleParams, default_vehicle, vehicle_mjcf
+from mjswarm.flight.vehicle import GRAVITY, VehicleParams, default_vehicle, vehicle_mjcf
 
 TIMESTEP = 0.002  # s, one physics step per 500 Hz control tick
 DRONE_PREFIX = "drone"  # drone i's elements are named "drone{i}/..."

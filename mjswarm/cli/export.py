@@ -26,17 +26,11 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from mjswarm.cli import (
-    EXIT_BAD_INPUT,
-    OneLineParser,
-    bad_input,
-    check_outputs,
-    publish_folder,
-    write_failed,
-)
+from mjswarm.atomica.params import ParamSet, load_param_file
+from mjswarm.cli.parsing import EXIT_BAD_INPUT, OneLineParser, bad_input, write_failed
 from mjswarm.errors import ConfigError
 from mjswarm.export.firmware import REFIT_BOUND
-from mjswarm.params import ParamSet, load_param_file
+from mjswarm.outputs import check_outputs, publish_folder
 from mjswarm.scenario import load_scenario
 from mjswarm.stop import Stopped, stoppable
 

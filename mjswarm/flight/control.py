@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjswarm.vehicle import GRAVITY, VehicleParams, default_vehicle
+from mjswarm.flight.vehicle import GRAVITY, VehicleParams, default_vehicle
 
 try:
     import numba

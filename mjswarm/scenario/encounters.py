@@ -19,7 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from mjswarm.params import DEFAULT_BACKEND, PlannerLimits
+from mjswarm.atomica.params import PlannerLimits
 from mjswarm.scenario import Scenario, SimOptions, circle_scenario
 
 ALTITUDE = (0.5, 3.0)  # m, the band of 3-D layouts
@@ -193,20 +193,3 @@ def straight_time(scenario: Scenario) -> float:
     """s, the longest straight start→goal distance at v_max: a lower bound of the mission time."""
     dist = np.linalg.norm(scenario.goals - scenario.starts, axis=1)
     return float(dist.max() / scenario.limits.v_max)
-
-
-def fly(job: dict) -> dict:
-    """One soak mission (a picklable job for the tuning executors): its MissionResult dict.
-
-    ``job``: family, seed, and optionally backend, compute, compute_profile, compute_scale,
-    wall_limit.
-    """
-    from mjswarm.mission import run_mission  # noqa: PLC0415 - the executors import lazily
-
-    sc = draw(job["family"], int(job["seed"]))
-    options = {k: job[k] for k in ("compute", "compute_profile", "compute_scale") if k in job}
-    sc = sc.with_options(planner=job.get("backend", DEFAULT_BACKEND), **options)
-    result = run_mission(sc, wall_limit=job.get("wall_limit")).to_dict()
-    result["straight_time"] = straight_time(sc)
-    result["family"] = job["family"]
-    return result

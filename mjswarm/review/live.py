@@ -4,7 +4,7 @@
   (``--connect ADDR``): the static scene first, then every :data:`CHUNK_S` of sim time the new
   pose samples, separation and distance series, committed plans and events, with
   ``send_columns`` on a stream of its own (the layout is the recording's). The ``.rrd`` written at
-  the end (:mod:`mjswarm.record`) is another stream and does not change.
+  the end (:mod:`mjswarm.review.record`) is another stream and does not change.
 - :class:`PassiveViewer` opens ``mujoco.viewer.launch_passive`` on the mission's model and syncs
   it in sim time: after each step it sleeps until the wall clock has caught up with sim time
   (a mission that computes slower than real time is shown as fast as it computes).
@@ -34,8 +34,8 @@ from mjswarm import stop
 from mjswarm.errors import ConfigError
 
 if TYPE_CHECKING:
-    from mjswarm.sim import Swarm
-    from mjswarm.trace import MissionTrace, TraceBuffer
+    from mjswarm.flight.sim import Swarm
+    from mjswarm.review.trace import MissionTrace, TraceBuffer
 
 LOG = logging.getLogger(__name__)
 CHUNK_S = 0.2  # s of sim time between two sends to the live viewer
@@ -144,7 +144,12 @@ class RerunLive:
         """Open the stream and send the static scene."""
         import rerun as rr
 
-        from mjswarm.record import APPLICATION_ID, _send_drones, _send_scene, recording_blueprint
+        from mjswarm.review.record import (
+            APPLICATION_ID,
+            _send_drones,
+            _send_scene,
+            recording_blueprint,
+        )
 
         self._trace = trace
         first = trace.finish()
@@ -171,7 +176,7 @@ class RerunLive:
 
     def finished(self, trace: MissionTrace, result: dict[str, Any]) -> None:
         """Send the rest and the result, then close the stream (the viewer keeps it)."""
-        from mjswarm.record import _send_documents
+        from mjswarm.review.record import _send_documents
 
         self._send(trace, final=True)
         _send_documents(self.rec, trace, json.dumps(result, indent=2, sort_keys=True, default=str))
@@ -185,8 +190,8 @@ class RerunLive:
         import numpy as np
         import rerun as rr
 
-        from mjswarm.record import _RED, _palette, _send_events, _send_series, _times
-        from mjswarm.record import drone_entity as ent
+        from mjswarm.review.record import _RED, _palette, _send_events, _send_series, _times
+        from mjswarm.review.record import drone_entity as ent
 
         k0, p0, e0 = self._sent
         k, p, e = snap.n_samples, len(snap.plans), len(snap.events)
@@ -255,7 +260,7 @@ class PassiveViewer:
         self.handle = mujoco.viewer.launch_passive(
             swarm.model, swarm.data, show_left_ui=False, show_right_ui=False
         )
-        from mjswarm.record import _palette
+        from mjswarm.review.record import _palette
 
         scene = trace.finish()
         self.swarm, self._scene = swarm, scene

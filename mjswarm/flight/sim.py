@@ -3,8 +3,8 @@
 ``Swarm(starts)`` composes and compiles the scene, then each ``step(ref)`` runs the vectorised
 controller on the current state and advances the physics by exactly one ``mujoco.mj_step``
 (2 ms, RK4). State is read through zero-copy views of ``data.qpos``/``data.qvel``. The scene is
-the lean simulation scene of :mod:`mjswarm.scene` (wrench actuation): ``data.ctrl`` holds each
-drone's [T, Mx, My, Mz] = A f for the commanded rotor thrusts f. Later parts
+the lean simulation scene of :mod:`mjswarm.flight.scene` (wrench actuation): ``data.ctrl`` holds
+each drone's [T, Mx, My, Mz] = A f for the commanded rotor thrusts f. Later parts
 (the mission loop, recording) use ``state()``, ``contacts()``, ``last_thrusts`` and
 ``warnings()``; ``model`` and ``data`` are the raw MuJoCo objects.
 """
@@ -18,8 +18,8 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
-from mjswarm.control import Gains, Reference, SE3Controller
-from mjswarm.scene import (
+from mjswarm.flight.control import Gains, Reference, SE3Controller
+from mjswarm.flight.scene import (
     DRONE_PREFIX,
     FLOOR_NAME,
     WRENCH_ACTUATORS,
@@ -27,10 +27,10 @@ from mjswarm.scene import (
     check_starts,
     compile_scene,
 )
-from mjswarm.vehicle import VehicleParams, default_vehicle
+from mjswarm.flight.vehicle import VehicleParams, default_vehicle
 
 if TYPE_CHECKING:
-    from mjswarm.environment import Environment
+    from mjswarm.flight.disturbances import Disturbances
 
 _BAD_STATE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
@@ -63,10 +63,10 @@ class Swarm:
         yaws: (N,) rad start headings; default 0.
         visual: include the drones' visual geoms (only for viewing ``model`` in MuJoCo's viewer;
             the physics is the same, each step a little slower).
-        environment: disturbances (:mod:`mjswarm.environment`): what the controller sees and the
-            external forces of each step; None (default) is the undisturbed physics.
+        disturbances: what the controller sees and the external forces of each step
+            (:mod:`mjswarm.flight.disturbances`); None (default) is the undisturbed physics.
 
-    Faults (:mod:`mjswarm.faults`) act through two attributes, None unless a fault is on:
+    Faults (:mod:`mjswarm.mission.faults`) act through two attributes, None unless a fault is on:
     ``rotor_scale`` (N, 4), the factor of each commanded rotor thrust that the rotor gives, and
     ``observer``, a function of the (N, 3) m positions and (N, 3) m/s velocities the controller
     would see that returns what it sees instead.
@@ -81,7 +81,7 @@ class Swarm:
         feedforward: bool = True,
         yaws: np.ndarray | None = None,
         visual: bool = False,
-        environment: Environment | None = None,
+        disturbances: Disturbances | None = None,
     ) -> None:
         pos, yaw = check_starts(starts, yaws)
         self.vehicle = default_vehicle() if vehicle is None else vehicle
@@ -94,7 +94,7 @@ class Swarm:
         self.motor_lag = bool(motor_lag)
         self.controller = SE3Controller(self.n, self.vehicle, gains, feedforward)
         self._index_model()
-        self.environment = environment
+        self.disturbances = disturbances
         self.rotor_scale: np.ndarray | None = None  # (N, 4) thrust factor per rotor (faults)
         self.observer: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None
         self.observer = None  # the controller's view of the state under a sensor fault
@@ -180,7 +180,7 @@ class Swarm:
         """
         if not isinstance(ref, Reference):
             raise ValueError(f"ref: expected a Reference, got {type(ref).__name__}")
-        env = self.environment
+        env = self.disturbances
         pos, vel = (self._pos, self._vel) if env is None else env.observe(self._pos, self._vel)
         if self.observer is not None:
             pos, vel = self.observer(pos, vel)

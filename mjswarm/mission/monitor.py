@@ -211,7 +211,7 @@ def health(state: Any, max_tilt_cos: float) -> tuple[bool, bool, int]:
     """Whether a swarm state is sound, in one pass.
 
     Args:
-        state: a :class:`~mjswarm.sim.SwarmState` (pos, quat, vel, omega of every drone).
+        state: a :class:`~mjswarm.flight.sim.SwarmState` (pos, quat, vel, omega of every drone).
         max_tilt_cos: cos of the tilt beyond which a drone has crashed.
 
     Returns:

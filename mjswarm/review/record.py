@@ -42,7 +42,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from mjswarm.trace import EventKind, MissionTrace
+from mjswarm.review.trace import EventKind, MissionTrace
 
 __all__ = ["APPLICATION_ID", "drone_entity", "recording_blueprint", "write_recording"]
 

@@ -27,21 +27,30 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm import atomica, monitor, planpool, separation, stop
-from mjswarm.compute import resolve_profile
-from mjswarm.control import Reference
-from mjswarm.environment import environment_for
-from mjswarm.faults import FaultFlight
-from mjswarm.gcfreeze import collector_frozen
+from mjswarm import atomica, stop
+from mjswarm.atomica.compute import resolve_profile
+from mjswarm.atomica.params import ParamSet, PlannerParams
+from mjswarm.curves import separation
+from mjswarm.curves.trajectory import Trajectory
+from mjswarm.flight.control import Reference
+from mjswarm.flight.disturbances import disturbances_for
+from mjswarm.flight.sim import Swarm
 from mjswarm.host import code_version, cpu_description, library_versions
-from mjswarm.params import ParamSet, PlannerParams
-from mjswarm.record import write_recording
-from mjswarm.result import DroneStats, MissionResult, totals
+from mjswarm.mission import monitor, planpool
+from mjswarm.mission.faults import FaultFlight
+from mjswarm.mission.gcfreeze import collector_frozen
+from mjswarm.mission.result import DroneStats, MissionResult, totals
+from mjswarm.mission.warmup import warm_kernels
+from mjswarm.review.record import write_recording
+from mjswarm.review.trace import (
+    EnvironmentBuffer,
+    EventKind,
+    EventRecord,
+    PlanRecord,
+    TraceBuffer,
+    Watch,
+)
 from mjswarm.scenario import Protocol, Scenario, path_crossings
-from mjswarm.sim import Swarm
-from mjswarm.trace import EnvironmentBuffer, EventKind, EventRecord, PlanRecord, TraceBuffer, Watch
-from mjswarm.trajectory import Trajectory
-from mjswarm.warmup import warm_kernels
 
 LOG = logging.getLogger(__name__)
 
@@ -123,7 +132,8 @@ def run_mission(
         wall_limit: s of wall clock; overrides ``scenario.sim.wall_limit``.
         check_invariant: check after every commit that all pairs of commits keep d_min for all t
             (sampled every 5 ms); violations are counted in the result.
-        watch: a live view (:mod:`mjswarm.live`) shown the mission as it flies; it only reads,
+        watch: a live view (:mod:`mjswarm.review.live`) shown the mission as it flies; it only
+        reads,
             and its time is not counted against the wall limit, so the result is the same.
         on_commit: told of every commit published (:data:`CommitHook`): the references the
             drones flew (:mod:`mjswarm.export.reference`); it only reads, the result is the same.
@@ -167,10 +177,10 @@ class _Mission:
         self.swarm = Swarm(starts, motor_lag=scenario.sim.motor_lag)
         self.dt = self.swarm.dt
         sw = self.swarm
-        self.env = environment_for(
+        self.env = disturbances_for(
             scenario.environment, self.n, sw.vehicle, sw.dt, scenario.sim.seed
         )
-        sw.environment = self.env  # None: the undisturbed physics
+        sw.disturbances = self.env  # None: the undisturbed physics
         self.link = None if self.env is None else self.env.commit_link
         self.drones = [
             _Drone(p, scenario.goals[i].copy(), Trajectory.hover(starts[i], 0.0, p.T))

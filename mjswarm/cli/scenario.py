@@ -6,7 +6,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mjswarm import resources
-from mjswarm.cli import OneLineParser, bad_input, check_outputs
+from mjswarm.cli.parsing import OneLineParser, bad_input
+from mjswarm.outputs import check_outputs
 from mjswarm.scenario.generators import circle_scenario
 from mjswarm.scenario.geometry import crossing_counts
 from mjswarm.scenario.schema import Scenario, load_scenario, write_scenario

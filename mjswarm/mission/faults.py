@@ -41,10 +41,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from mjswarm import monitor
+from mjswarm.flight.sim import Swarm
+from mjswarm.mission import monitor
+from mjswarm.review.trace import EventKind
 from mjswarm.scenario.faults import Fault, FaultKind, SensorMode
-from mjswarm.sim import Swarm
-from mjswarm.trace import EventKind
 
 EVENT_TOL = 1e-9  # s, a fault due within this of a step strikes at that step
 SAME_TOL = 1e-12  # m, two computations of one distance agree within this

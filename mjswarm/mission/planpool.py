@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 
 from mjswarm import atomica, stop
-from mjswarm.params import PlannerLimits, PlannerParams
-from mjswarm.trajectory import Trajectory
+from mjswarm.atomica.params import PlannerLimits, PlannerParams
+from mjswarm.curves.trajectory import Trajectory
 
 LOG = logging.getLogger(__name__)
 
@@ -67,7 +67,7 @@ def _warm() -> None:
     """
     stop.ignore_in_worker()
     import mjswarm.atomica.registry  # noqa: F401, PLC0415 - the import is the warm-up
-    from mjswarm.warmup import warm_kernels  # noqa: PLC0415
+    from mjswarm.mission.warmup import warm_kernels  # noqa: PLC0415
 
     warm_kernels()
 

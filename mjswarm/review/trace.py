@@ -2,8 +2,8 @@
 
 The mission loop fills a `TraceBuffer` at the recording rate (default 100 Hz, independent of the
 500 Hz physics/control rate), adds one `PlanRecord` per replan and one `EventRecord` per event, and
-calls `finish()` to get an immutable `MissionTrace`, which `mjswarm.record.write_recording` turns
-into a Rerun file. Appending copies a few small arrays into preallocated chunks that grow by
+calls `finish()` to get an immutable `MissionTrace`, which `mjswarm.review.record.write_recording`
+turns into a Rerun file. Appending copies a few small arrays into preallocated chunks that grow by
 doubling, so it costs microseconds inside the loop.
 
 Conventions: positions in m in the world frame (z up), quaternions in MuJoCo order (w, x, y, z),
@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from mjswarm.sim import Swarm
+    from mjswarm.flight.sim import Swarm
 
 __all__ = [
     "EnvironmentBuffer",
@@ -55,7 +55,7 @@ class EventKind(StrEnum):
     RESYNC = "resync"
     DETOUR = "detour"
     FAILURE = "failure"
-    FAULT = "fault"  # a fault struck, ended, or took its drone out (mjswarm.faults)
+    FAULT = "fault"  # a fault struck, ended, or took its drone out (mjswarm.mission.faults)
     INFO = "info"
 
 
@@ -440,7 +440,7 @@ def synthetic_trace(
 
 
 class Watch(typing.Protocol):
-    """A live view of a mission (:mod:`mjswarm.live`): told of the start, every step, the end."""
+    """A live view of a mission (:mod:`mjswarm.review.live`): told of the start, steps and end."""
 
     def started(self, trace: TraceBuffer, swarm: Swarm) -> None:
         """Before the first step: the buffer that collects the mission, the swarm flying it."""

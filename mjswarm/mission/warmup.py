@@ -23,11 +23,12 @@ def warm_kernels() -> None:
     if _warm:
         return
     _warm = True
-    from mjswarm import monitor, separation  # noqa: PLC0415 - loaded on first use, like the kernels
     from mjswarm.atomica import plan  # noqa: PLC0415
-    from mjswarm.control import Reference, SE3Controller  # noqa: PLC0415
-    from mjswarm.params import PlannerParams  # noqa: PLC0415
-    from mjswarm.trajectory import Trajectory  # noqa: PLC0415
+    from mjswarm.atomica.params import PlannerParams  # noqa: PLC0415
+    from mjswarm.curves import separation  # noqa: PLC0415 - loaded on first use, like the kernels
+    from mjswarm.curves.trajectory import Trajectory  # noqa: PLC0415
+    from mjswarm.flight.control import Reference, SE3Controller  # noqa: PLC0415
+    from mjswarm.mission import monitor  # noqa: PLC0415 - loaded on first use, like the kernels
 
     own = Trajectory.hover(np.zeros(3), 0.0, 1.0)
     path = np.linspace([1.0, 1.0, 1.0], [0.6, 0.2, 1.0], 15)  # two continuous segments, near

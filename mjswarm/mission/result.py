@@ -68,8 +68,8 @@ class MissionResult:
     host: str = ""  # the CPU that flew it, "<model> (<SIMD level>)" (mjswarm.host)
     libraries: dict[str, str] | None = None  # versions deciding its bits (host.library_versions)
     code: str = ""  # the code that flew it: git commit or release (mjswarm.host.code_version)
-    # The faults flown and what came of them (mjswarm.faults.FaultFlight.outcome); None: none,
-    # and then absent from to_dict (a result without faults has no "faults" key).
+    # The faults flown and what came of them (mjswarm.mission.faults.FaultFlight.outcome); None:
+    # none, and then absent from to_dict (a result without faults has no "faults" key).
     faults: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:

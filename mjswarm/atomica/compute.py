@@ -195,8 +195,8 @@ def _with_calibration(raw: dict, where: str) -> dict:
 def parse_profile(raw: Any, where: str, name: str) -> ComputeProfile:
     """Validate a profile mapping (parsed YAML); every problem raises ConfigError naming it.
 
-    A profile either carries its coefficients (what ``mjswarm.calibrate`` writes) or names a
-    shared calibration (``calibration: NAME``: ``models/compute/calibration/NAME.yaml``) and
+    A profile either carries its coefficients (what ``python -m mjswarm.calibrate`` writes) or
+    names a shared calibration (``calibration: NAME``: ``models/compute/calibration/NAME.yaml``) and
     adds its speed ratio to it.
     """
     if not isinstance(raw, dict):

@@ -1,0 +1,1 @@
+"""The command lines of mjswarm: parsing, one-line errors; nothing below imports them."""

@@ -1,0 +1,1 @@
+"""Curves: Bernstein algebra, absolute-time piecewise Bernstein trajectories, separation proofs."""

@@ -1,0 +1,1 @@
+"""Review of a mission: the trace it collects, its Rerun recording, the live view."""
