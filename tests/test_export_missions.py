@@ -17,7 +17,7 @@ from mjswarm.export.pipeline import export_mission
 from mjswarm.export.poly import poly4d_pieces
 from mjswarm.export.reference import CommitLog
 from mjswarm.mission import run_mission
-from mjswarm.mission.loop import ARRIVAL_RADIUS
+from mjswarm.mission.thresholds import ARRIVAL_RADIUS
 from mjswarm.scenario import load_scenario
 
 pytestmark = pytest.mark.slow

@@ -29,7 +29,23 @@ ENTRY_POINTS = {
         "table",
         "benchmark",
     )  # fmt: skip
-}
+} | {"mjswarm.play", "mjswarm.calibrate", "mjswarm.vehicle", "mjswarm.scenario.__main__",
+     "mjswarm.export.__main__"}  # fmt: skip
+# mjswarm's layers, lowest first: a module imports only from its own layer or a lower one. The
+# foundation (errors, resources, stop, host, outputs) serves every layer; the CLI sits on top.
+MJSWARM_LAYERS = (
+    ("foundation", ("mjswarm", "mjswarm.errors", "mjswarm.resources", "mjswarm.stop",
+                    "mjswarm.host", "mjswarm.outputs")),
+    ("curves", ("mjswarm.curves",)),
+    ("planner", ("mjswarm.atomica",)),
+    ("scenario", ("mjswarm.scenario",)),
+    ("flight", ("mjswarm.flight",)),
+    ("review", ("mjswarm.review",)),
+    ("mission", ("mjswarm.mission",)),
+    ("export", ("mjswarm.export",)),
+    ("cli", ("mjswarm.cli", "mjswarm.play", "mjswarm.calibrate", "mjswarm.vehicle",
+             "mjswarm.scenario.__main__", "mjswarm.export.__main__")),
+)  # fmt: skip
 
 
 def module_files() -> dict[str, Path]:
@@ -176,11 +192,52 @@ def test_the_simulator_imports_nothing_of_tuning():
         assert not [m for m in edges[name] if m.startswith("tuning")], name
 
 
-@pytest.mark.parametrize("package", ["tuning.cli"])
+def layer_of(name: str) -> int:
+    """The index in MJSWARM_LAYERS of module ``name``: its longest matching prefix decides."""
+    best, where = -1, -1
+    for k, (_, prefixes) in enumerate(MJSWARM_LAYERS):
+        for prefix in prefixes:
+            if (name == prefix or name.startswith(prefix + ".")) and len(prefix) > best:
+                best, where = len(prefix), k
+    assert where >= 0, f"{name} is in no layer of MJSWARM_LAYERS"
+    return where
+
+
+def test_the_layer_map_places_modules_by_their_longest_prefix():
+    names = [n for n, _ in MJSWARM_LAYERS]
+    assert names[layer_of("mjswarm.scenario.schema")] == "scenario"
+    assert names[layer_of("mjswarm.scenario.__main__")] == "cli"
+    assert names[layer_of("mjswarm.errors")] == "foundation"
+    assert names[layer_of("mjswarm.flight.disturbances.wind")] == "flight"
+
+
+def test_every_mjswarm_module_is_in_a_layer_and_imports_no_higher_layer():
+    edges = graph()
+    names = [n for n, _ in MJSWARM_LAYERS]
+    bad = []
+    for name, targets in sorted(edges.items()):
+        if not name.startswith("mjswarm"):
+            continue
+        for target in sorted(t for t in targets if t.startswith("mjswarm")):
+            if layer_of(target) > layer_of(name):
+                bad.append(f"{name} ({names[layer_of(name)]}) → {target} "
+                           f"({names[layer_of(target)]})")  # fmt: skip
+    assert not bad, "imports that run up a layer: " + "; ".join(bad)
+
+
+def test_the_bernstein_algebra_knows_no_other_module():
+    edges = graph()
+    assert not [t for t in edges["mjswarm.curves.bernstein"] if t.startswith("mjswarm")]
+
+
+CLI = ("tuning.cli", "mjswarm.cli")  # the command-line packages
+
+
+@pytest.mark.parametrize("package", CLI)
 def test_no_module_imports_a_command_line_module(package):
     edges = graph()
     for name, targets in sorted(edges.items()):
-        if name.startswith(package) or name in ENTRY_POINTS:
-            continue
+        if name in ENTRY_POINTS or any(name == c or name.startswith(c + ".") for c in CLI):
+            continue  # a command line may use another's plumbing
         bad = sorted(t for t in targets if t == package or t.startswith(package + "."))
         assert not bad, f"{name} imports the command line module(s) {bad}"

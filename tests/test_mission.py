@@ -9,8 +9,8 @@ import pytest
 
 from mjswarm.atomica.params import DEFAULT_PARAMS, ParamSet, PlannerParams, load_param_file
 from mjswarm.mission import run_mission
-from mjswarm.mission.loop import ARRIVAL_RADIUS
 from mjswarm.mission.result import MissionResult
+from mjswarm.mission.thresholds import ARRIVAL_RADIUS
 from mjswarm.scenario import (
     Protocol,
     Scenario,
@@ -156,14 +156,14 @@ def test_a_mission_sets_the_older_objects_aside_from_the_collector_and_gives_the
     from mjswarm.mission import loop as mission_module
 
     seen = []
-    orig = mission_module._Mission.run
+    orig = mission_module.Mission.run
 
     def run(self):
         seen.append(gc.get_freeze_count())
         return orig(self)
 
     try:
-        mission_module._Mission.run = run
+        mission_module.Mission.run = run
         assert gc.get_freeze_count() == 0
         assert run_mission(base_task(0), DEFAULT_PARAMS).success
         assert seen[-1] > 0 and gc.get_freeze_count() == 0  # frozen while it flew, then back
@@ -173,5 +173,5 @@ def test_a_mission_sets_the_older_objects_aside_from_the_collector_and_gives_the
         # not frozen further, not given back (frozen objects that die leave the count)
         assert 0.99 * mine < seen[-1] <= mine and 0.99 * mine < gc.get_freeze_count() <= mine
     finally:
-        mission_module._Mission.run = orig
+        mission_module.Mission.run = orig
         gc.unfreeze()

@@ -42,13 +42,13 @@ def test_measured_mode_on_a_three_times_slower_computer_keeps_every_drone_planni
     monkeypatch,
 ) -> None:
     statuses: dict[int, list[str]] = {}
-    real_planned = mission._Mission._planned
+    real_planned = mission.Mission._planned
 
     def planned(self, i: int, *args) -> None:
         real_planned(self, i, *args)
         statuses.setdefault(i, []).append(self.drones[i].pending.result.status)
 
-    monkeypatch.setattr(mission._Mission, "_planned", planned)
+    monkeypatch.setattr(mission.Mission, "_planned", planned)
     sc = base_task(4).with_options(compute="measured", compute_scale=0.3)
     res = run_mission(sc, DEFAULT_PARAMS, check_invariant=True)
     assert res.invariant_violations == 0 and res.reason != "collision"

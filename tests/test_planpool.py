@@ -68,7 +68,7 @@ def test_the_sequential_protocol_is_planned_one_after_another(batches) -> None:
 def test_a_dead_worker_loses_the_pool_not_the_plans() -> None:
     pool = planpool.PlanPool(2)
     sc = circle_scenario(3, 4.0, 0)
-    requests = [mission._Mission(sc, [DEFAULT_PARAMS] * 3, None, None, False)._request(i)[0]
+    requests = [mission.Mission(sc, [DEFAULT_PARAMS] * 3, None, None, False)._request(i)[0]
                 for i in range(3)]  # fmt: skip
     first = pool.plan(requests)  # starts the worker
     for proc in list(pool._executor()._processes.values()):

@@ -19,6 +19,7 @@ MODULES = (
     "mjswarm.atomica.rows",
     "mjswarm.curves.bernstein",
     "mjswarm.flight.control",
+    "mjswarm.flight.se3_kernel",
     "mjswarm.mission.monitor",
     "mjswarm.curves.separation",
     "mjswarm.curves.trajectory",

@@ -21,7 +21,8 @@ from mjswarm.export.poly import evaluate32
 from mjswarm.flight.control import Reference
 from mjswarm.flight.disturbances import disturbances_for
 from mjswarm.flight.sim import Swarm, SwarmState
-from mjswarm.mission.loop import ARRIVAL_RADIUS, ARRIVAL_SPEED, MAX_TILT_COS, monitor
+from mjswarm.mission import monitor
+from mjswarm.mission.thresholds import ARRIVAL_RADIUS, ARRIVAL_SPEED, MAX_TILT_COS
 from mjswarm.scenario import Scenario
 
 SETTLE_TIME = 2.0  # s flown after the longest trajectory ends (the drones hold their ends)

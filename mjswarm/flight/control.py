@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjswarm.flight.se3_kernel import se3_kernel
 from mjswarm.flight.vehicle import GRAVITY, VehicleParams, default_vehicle
 
 try:
@@ -237,119 +238,6 @@ def _levi_civita() -> np.ndarray:
 _EPS = _levi_civita()
 
 
-def _se3_kernel(
-    pos: np.ndarray,
-    vel: np.ndarray,
-    quat: np.ndarray,
-    omega: np.ndarray,
-    rpos: np.ndarray,
-    rvel: np.ndarray,
-    racc: np.ndarray,
-    rjerk: np.ndarray,
-    rsnap: np.ndarray,
-    ryaw: np.ndarray,
-    kmat: np.ndarray,
-    gmat: np.ndarray,
-    inv_t: np.ndarray,
-    consts: np.ndarray,
-    wrench: np.ndarray,
-    thrusts: np.ndarray,
-) -> bool:
-    """The controller law drone by drone (compiled by numba): fills ``wrench`` and ``thrusts``.
-
-    Same maths and constants as the numpy path: ``kmat`` (16, 3) maps [p, v, p_d, v_d, a_d, 1]
-    to the desired specific force, ``gmat`` (42, 3) maps the moment features, ``inv_t`` (4, 4)
-    maps a wrench row to rotor thrusts, ``consts`` = [mass kg, cos and tan of the tilt limit,
-    vertical floor m/s², feed-forward flag, fmin N, fmax N]. ``wrench`` (N, 4) gets [T, M] in N
-    and N·m, ``thrusts`` (N, 4) N the unsaturated ``wrench @ inv_t``. Returns True if any rotor
-    leaves its range (the caller then runs the priority allocation).
-    """
-    mass, cos_tilt, tan_tilt, az_min, ff, fmin, fmax = consts[0:7]
-    acc = np.empty(3)
-    rot = np.empty((3, 3))
-    rdt = np.empty((3, 3))
-    feat = np.zeros(42)
-    saturated = False
-    for i in range(pos.shape[0]):
-        w, x, y, z = quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]
-        rot[0, 0] = w * w + x * x - y * y - z * z
-        rot[1, 1] = w * w - x * x + y * y - z * z
-        rot[2, 2] = w * w - x * x - y * y + z * z
-        rot[0, 1] = 2.0 * (x * y - w * z)
-        rot[1, 0] = 2.0 * (x * y + w * z)
-        rot[0, 2] = 2.0 * (x * z + w * y)
-        rot[2, 0] = 2.0 * (x * z - w * y)
-        rot[1, 2] = 2.0 * (y * z - w * x)
-        rot[2, 1] = 2.0 * (y * z + w * x)
-        for k in range(3):
-            acc[k] = (
-                pos[i, k] * kmat[k, k]
-                + vel[i, k] * kmat[3 + k, k]
-                + rpos[i, k] * kmat[6 + k, k]
-                + rvel[i, k] * kmat[9 + k, k]
-                + racc[i, k]
-                + kmat[15, k]
-            )
-        c = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
-        if acc[2] < cos_tilt * c or acc[2] < az_min:  # floor the vertical, cap the tilt
-            az = max(acc[2], az_min)
-            acc[2] = az
-            h2 = acc[0] * acc[0] + acc[1] * acc[1]
-            lim = az * tan_tilt
-            scale = lim / math.sqrt(max(h2, lim * lim))
-            acc[0] *= scale
-            acc[1] *= scale
-            c = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
-        cinv = 1.0 / c
-        z1, z2, z3 = acc[0] * cinv, acc[1] * cinv, acc[2] * cinv
-        cy, sy = math.cos(ryaw[i]), math.sin(ryaw[i])
-        wy = z1 * sy - z2 * cy
-        inv = 1.0 / math.sqrt(z3 * z3 + wy * wy)
-        y1, y2, y3 = -(z3 * inv) * sy, (z3 * inv) * cy, wy * inv
-        rdt[0, 0], rdt[0, 1], rdt[0, 2] = y2 * z3 - y3 * z2, y3 * z1 - y1 * z3, y1 * z2 - y2 * z1
-        rdt[1, 0], rdt[1, 1], rdt[1, 2] = y1, y2, y3
-        rdt[2, 0], rdt[2, 1], rdt[2, 2] = z1, z2, z3
-        for r in range(3):  # Q = Rdᵀ R into the feature block
-            for k in range(3):
-                feat[5 * r + k] = (
-                    rdt[r, 0] * rot[0, k] + rdt[r, 1] * rot[1, k] + rdt[r, 2] * rot[2, k]
-                )
-        for k in range(18, 24):
-            feat[k] = 0.0
-        if ff:
-            jb0 = rdt[0, 0] * rjerk[i, 0] + rdt[0, 1] * rjerk[i, 1] + rdt[0, 2] * rjerk[i, 2]
-            jb1 = rdt[1, 0] * rjerk[i, 0] + rdt[1, 1] * rjerk[i, 1] + rdt[1, 2] * rjerk[i, 2]
-            jb2 = rdt[2, 0] * rjerk[i, 0] + rdt[2, 1] * rjerk[i, 1] + rdt[2, 2] * rjerk[i, 2]
-            sb0 = rdt[0, 0] * rsnap[i, 0] + rdt[0, 1] * rsnap[i, 1] + rdt[0, 2] * rsnap[i, 2]
-            sb1 = rdt[1, 0] * rsnap[i, 0] + rdt[1, 1] * rsnap[i, 1] + rdt[1, 2] * rsnap[i, 2]
-            k2 = jb2 * (cinv + cinv)
-            ab0, ab1 = sb0 - jb0 * k2, sb1 - jb1 * k2
-            # Ωd = (−jb_y, jb_x, 0)/c and Ω̇d = (−ab_y, ab_x, 0)/c, to the body frame: row @ Q
-            for k in range(3):
-                q0, q1 = feat[k], feat[5 + k]
-                feat[18 + k] = -jb1 * cinv * q0 + jb0 * cinv * q1
-                feat[21 + k] = -ab1 * cinv * q0 + ab0 * cinv * q1
-        for k in range(3):
-            feat[15 + k] = omega[i, k]
-        for a in range(3):
-            for b in range(6):
-                feat[24 + 6 * a + b] = omega[i, a] * feat[15 + b]
-        for k in range(3):
-            m = 0.0
-            for f in range(42):
-                m += feat[f] * gmat[f, k]
-            wrench[i, 1 + k] = m
-        wrench[i, 0] = mass * (acc[0] * rot[0, 2] + acc[1] * rot[1, 2] + acc[2] * rot[2, 2])
-        for r in range(4):
-            f = 0.0
-            for k in range(4):
-                f += wrench[i, k] * inv_t[k, r]
-            thrusts[i, r] = f
-            if f > fmax or f < fmin:
-                saturated = True
-    return saturated
-
-
 def _within_feedforward(jerk: np.ndarray, snap: np.ndarray, jmax2: float, smax2: float) -> bool:
     """True if every drone's ‖jerk‖² <= jmax2 and ‖snap‖² <= smax2 (False on NaN).
 
@@ -365,7 +253,6 @@ def _within_feedforward(jerk: np.ndarray, snap: np.ndarray, jmax2: float, smax2:
 
 
 if HAVE_NUMBA:
-    _se3_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(_se3_kernel)
     _within_feedforward = numba.njit(cache=True, fastmath=False, nogil=True)(_within_feedforward)
 
 
@@ -511,7 +398,7 @@ class SE3Controller:
         ref = self._limit_feedforward(ref)
         if self.compiled:
             wrench, f = self._wrench, np.empty((n, 4))
-            saturated = _se3_kernel(
+            saturated = se3_kernel(
                 pos, vel, quat, omega, ref.pos, ref.vel, ref.acc, ref.jerk, ref.snap, ref.yaw,
                 self._K, self._G, self._alloc.inv_t, self._consts, wrench, f,
             )  # fmt: skip

@@ -259,9 +259,15 @@ def vehicle_mjcf(
     if free_joint and not actuators:
         raise ValueError("actuators: a standalone vehicle (free_joint=True) needs its rotors")
     v = default_vehicle() if vehicle is None else vehicle
-    hx, hy, hz = v.collision_half_size
-    pos = v.rotor_positions
-    prop_r = 0.7 * v.arm  # m, visual propeller radius
+    lines = _preamble(v, free_joint, visual) + _worldbody(v, free_joint, visual)
+    if actuators:
+        lines += _actuators(v, free_joint, motor_lag)
+    lines.append("</mujoco>")
+    return "\n".join(lines) + "\n"
+
+
+def _preamble(v: VehicleParams, free_joint: bool, visual: bool) -> list[str]:
+    """The MJCF lines before the worldbody: header, compiler, options, defaults, materials."""
     lines = [
         f"<!-- Generated from models/{v.name}.yaml by python -m mjswarm.vehicle (write mode);"
         " do not edit. -->",
@@ -288,7 +294,15 @@ def vehicle_mjcf(
             '    <material name="prop_back" rgba="0.8 0.8 0.8 0.6"/>',
             "  </asset>",
         ]
-    lines.append("  <worldbody>")
+    return lines
+
+
+def _worldbody(v: VehicleParams, free_joint: bool, visual: bool) -> list[str]:
+    """The worldbody: the collision box, the visual arms and propellers, the rotor sites."""
+    hx, hy, hz = v.collision_half_size
+    pos = v.rotor_positions
+    prop_r = 0.7 * v.arm  # m, visual propeller radius
+    lines = ["  <worldbody>"]
     ind = "      " if free_joint else "    "
     if free_joint:
         lines.append(f'    <body name="{v.name}">')
@@ -317,10 +331,12 @@ def vehicle_mjcf(
     if free_joint:
         lines.append("    </body>")
     lines.append("  </worldbody>")
-    if not actuators:
-        lines.append("</mujoco>")
-        return "\n".join(lines) + "\n"
-    lines.append("  <actuator>")
+    return lines
+
+
+def _actuators(v: VehicleParams, free_joint: bool, motor_lag: bool) -> list[str]:
+    """The four rotor actuators and, for a standalone vehicle, the hover keyframe."""
+    lines = ["  <actuator>"]
     for i in range(4):
         gear = _v((0, 0, 1, 0, 0, v.yaw_signs[i] * v.yaw_torque_coeff))
         common = (
@@ -343,5 +359,4 @@ def vehicle_mjcf(
             f'    <key name="hover" qpos="0 0 0.5 1 0 0 0" ctrl="{hover}"{act}/>',
             "  </keyframe>",
         ]
-    lines.append("</mujoco>")
-    return "\n".join(lines) + "\n"
+    return lines

@@ -55,7 +55,7 @@ EventSink = Callable[[int | None, EventKind, str], None]  # the mission's event 
 
 
 class Flight(Protocol):
-    """What a fault touches of a mission in progress (:class:`mjswarm.mission._Mission`)."""
+    """What a fault touches of a mission in progress (:class:`mjswarm.mission.loop.Mission`)."""
 
     t: float  # s, sim time
     drones: Sequence[Any]  # each with pending, next_plan, arrival

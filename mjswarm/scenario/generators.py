@@ -33,6 +33,21 @@ def base_task(task: int) -> Scenario:
 # Random circle scenarios
 
 
+def _check_circle(n_drones: int, radius: float, seed: int, altitude: float, margin: float) -> None:
+    """Raise ValueError naming the first argument of :func:`circle_scenario` out of range."""
+    if isinstance(n_drones, bool) or not isinstance(n_drones, int) or n_drones < 1:
+        raise ValueError(f"n_drones: expected an integer ≥ 1, got {n_drones!r}")
+    for name, value in (("radius", radius), ("altitude", altitude), ("margin", margin)):
+        if not is_number(value) or not math.isfinite(value):
+            raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    if radius <= 0:
+        raise ValueError(f"radius: expected > 0 m, got {radius!r}")
+    if margin < 0:
+        raise ValueError(f"margin: expected ≥ 0 m, got {margin!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed: expected an integer ≥ 0, got {seed!r}")
+
+
 def circle_scenario(
     n_drones: int,
     radius: float = 10.0,
@@ -59,17 +74,7 @@ def circle_scenario(
     Raises:
         ValueError: naming the argument, also when N drones cannot be spaced on the circle.
     """
-    if isinstance(n_drones, bool) or not isinstance(n_drones, int) or n_drones < 1:
-        raise ValueError(f"n_drones: expected an integer ≥ 1, got {n_drones!r}")
-    for name, value in (("radius", radius), ("altitude", altitude), ("margin", margin)):
-        if not is_number(value) or not math.isfinite(value):
-            raise ValueError(f"{name}: expected a finite number, got {value!r}")
-    if radius <= 0:
-        raise ValueError(f"radius: expected > 0 m, got {radius!r}")
-    if margin < 0:
-        raise ValueError(f"margin: expected ≥ 0 m, got {margin!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed: expected an integer ≥ 0, got {seed!r}")
+    _check_circle(n_drones, radius, seed, altitude, margin)
     spacing = limits.d_min + margin
     if spacing >= 2 * radius and n_drones > 1:
         raise ValueError(f"radius: {radius} m is too small for spacing {spacing:g} m")

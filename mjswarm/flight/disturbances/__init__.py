@@ -65,7 +65,7 @@ class Disturbances:
         coefficients: AeroCoefficients | None = None,
     ) -> None:
         if not options.enabled:
-            raise ValueError("options: no effect is on; fly without an Disturbances")
+            raise ValueError("options: no effect is on; fly without disturbances")
         self.options = options
         self.n = n
         self.dt = dt
@@ -116,6 +116,20 @@ class Disturbances:
                 _pick(ge.coefficient, c.ground_effect),
                 _pick(ge.max_gain, c.ground_effect_max_gain),
             )
+        self._start_sensing(options, seed)
+        effects = (self._downwash, self._drag, self._ground)
+        self.applies_forces = any(x is not None for x in effects)
+        self._on = np.array([x is not None for x in effects])
+        self._dw = np.zeros(7)
+        if self._downwash is not None:
+            self._dw = np.array([*self._downwash[0], *self._downwash[1:]], dtype=float)
+        rotor, body = self._drag if self._drag is not None else ((0.0,) * 3, (0.0,) * 3)
+        self._drag_arr = np.array([c.thrust_coeff, *rotor, *body], dtype=float)
+        self._ge = np.array(self._ground if self._ground is not None else (0.0,) * 3, dtype=float)
+
+    def _start_sensing(self, options: EnvironmentOptions, seed: int) -> None:
+        """The state sensor and the commit link of the ``sensing`` entry (None where it is off)."""
+        n, dt = self.n, self.dt
         sensing = options.sensing
         self.sensor: StateSensor | None = None
         self.commit_link: CommitLink | None = None
@@ -129,15 +143,6 @@ class Disturbances:
             if sensing.commit_delay > 0 or sensing.commit_drop > 0:
                 rng = self._rng("commits", sensing.seed, seed)
                 self.commit_link = CommitLink(n, sensing.commit_delay, sensing.commit_drop, rng)
-        effects = (self._downwash, self._drag, self._ground)
-        self.applies_forces = any(x is not None for x in effects)
-        self._on = np.array([x is not None for x in effects])
-        self._dw = np.zeros(7)
-        if self._downwash is not None:
-            self._dw = np.array([*self._downwash[0], *self._downwash[1:]], dtype=float)
-        rotor, body = self._drag if self._drag is not None else ((0.0,) * 3, (0.0,) * 3)
-        self._drag_arr = np.array([c.thrust_coeff, *rotor, *body], dtype=float)
-        self._ge = np.array(self._ground if self._ground is not None else (0.0,) * 3, dtype=float)
 
     @staticmethod
     def _rng(effect: str, own: int | None, mission: int) -> np.random.Generator:
