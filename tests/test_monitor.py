@@ -98,8 +98,9 @@ def test_reference_gather_takes_each_drones_own_step_and_rejects_one_outside_its
         monitor.take_reference(block, index, out)
 
 
-def test_the_one_pass_step_checks_do_what_the_separate_monitors_do():
-    """Sound steps: the same arrays and counts; any failing check: False and nothing touched."""
+def test_step_monitors_measure_as_the_separate_monitors_and_update_only_sound_steps():
+    """Every step: distances and health as measured apart; sound steps: the arrival and tracking
+    updates as the separate kernels make them; other steps: those arrays untouched."""
     from types import SimpleNamespace
 
     rng = np.random.default_rng(8)
@@ -120,30 +121,35 @@ def test_the_one_pass_step_checks_do_what_the_separate_monitors_do():
         counters = np.zeros(6, dtype=np.int32)
         if fault == 3:
             counters[3] = 1
+        contacts = 1 if fault == 4 else 0
         pos, quat, vel, omega = qpos[:, :3], qpos[:, 3:], qvel[:, :3], qvel[:, 3:]
         state = SimpleNamespace(pos=pos, quat=quat, vel=vel, omega=omega)  # views, as a swarm's
         goals = state.pos + rng.normal(size=(n, 3)) * 0.3
         ref = state.pos + rng.normal(size=(n, 3)) * 0.3
         best, arrived, alarm = rng.random(n) * 2, rng.random(n) < 0.3, rng.random(n) < 0.5
-        arrays = [best, arrived, alarm, np.zeros(n, bool), np.zeros(n, bool), np.zeros(n)]
+        arrays = [best, arrived, alarm, np.zeros(n, bool), np.zeros(n, bool)]
+        measured = [np.zeros(n), np.zeros(n), np.zeros(n)]
         before = [a.copy() for a in arrays]
-        ok, sep, n_arr, n_exc = monitor.step_checks(
-            pos, vel, quat, omega, goals, ref, counters, bad, limits, *arrays
+        ok, sep, n_arr, n_exc, finite, moving, tilted = monitor.step_monitors(
+            pos, vel, quat, omega, goals, ref, counters, bad, contacts, limits, *arrays, *measured
         )
         want_sep, dist, speed, err = monitor.distances(state.pos, state.vel, goals, ref)
-        finite, moving, tilted = monitor.health(state, limits[0])
-        sound = finite and moving and tilted < 0 and not counters[bad].any()
+        assert (finite, moving, tilted) == monitor.health(state, limits[0])
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(measured, [dist, speed, err],
+                                                                 strict=True))  # fmt: skip
+        assert sep == want_sep or (np.isnan(sep) and np.isnan(want_sep))
+        sound = finite and moving and tilted < 0 and not counters[bad].any() and not contacts
         sound = sound and want_sep >= limits[1]
         kinds.add(sound)
         assert ok == sound
         if not ok:
+            assert (n_arr, n_exc) == (0, 0)
             assert all(a.tobytes() == b.tobytes() for a, b in zip(arrays, before, strict=True))
             continue
-        assert sep == want_sep
         w_best, w_arrived, w_alarm = before[0], before[1], before[2].copy()
         fresh_a, fresh_e = np.zeros(n, bool), np.zeros(n, bool)
         assert n_arr == monitor.arrivals(w_best, dist, speed, w_arrived, 0.4, 0.5, fresh_a)
         assert n_exc == monitor.excursions(err, w_alarm, 0.3, fresh_e)
-        wanted = [w_best, w_arrived, w_alarm, fresh_a, fresh_e, err]
+        wanted = [w_best, w_arrived, w_alarm, fresh_a, fresh_e]
         assert all(a.tobytes() == b.tobytes() for a, b in zip(arrays, wanted, strict=True))
     assert kinds == {True, False}

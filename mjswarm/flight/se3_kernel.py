@@ -182,8 +182,9 @@ def _wrench_thrusts(
     return saturated
 
 
-_rotation = numba.njit(cache=True, fastmath=False, nogil=True)(_rotation)
-_desired_acc = numba.njit(cache=True, fastmath=False, nogil=True)(_desired_acc)
-_moment_features = numba.njit(cache=True, fastmath=False, nogil=True)(_moment_features)
-_wrench_thrusts = numba.njit(cache=True, fastmath=False, nogil=True)(_wrench_thrusts)
+_step = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")  # a step of the law
+_rotation = _step(_rotation)
+_desired_acc = _step(_desired_acc)
+_moment_features = _step(_moment_features)
+_wrench_thrusts = _step(_wrench_thrusts)
 se3_kernel = numba.njit(cache=True, fastmath=False, nogil=True)(se3_kernel)

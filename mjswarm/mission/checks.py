@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -14,7 +13,6 @@ from mjswarm.mission.thresholds import (
     ARRIVAL_SPEED,
     DEADLOCK_PROGRESS,
     DEADLOCK_WINDOW,
-    MAX_TILT_COS,
     PROGRESS_PERIOD,
     TRACKING_ALARM,
 )
@@ -24,29 +22,30 @@ from mjswarm.review.trace import EventKind
 class StepChecks:
     """The monitors of :class:`~mjswarm.mission.loop.Mission`, run after every physics step."""
 
-    def _quiet_step(self) -> tuple[bool, float, int, int]:
-        """This step's monitors in one compiled pass, if no failure check fires and none looks on.
+    def _monitors(self) -> tuple[bool, float, int, int]:
+        """This step's monitors in one compiled pass (:func:`monitor.step_monitors`).
 
-        What distances, _failure and the kernels of _arrivals and _tracking do on a sound step,
-        with the same values (:func:`monitor.step_checks`): ``best_dist``, ``fresh`` (new
-        arrivals), ``alarm``, ``fresh_alarm`` (new excursions) and ``err`` in place; returns
-        (True, separation m, new arrivals, new excursions). (False, ...) if a check may fire
-        (a contact in the collision pass among them) or a watch looks on: nothing has changed.
+        Fills ``dist``, ``speed``, ``err`` and ``health``; on a sound step also ``best_dist``,
+        ``fresh`` (new arrivals), ``alarm`` and ``fresh_alarm`` (new excursions). Returns (sound,
+        separation m, new arrivals, new excursions); a step that is not sound (a check may fire,
+        a contact in the collision pass among them) has its arrivals and tracking left to
+        :meth:`_arrival_check` and :meth:`_tracking_check` once no failure was found.
         """
-        if self.watch is not None or self.swarm.data.ncon:
-            return False, math.nan, 0, 0
         live = self.live
-        return monitor.step_checks(
+        sound, sep, arrivals, excursions, finite, moving, tilted = monitor.step_monitors(
             live.pos, live.vel, live.quat, live.omega, self.sc.goals, self.ref[0],
-            self.swarm.warning_counters, self.swarm.bad_warnings, self.step_limits,
-            self.best_dist, self.arrived, self.alarm, self.fresh, self.fresh_alarm, self.err,
+            self.swarm.warning_counters, self.swarm.bad_warnings, self.swarm.data.ncon,
+            self.step_limits, self.best_dist, self.arrived, self.alarm, self.fresh,
+            self.fresh_alarm, self.dist, self.speed, self.err,
         )  # fmt: skip
+        self.health = (bool(finite), bool(moving), int(tilted))
+        return bool(sound), float(sep), int(arrivals), int(excursions)
 
     def _failure(self, state: Any, sep_now: float) -> tuple[str, str] | None:
         """(reason, detail) if the swarm collided or crashed, else None."""
         if self.faults is not None:  # a faulty drone's contact, fall or tilt is its fault's outcome
             return self.faults.failure(self, state, sep_now)
-        finite, moving, tilted = monitor.health(state, MAX_TILT_COS)
+        finite, moving, tilted = self.health
         if not finite:
             return "crash", "non-finite state"
         if self.swarm.flagged() or not moving:  # Swarm.warnings() for this state
@@ -63,16 +62,16 @@ class StepChecks:
             return "crash", f"drone {tilted} tilted beyond 90°"
         return None
 
-    def _arrivals(self, state: Any, dist: np.ndarray, speed: np.ndarray) -> None:
+    def _arrival_check(self) -> int:
         """Mark drones within ARRIVAL_RADIUS of their goal and slower than ARRIVAL_SPEED.
 
-        ``dist`` (N,) m and ``speed`` (N,) m/s are this step's (:func:`monitor.distances`).
+        Uses this step's ``dist`` (N,) m and ``speed`` (N,) m/s; returns the new arrivals
+        (``fresh``).
         """
-        self.last_pos = state.pos
-        if monitor.arrivals(
-            self.best_dist, dist, speed, self.arrived, ARRIVAL_RADIUS, ARRIVAL_SPEED, self.fresh
-        ):
-            self._arrived(self.fresh)
+        return monitor.arrivals(
+            self.best_dist, self.dist, self.speed, self.arrived, ARRIVAL_RADIUS, ARRIVAL_SPEED,
+            self.fresh,
+        )  # fmt: skip
 
     def _arrived(self, fresh: np.ndarray) -> None:
         """Mark the drones ``fresh`` (N,) bool as arrived now."""
@@ -82,15 +81,15 @@ class StepChecks:
             self.n_arrived += 1
             self._event(int(i), EventKind.ARRIVAL, f"reached its goal at {self.t:.2f} s")
 
-    def _tracking(self, err: np.ndarray) -> None:
-        """Count excursions of the tracking error ``err`` (N,) m beyond TRACKING_ALARM (events).
+    def _tracking_check(self) -> int:
+        """Count excursions of this step's tracking error ``err`` beyond TRACKING_ALARM.
 
-        The drone keeps planning from its commit: the SE(3) controller tracks commits to
-        millimetres, so an excursion means a physical disturbance, and re-anchoring the commit at
-        the measured state would void the separation guarantee the others rely on.
+        Returns the excursions that began now (``fresh_alarm``). The drone keeps planning from
+        its commit: the SE(3) controller tracks commits to millimetres, so an excursion means a
+        physical disturbance, and re-anchoring the commit at the measured state would void the
+        separation guarantee the others rely on.
         """
-        if monitor.excursions(err, self.alarm, TRACKING_ALARM, self.fresh_alarm):
-            self._excursions(self.fresh_alarm, err)
+        return monitor.excursions(self.err, self.alarm, TRACKING_ALARM, self.fresh_alarm)
 
     def _excursions(self, fresh: np.ndarray, err: np.ndarray) -> None:
         """Count the excursions that began now (``fresh`` (N,) bool; errors ``err`` (N,) m)."""

@@ -142,7 +142,10 @@ class Mission(CommitProtocol, StepChecks, DetourPolicy, RecordingFeed):
         self.alarm = np.zeros(self.n, dtype=bool)  # (N,) tracking error above TRACKING_ALARM
         self.fresh = np.zeros(self.n, dtype=bool)  # (N,) this step's new arrivals
         self.fresh_alarm = np.zeros(self.n, dtype=bool)  # (N,) this step's new excursions
-        self.err = np.zeros(self.n)  # (N,) m, this step's tracking errors (the quiet path's)
+        self.dist = np.zeros(self.n)  # (N,) m, this step's distances to goal
+        self.speed = np.zeros(self.n)  # (N,) m/s, this step's speeds
+        self.err = np.zeros(self.n)  # (N,) m, this step's tracking errors
+        self.health = (True, True, -1)  # this step's (finite, moving, most tilted or −1)
         self.profile = resolve_profile(scenario.sim.compute_profile)
         self.profile.check(scenario.sim.planner, scenario.sim.compute)  # before anything flies
         self.plan_options = {
@@ -212,29 +215,23 @@ class Mission(CommitProtocol, StepChecks, DetourPolicy, RecordingFeed):
             thrusts = self.swarm.step(self.reference)
             step += 1
             self.t = step * self.dt
-            quiet, sep_now, arrivals, excursions = self._quiet_step()
-            if quiet:  # the same work as below, in one compiled pass (see _quiet_step)
-                self._observe(step, self.live, thrusts, sep_now)  # views: this step only
-                self.last_pos = self.live.pos
-                if arrivals:
-                    self._arrived(self.fresh)
-            else:  # something may have failed, or a watch looks on: every check, in order
-                state = self.swarm.state()
-                sep_now, dist, speed, err = monitor.distances(
-                    state.pos, state.vel, self.sc.goals, self.ref[0]
-                )
-                self._observe(step, state, thrusts, sep_now)
-                if self.watch is not None:
-                    self._watch("stepped", self.t)
-                failure = self._failure(state, sep_now)
+            sound, sep_now, arrivals, excursions = self._monitors()
+            self._observe(step, self.live, thrusts, sep_now)  # views: this step only
+            self.last_pos = self.live.pos
+            if self.watch is not None:
+                self._watch("stepped", self.t)
+            if not sound:  # a check may fire: the failure first, then arrivals
+                failure = self._failure(self.live, sep_now)
                 if failure is not None:
                     return self.result(*failure)
-                self._arrivals(state, dist, speed)
+                arrivals = self._arrival_check()
+            if arrivals:
+                self._arrived(self.fresh)
             if self.n_arrived == self.n:
                 return self.result(None, "all drones reached their goals")
-            if not quiet:
-                self._tracking(err)
-            elif excursions:
+            if not sound:
+                excursions = self._tracking_check()
+            if excursions:
                 self._excursions(self.fresh_alarm, self.err)
             if self._sample_progress():
                 self._standoffs()

@@ -1,9 +1,8 @@
 """Per-step kernels of the mission loop (compiled by numba): monitors and the reference gather.
 
-The monitors' distances are computed in one pass over the drones.
-
-Every 3-vector norm is √((x₀² + x₁²) + x₂²), the order in which ``np.linalg.norm(·, axis=-1)``
-sums three squares, so the monitors see the same bits as the numpy expressions they replace.
+:func:`step_monitors` is the mission's per-step pass: distances, health, and on a sound step the
+arrival and tracking updates (:func:`arrivals`, :func:`excursions`, the same kernels the mission
+runs after judging a failure). A 3-vector norm is √(x₀² + x₁² + x₂²), summed left to right.
 """
 
 from __future__ import annotations
@@ -11,20 +10,16 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba
 import numpy as np
 
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a declared dependency; numpy path remains
-    numba = None
 
-HAVE_NUMBA = numba is not None
-
-
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 def _norm3(x0: float, x1: float, x2: float) -> float:
     return math.sqrt((x0 * x0 + x1 * x1) + x2 * x2)
 
 
+@numba.njit(cache=True, fastmath=False, nogil=True)
 def _distances(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -51,6 +46,7 @@ def _distances(
     return best
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
 def _all_finite(x: np.ndarray) -> bool:
     for i in range(x.shape[0]):
         for k in range(x.shape[1]):
@@ -59,6 +55,7 @@ def _all_finite(x: np.ndarray) -> bool:
     return True
 
 
+@numba.njit(cache=True, fastmath=False, nogil=True)
 def _health(
     pos: np.ndarray, quat: np.ndarray, vel: np.ndarray, omega: np.ndarray, max_tilt_cos: float
 ) -> tuple[bool, bool, int]:
@@ -74,6 +71,7 @@ def _health(
     return True, moving, worst if lowest < max_tilt_cos else -1
 
 
+@numba.njit(cache=True, nogil=True)
 def arrivals(
     best: np.ndarray,
     dist: np.ndarray,
@@ -99,6 +97,7 @@ def arrivals(
     return count
 
 
+@numba.njit(cache=True, nogil=True)
 def excursions(err: np.ndarray, alarm: np.ndarray, threshold: float, fresh: np.ndarray) -> int:
     """One step of the tracking alarm, in place; the number of excursions that began now.
 
@@ -114,7 +113,8 @@ def excursions(err: np.ndarray, alarm: np.ndarray, threshold: float, fresh: np.n
     return count
 
 
-def step_checks(
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def step_monitors(
     pos: np.ndarray,
     vel: np.ndarray,
     quat: np.ndarray,
@@ -123,70 +123,59 @@ def step_checks(
     ref: np.ndarray,
     warnings: np.ndarray,
     bad_warnings: np.ndarray,
+    contacts: int,
     limits: np.ndarray,
     best: np.ndarray,
     arrived: np.ndarray,
     alarm: np.ndarray,
     fresh_arrivals: np.ndarray,
     fresh_excursions: np.ndarray,
+    dist: np.ndarray,
+    speed: np.ndarray,
     err: np.ndarray,
-) -> tuple[bool, float, int, int]:
-    """The mission's per-step monitors in one pass, when no failure check fires.
+) -> tuple[bool, float, int, int, bool, bool, int]:
+    """Every per-step monitor of the mission in one pass; the arrival and tracking updates if sound.
 
-    If none of MuJoCo's bad-state ``warnings`` counters (at ``bad_warnings``) is set, the state
-    (pos, vel, quat, omega: (N, 3) or (N, 4), views of the physics state do) is finite, no drone
-    is tilted past ``limits[0]`` (cos) and the smallest pairwise distance is at least
-    ``limits[1]`` m, it does this step's work of :func:`distances`, :func:`arrivals` (radius
-    ``limits[2]`` m, speed ``limits[3]`` m/s) and :func:`excursions` (``limits[4]`` m) in place,
-    with the same values, and returns (True, separation m, new arrivals, new excursions);
-    ``err`` (N,) gets the tracking errors (m).
-    Otherwise it changes nothing and returns (False, ...): the caller takes the full path.
+    Measures the state (pos, vel, quat, omega: (N, 3) or (N, 4), views of the physics state do)
+    against the ``goals`` and the reference positions ``ref`` (N, 3) m: ``dist``, ``speed`` and
+    ``err`` (N,) are filled as by :func:`distances`, the health as by :func:`health` (tilt limit
+    ``limits[0]`` as cos). The step is sound if none of MuJoCo's bad-state ``warnings`` counters
+    (at ``bad_warnings``) is set, there are no ``contacts`` in the collision pass, the state is
+    finite, no drone is tilted past the limit and the smallest pairwise distance is at least
+    ``limits[1]`` m. Only a sound step runs :func:`arrivals` (radius ``limits[2]`` m, speed
+    ``limits[3]`` m/s) and :func:`excursions` (``limits[4]`` m) in place here; on any other
+    step the caller judges the failure first and then runs them itself, so a failure found
+    first leaves ``best``, ``arrived`` and ``alarm`` as they were.
+
+    Returns:
+        (sound, separation m (NaN propagates), new arrivals, new excursions, positions and
+        attitudes finite, velocities finite, the most tilted drone past the limit or −1); the
+        counts are 0 when the step is not sound.
     """
+    sep = _distances(pos, vel, goals, ref, dist, speed, err)
+    finite, moving, tilted = _health(pos, quat, vel, omega, limits[0])
+    warned = False
     for w in range(bad_warnings.shape[0]):
         if warnings[bad_warnings[w]]:
-            return False, math.nan, 0, 0
-    max_tilt_cos, collision_size, radius, max_speed, threshold = (
-        limits[0], limits[1], limits[2], limits[3], limits[4]
-    )  # fmt: skip
-    ok, moving, tilted = _health(pos, quat, vel, omega, max_tilt_cos)
-    if not (ok and moving) or tilted >= 0:
-        return False, math.nan, 0, 0
-    n = pos.shape[0]
-    sep = math.inf
-    for i in range(n):
-        for j in range(i + 1, n):
-            d = _norm3(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1], pos[i, 2] - pos[j, 2])
-            if d < sep:
-                sep = d
-    if sep < collision_size:
-        return False, sep, 0, 0
-    n_arrivals = n_excursions = 0
-    for i in range(n):
-        dist = _norm3(pos[i, 0] - goals[i, 0], pos[i, 1] - goals[i, 1], pos[i, 2] - goals[i, 2])
-        speed = _norm3(vel[i, 0], vel[i, 1], vel[i, 2])
-        e = _norm3(pos[i, 0] - ref[i, 0], pos[i, 1] - ref[i, 1], pos[i, 2] - ref[i, 2])
-        err[i] = e
-        if best[i] == best[i] and dist < best[i]:  # dist is finite: the state is
-            best[i] = dist
-        fresh_arrivals[i] = dist < radius and speed < max_speed and not arrived[i]
-        n_arrivals += fresh_arrivals[i]
-        high = e > threshold
-        fresh_excursions[i] = high and not alarm[i]
-        alarm[i] = high
-        n_excursions += fresh_excursions[i]
-    return True, sep, n_arrivals, n_excursions
+            warned = True
+    sound = not warned and contacts == 0 and finite and moving and tilted < 0
+    if not (sound and sep >= limits[1]):
+        return False, sep, 0, 0, finite, moving, tilted
+    n_arrivals = arrivals(best, dist, speed, arrived, limits[2], limits[3], fresh_arrivals)
+    n_excursions = excursions(err, alarm, limits[4], fresh_excursions)
+    return True, sep, n_arrivals, n_excursions, finite, moving, tilted
 
 
+@numba.njit(cache=True, nogil=True)
 def take_reference(block: np.ndarray, index: np.ndarray, out: np.ndarray) -> None:
     """out[:, i] = block[:, i, index[i]]: every drone's sampled reference at this step (a copy).
 
     ``block`` (R, N, K, 3) holds K steps of R derivatives per drone, ``index`` (N,) each drone's
     step in its block, ``out`` (R, N, 3) receives them (the mission's ``ref``, filled in place).
+
+    Raises:
+        IndexError: a drone's step lies outside its block.
     """
-    out[:] = block[:, np.arange(block.shape[1]), index]
-
-
-def _take_reference(block: np.ndarray, index: np.ndarray, out: np.ndarray) -> None:
     for i in range(block.shape[1]):
         k = index[i]
         if not 0 <= k < block.shape[2]:
@@ -194,17 +183,6 @@ def _take_reference(block: np.ndarray, index: np.ndarray, out: np.ndarray) -> No
         for r in range(block.shape[0]):
             for d in range(3):
                 out[r, i, d] = block[r, i, k, d]
-
-
-if HAVE_NUMBA:
-    take_reference = numba.njit(cache=True, nogil=True)(_take_reference)
-    arrivals = numba.njit(cache=True, nogil=True)(arrivals)
-    excursions = numba.njit(cache=True, nogil=True)(excursions)
-    _norm3 = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(_norm3)
-    _distances = numba.njit(cache=True, fastmath=False, nogil=True)(_distances)
-    _all_finite = numba.njit(cache=True, nogil=True, inline="always")(_all_finite)
-    _health = numba.njit(cache=True, fastmath=False, nogil=True)(_health)
-    step_checks = numba.njit(cache=True, fastmath=False, nogil=True)(step_checks)
 
 
 def health(state: Any, max_tilt_cos: float) -> tuple[bool, bool, int]:
@@ -238,12 +216,6 @@ def distances(
         (smallest pairwise distance m (inf for one drone), distance to goal (N,) m,
         speed (N,) m/s, tracking error (N,) m).
     """
-    if not HAVE_NUMBA:  # pragma: no cover - numba is a declared dependency
-        iu = np.triu_indices(pos.shape[0], 1)
-        seps = np.linalg.norm(pos[iu[0]] - pos[iu[1]], axis=-1)
-        sep = float(seps.min()) if seps.size else math.inf
-        norm = np.linalg.norm
-        return sep, norm(pos - goals, axis=1), norm(vel, axis=1), norm(pos - ref, axis=1)
     n = pos.shape[0]
     dist, speed, err = np.empty(n), np.empty(n), np.empty(n)
     c = np.ascontiguousarray

@@ -56,6 +56,9 @@ def warm_kernels() -> None:
         ref = Reference(*np.zeros((5, n, 3)), np.zeros(n))
         SE3Controller(n)(*live, ref)
         flags = np.zeros(n, dtype=bool)
-        arrays = (np.ones(n), flags, flags.copy(), flags.copy(), flags.copy(), np.zeros(n))
-        monitor.step_checks(*live, goals[:n], ref.pos, counters, np.arange(2), limits, *arrays)
+        arrays = (np.ones(n), flags, flags.copy(), flags.copy(), flags.copy())
+        measured = (np.zeros(n), np.zeros(n), np.zeros(n))  # dist, speed, err
+        monitor.step_monitors(
+            *live, goals[:n], ref.pos, counters, np.arange(2), 0, limits, *arrays, *measured
+        )
     monitor.take_reference(np.zeros((5, 2, 4, 3)), np.zeros(2, dtype=int), np.zeros((5, 2, 3)))
