@@ -76,18 +76,20 @@ def drift(before: dict | None, now: dict) -> dict:
     """How one mission's outcome moved from ``before`` (None: not in the baseline) to ``now``.
 
     Returns success before and now, ``flip`` (success changed or the mission is new), and the
-    changes of T_m (s; None unless both succeeded) and of the minimum separation (m).
+    changes of T_m (s; None unless both succeeded) and of the minimum separation (m; None for
+    one drone).
     """
     if before is None:
         return {"success_before": None, "success": now["success"], "flip": True,
                 "dT_m": None, "dsep": None}  # fmt: skip
     both = before["success"] and now["success"]
+    seps = before["min_separation"], now["min_separation"]  # None: one drone (no pair)
     return {
         "success_before": before["success"],
         "success": now["success"],
         "flip": before["success"] != now["success"],
         "dT_m": now["mission_time"] - before["mission_time"] if both else None,
-        "dsep": now["min_separation"] - before["min_separation"],
+        "dsep": None if None in seps else seps[1] - seps[0],
     }
 
 
