@@ -103,8 +103,13 @@ def child(
     """
     import casadi  # noqa: PLC0415 - only the child measures
 
-    from mjswarm.atomica.params import DEFAULT_PARAMS  # noqa: PLC0415
-    from mjswarm.flight import sim  # noqa: PLC0415
+    try:  # the layout by concept; a baseline tree may be older
+        from mjswarm.atomica.params import DEFAULT_PARAMS  # noqa: PLC0415
+        from mjswarm.flight import sim  # noqa: PLC0415
+    except ImportError:
+        from mjswarm.params import DEFAULT_PARAMS  # noqa: PLC0415
+
+        from mjswarm import sim  # noqa: PLC0415
     from mjswarm.mission import run_mission  # noqa: PLC0415
     from mjswarm.scenario import base_task, circle_scenario  # noqa: PLC0415
 
