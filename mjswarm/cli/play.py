@@ -25,9 +25,9 @@ import math
 import shutil
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -141,20 +141,26 @@ def _scenario(args) -> Scenario:
     return load_scenario(args.scenario)
 
 
+def _checked(changes: dict, key: str, value: Any, ok: Callable[[Any], bool], message: str) -> None:
+    """Put a flag's ``value`` (unless None) in ``changes`` under ``key``; ConfigError if not ok."""
+    if value is None:
+        return
+    if not ok(value):
+        raise ConfigError(f"{message}, got {value}")
+    changes[key] = value
+
+
+def _positive(x: float) -> bool:
+    return math.isfinite(x) and x > 0
+
+
 def _options(sc: Scenario, args) -> Scenario:
     changes: dict = {}
-    if args.seed is not None:
-        if args.seed < 0:
-            raise ConfigError(f"--seed: expected an integer >= 0, got {args.seed}")
-        changes["seed"] = args.seed
-    if args.deterministic is not None:
-        if args.deterministic < 1:
-            raise ConfigError(f"--deterministic: expected K >= 1, got {args.deterministic}")
-        changes["deterministic_iterations"] = args.deterministic
-    if args.compute_scale is not None:
-        if not (math.isfinite(args.compute_scale) and args.compute_scale > 0):
-            raise ConfigError(f"--compute-scale: expected a number > 0, got {args.compute_scale}")
-        changes["compute_scale"] = args.compute_scale
+    _checked(changes, "seed", args.seed, lambda v: v >= 0, "--seed: expected an integer >= 0")
+    _checked(changes, "deterministic_iterations", args.deterministic, lambda v: v >= 1,
+             "--deterministic: expected K >= 1")  # fmt: skip
+    _checked(changes, "compute_scale", args.compute_scale, _positive,
+             "--compute-scale: expected a number > 0")  # fmt: skip
     if args.planner is not None:
         changes["planner"] = args.planner
     if args.compute is not None:
@@ -165,14 +171,10 @@ def _options(sc: Scenario, args) -> Scenario:
         except ConfigError as err:
             raise ConfigError(f"--compute-profile: {err}") from None
         changes["compute_profile"] = args.compute_profile
-    if args.workers is not None:
-        if args.workers < 1:
-            raise ConfigError(f"--workers: expected an integer >= 1, got {args.workers}")
-        changes["workers"] = args.workers
-    if args.wall_limit is not None:
-        if not (math.isfinite(args.wall_limit) and args.wall_limit > 0):
-            raise ConfigError(f"--wall-limit: expected seconds > 0, got {args.wall_limit}")
-        changes["wall_limit"] = args.wall_limit
+    _checked(changes, "workers", args.workers, lambda v: v >= 1,
+             "--workers: expected an integer >= 1")  # fmt: skip
+    _checked(changes, "wall_limit", args.wall_limit, _positive,
+             "--wall-limit: expected seconds > 0")  # fmt: skip
     sc = sc.with_options(**changes) if changes else sc
     resolve_profile(sc.sim.compute_profile).check(sc.sim.planner, sc.sim.compute)
     return sc

@@ -32,14 +32,14 @@ class DroneState:
     commit: Trajectory
     next_plan: float = 0.0  # s, sim time of the next replan
     pending: PendingPlan | None = None
-    arrival: float | None = None
     replans: int = 0
     rejected: int = 0
     iterations: int = 0
     accepted: int = 0
     starvation: int = 0
+    arrival: float | None = None
     resyncs: int = 0
-    cpu: float = 0.0
+    cpu: float = 0.0  # s of CPU time in its replans
     compute: float = 0.0  # s charged by the compute model
     detour: np.ndarray | None = None  # (3,) m, goal of a detour in progress (None: none)
     detour_end: float = 0.0  # m, horizontal distance to the goal at which the detour ends

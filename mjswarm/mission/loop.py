@@ -137,15 +137,6 @@ class Mission(CommitProtocol, StepChecks, DetourPolicy, RecordingFeed):
         # drone's is stale, which only costs a look): _events does nothing while all are later.
         self.due = np.zeros(self.n)
         self.next_due = 0.0  # s, min(due), kept by _events
-        self.arrived = np.zeros(self.n, dtype=bool)  # (N,) drones that reached their goal
-        self.n_arrived = 0  # drones in self.arrived (counted: no reduction per step)
-        self.alarm = np.zeros(self.n, dtype=bool)  # (N,) tracking error above TRACKING_ALARM
-        self.fresh = np.zeros(self.n, dtype=bool)  # (N,) this step's new arrivals
-        self.fresh_alarm = np.zeros(self.n, dtype=bool)  # (N,) this step's new excursions
-        self.dist = np.zeros(self.n)  # (N,) m, this step's distances to goal
-        self.speed = np.zeros(self.n)  # (N,) m/s, this step's speeds
-        self.err = np.zeros(self.n)  # (N,) m, this step's tracking errors
-        self.health = (True, True, -1)  # this step's (finite, moving, most tilted or −1)
         self.profile = resolve_profile(scenario.sim.compute_profile)
         self.profile.check(scenario.sim.planner, scenario.sim.compute)  # before anything flies
         self.plan_options = {
@@ -164,13 +155,7 @@ class Mission(CommitProtocol, StepChecks, DetourPolicy, RecordingFeed):
         self.invariant_violations = 0
         self.collision_size = 2.0 * float(self.swarm.vehicle.collision_half_size[0])
         self.live = self.swarm.live_state  # views of the physics state: read, never kept
-        self.step_limits = np.array(
-            [MAX_TILT_COS, self.collision_size, ARRIVAL_RADIUS, ARRIVAL_SPEED, TRACKING_ALARM]
-        )
-        self.min_sep = math.inf
-        self.best_dist = np.linalg.norm(starts - scenario.goals, axis=1)
-        self.last_pos = starts  # (N, 3) m, latest measured positions
-        self.progress: list[tuple[float, np.ndarray]] = []
+        self._start_monitors(starts)
         self.record_path = Path(record_path) if record_path is not None else None
         self.watch = watch
         self.watch_wall = 0.0  # s of wall clock spent in the watch (not held against the limit)
@@ -186,6 +171,25 @@ class Mission(CommitProtocol, StepChecks, DetourPolicy, RecordingFeed):
         warm_kernels()  # before the clocks: no replan or step pays for loading a kernel
         self.wall_start = time.monotonic()
         self.t = 0.0
+
+    def _start_monitors(self, starts: np.ndarray) -> None:
+        """The monitors' state and buffers, from the (N, 3) m starts flown."""
+        self.arrived = np.zeros(self.n, dtype=bool)  # (N,) drones that reached their goal
+        self.n_arrived = 0  # drones in self.arrived (counted: no reduction per step)
+        self.alarm = np.zeros(self.n, dtype=bool)  # (N,) tracking error above TRACKING_ALARM
+        self.fresh = np.zeros(self.n, dtype=bool)  # (N,) this step's new arrivals
+        self.fresh_alarm = np.zeros(self.n, dtype=bool)  # (N,) this step's new excursions
+        self.dist = np.zeros(self.n)  # (N,) m, this step's distances to goal
+        self.speed = np.zeros(self.n)  # (N,) m/s, this step's speeds
+        self.err = np.zeros(self.n)  # (N,) m, this step's tracking errors
+        self.health = (True, True, -1)  # this step's (finite, moving, most tilted or −1)
+        self.step_limits = np.array(
+            [MAX_TILT_COS, self.collision_size, ARRIVAL_RADIUS, ARRIVAL_SPEED, TRACKING_ALARM]
+        )
+        self.min_sep = math.inf
+        self.best_dist = np.linalg.norm(starts - self.sc.goals, axis=1)
+        self.last_pos = starts  # (N, 3) m, latest measured positions
+        self.progress: list[tuple[float, np.ndarray]] = []
 
     def _start_reference(self) -> None:
         """The controller's reference buffers, sampled from the commits block by block."""
