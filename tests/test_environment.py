@@ -11,20 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from aero_reference import downwash_force, drag_force, ground_effect_wrench, rotor_speeds
 from scipy.optimize import brentq
 
 from mjswarm.errors import ConfigError
 from mjswarm.flight.control import Gains, Reference, quat_to_rotation
 from mjswarm.flight.disturbances import Disturbances
-from mjswarm.flight.disturbances.aero import (
-    _wrench_kernel,
-    default_coefficients,
-    downwash_force,
-    drag_force,
-    ground_effect_wrench,
-    rotor_speeds,
-    wrench_kernel,
-)
+from mjswarm.flight.disturbances.aero import default_coefficients, wrench_kernel
 from mjswarm.flight.disturbances.sensing import CommitLink
 from mjswarm.flight.disturbances.wind import WindField, dryden_lengths
 from mjswarm.flight.sim import Swarm
@@ -132,12 +125,11 @@ def test_compiled_kernel_equals_the_numpy_reference_functions() -> None:
         np.array([AERO.thrust_coeff, *drag[0], *drag[1]]),
         np.array(ge),
     )
-    for kernel in (wrench_kernel, _wrench_kernel):
-        force, torque, down = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
-        kernel(pos, vel, quat, thrusts, wind, rp, *args, force, torque, down)
-        np.testing.assert_allclose(force, want_f, rtol=1e-10, atol=1e-15)
-        np.testing.assert_allclose(torque, t_ge, rtol=1e-10, atol=1e-15)
-        np.testing.assert_allclose(down, downwash_force(pos, *dw), rtol=1e-12, atol=0)
+    force, torque, down = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+    wrench_kernel(pos, vel, quat, thrusts, wind, rp, *args, force, torque, down)
+    np.testing.assert_allclose(force, want_f, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(torque, t_ge, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(down, downwash_force(pos, *dw), rtol=1e-12, atol=0)
 
 
 # ------------------------------------------------------------------ wind and drag
