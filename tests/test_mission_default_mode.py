@@ -14,10 +14,11 @@ import numpy as np
 import pytest
 from test_mission import assert_safe_success
 
-from mjswarm import atomica, encounters, mission
+from mjswarm import atomica
+from mjswarm.atomica.params import DEFAULT_PARAMS, PlannerParams
+from mjswarm.mission import loop as mission
 from mjswarm.mission import run_mission
-from mjswarm.params import DEFAULT_PARAMS, PlannerParams
-from mjswarm.scenario import Scenario, base_task, circle_scenario
+from mjswarm.scenario import Scenario, base_task, circle_scenario, encounters
 
 PAPER_CIRCLE = circle_scenario(12, radius=10.0, seed=0)
 
@@ -41,13 +42,13 @@ def test_measured_mode_on_a_three_times_slower_computer_keeps_every_drone_planni
     monkeypatch,
 ) -> None:
     statuses: dict[int, list[str]] = {}
-    real_planned = mission._Mission._planned
+    real_planned = mission.Mission._planned
 
     def planned(self, i: int, *args) -> None:
         real_planned(self, i, *args)
         statuses.setdefault(i, []).append(self.drones[i].pending.result.status)
 
-    monkeypatch.setattr(mission._Mission, "_planned", planned)
+    monkeypatch.setattr(mission.Mission, "_planned", planned)
     sc = base_task(4).with_options(compute="measured", compute_scale=0.3)
     res = run_mission(sc, DEFAULT_PARAMS, check_invariant=True)
     assert res.invariant_violations == 0 and res.reason != "collision"

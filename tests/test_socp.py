@@ -17,11 +17,11 @@ import yaml
 from test_atomica import assert_valid_plan, moving_neighbours
 
 from mjswarm.atomica import plan, socp
-from mjswarm.calibrate import Sample, extend
-from mjswarm.compute import ComputeProfile, load_profile, resolve_profile
+from mjswarm.atomica.compute import ComputeProfile, load_profile, resolve_profile
+from mjswarm.atomica.params import DEFAULT_BACKEND, FLOOR_Z, PlannerLimits, PlannerParams
+from mjswarm.cli.calibrate import Sample, extend
+from mjswarm.curves.trajectory import Trajectory
 from mjswarm.errors import ConfigError
-from mjswarm.params import DEFAULT_BACKEND, FLOOR_Z, PlannerLimits, PlannerParams
-from mjswarm.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parent.parent
 LIM = PlannerLimits()

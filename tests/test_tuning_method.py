@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mjswarm.atomica.params import parse_param_set
 from mjswarm.errors import ConfigError
-from mjswarm.params import parse_param_set
 from tuning.approaches.average import AverageApproach, best_complete, imputed_table, race_point
 from tuning.approaches.base import Data
 from tuning.campaign.executor import InProcessExecutor

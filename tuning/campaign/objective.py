@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.params import DEFAULT_BACKEND, PlannerParams
+from mjswarm.atomica.params import DEFAULT_BACKEND, PlannerParams
 
 STATUSES = ("ok", "failed", "crashed", "hung")  # final statuses of an evaluation
 TABLE_PREFIX = "table:"  # objective ``table:FILE``: the tabulated base tasks in FILE
