@@ -111,3 +111,52 @@ def test_bad_benchmark_input_is_one_line_and_exit_2(tmp_path, extra, needle):
     assert run.returncode == 2, run.stderr
     assert run.stderr.count("\n") == 1 and needle in run.stderr, run.stderr
     assert not (tmp_path / "bm").exists()
+
+
+def _children(pid: int) -> set[int]:
+    """Live child processes of ``pid`` (from /proc)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process table from /proc")
+def test_a_stopped_benchmark_leaves_no_worker_behind_and_resumes(tmp_path):
+    import signal
+    import time
+
+    synthetic_table(tmp_path / "syn.db")
+    args = ["--table", "syn.db", "--out", "bm", "--seeds", "0-3", "--budgets", "40",
+            "--init-per-task", "2", "--approaches", "average"]  # fmt: skip
+    cmd = [sys.executable, "-m", "tuning.benchmark", "--workers", "2", "--quiet", *args]
+    proc = subprocess.Popen(cmd, env=ENV, cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and not list((tmp_path / "bm").glob("studies/*.db")):
+        time.sleep(0.2)  # the workers have begun their runs
+    workers = _children(proc.pid)
+    assert workers, "the benchmark started no worker"
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C in a terminal: the whole process group
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGINT, err
+    assert len(err.strip().splitlines()) == 1 and "interrupted" in err, err
+    time.sleep(2.0)
+    assert not [w for w in workers if _alive(w)], "workers outlived their benchmark"
+    again = _bench(*args, cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    with sqlite3.connect(tmp_path / "bm" / "benchmark.db") as db:
+        assert db.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 4

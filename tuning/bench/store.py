@@ -130,15 +130,21 @@ def run_all(
 
 
 def _shut(pool: ProcessPoolExecutor) -> None:
-    """Shut ``pool`` down: after a stop request its workers are ended at once."""
+    """Shut ``pool`` down: after a stop request its workers are killed at once.
+
+    SIGKILL, not SIGTERM: the workers ignore SIGINT and SIGTERM (:func:`stop.ignore_in_worker`,
+    so that a Ctrl-C to the process group reaches only the owner), so a terminate would leave
+    each finishing its run and then waiting for work forever. A killed run loses nothing: its
+    campaign study holds every evaluation, and the run resumes from it.
+    """
     if stop.requested() is not None:
-        terminate = getattr(pool, "terminate_workers", None)  # Python ≥ 3.14
-        if terminate is not None:
-            terminate()
+        kill = getattr(pool, "kill_workers", None)  # Python ≥ 3.14
+        if kill is not None:
+            kill()
         else:
             for proc in list(getattr(pool, "_processes", {}).values()):
-                proc.terminate()
-    pool.shutdown(wait=stop.requested() is None, cancel_futures=True)
+                proc.kill()
+    pool.shutdown(wait=True, cancel_futures=True)  # joins the killed workers: at once
 
 
 def add_wall(out: Path, table: str, seconds: float) -> float:
