@@ -1,9 +1,9 @@
 """Parameter space θ = (m, T, δ_opt): encoding to [0, 1]³ and the initial design (DESIGN §9).
 
-The domain comes from :mod:`mjswarm.params` (M_RANGE, T_RANGE, DELTA_RANGE); the encoding is the
-core's (:class:`tuning.core.space.Space`): ``x = (x_m, x_T, x_δ)`` with ``x_m = (m − m_lo)/(m_hi −
-m_lo)`` on the grid of integer m and the two continuous parameters mapped linearly. The task index
-is a separate integer feature, never encoded.
+The domain comes from :mod:`mjswarm.atomica.params` (M_RANGE, T_RANGE, DELTA_RANGE); the encoding
+is the core's (:class:`tuning.core.space.Space`): ``x = (x_m, x_T, x_δ)`` with
+``x_m = (m − m_lo)/(m_hi − m_lo)`` on the grid of integer m and the two continuous parameters
+mapped linearly. The task index is a separate integer feature, never encoded.
 """
 
 from __future__ import annotations

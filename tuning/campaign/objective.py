@@ -73,7 +73,7 @@ class EvalSpec:
     payload: Any = None  # picklable job for objectives of the form fn(payload) (e.g. evaluation)
     environment: dict[str, Any] | None = None  # environment block (mission objectives); None: off
     faults: bool = False  # one random fault from the mission seed (mission objectives; robust θ)
-    compute: str = "modelled"  # compute model of a mission (mjswarm.compute.ComputeMode)
+    compute: str = "modelled"  # compute model of a mission (mjswarm.atomica.compute.ComputeMode)
     compute_profile: str | None = None  # compute profile name or file; None: the shipped default
 
     @property
@@ -179,7 +179,7 @@ def evaluate_mission(
     """One real mission of base task ``task`` with every drone at θ (MissionResult dict).
 
     ``planner``: the ATOMICA backend (None: the scenario's default, DEFAULT_BACKEND);
-    ``compute``, ``compute_profile``: the compute model of the budget (mjswarm.compute);
+    ``compute``, ``compute_profile``: the compute model of the budget (mjswarm.atomica.compute);
     ``faults``: fly it with one fault drawn from ``seed`` (mjswarm.scenario.faults.random_fault).
     """
     from mjswarm.mission import run_mission  # lazy: tuning imports without MuJoCo

@@ -91,7 +91,7 @@ class Settings:
     eval_timeout: float | None = None  # s, per-evaluation wall-clock limit
     environment: dict[str, Any] | None = None  # environment block tuned under; None: undisturbed
     faults: bool = False  # every mission flies one random fault from its seed (robust tuning)
-    compute: str = "modelled"  # compute model of the missions (mjswarm.compute.ComputeMode)
+    compute: str = "modelled"  # compute model of the missions (mjswarm.atomica.compute.ComputeMode)
     compute_profile: str | None = None  # profile name or file (None: the shipped default)
     confirm: int | None = None  # candidates flown to confirm the recommendation (0: none; None:
     # CONFIRM_CANDIDATES, none for a racing average approach: its recommendation is flown already)

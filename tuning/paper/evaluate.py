@@ -103,11 +103,11 @@ class MissionJob:
     scenario_seed: int  # seed of circle_scenario
     seed: int  # mission seed (start jitter)
     deterministic: int | None = None  # fixed CCP iterations per replan (tests); None = CPU budget
-    planner: str = DEFAULT_BACKEND  # ATOMICA subproblem solver (mjswarm.params.PLANNER_BACKENDS)
+    planner: str = DEFAULT_BACKEND  # ATOMICA subproblem solver (atomica.params.PLANNER_BACKENDS)
     record_path: str | None = None  # .rrd path or None
     wall_limit: float | None = None  # s of wall clock for the mission; None = scenario default
     environment: Any = None  # EnvironmentOptions flown under; None = undisturbed
-    compute: str = "modelled"  # compute model of the budget (mjswarm.compute.ComputeMode)
+    compute: str = "modelled"  # compute model of the budget (mjswarm.atomica.compute.ComputeMode)
     compute_profile: str | None = None  # compute profile name or file; None = shipped default
 
     def scenario(self) -> Any:

@@ -8,7 +8,7 @@ Written from the project's store (:mod:`tuning.campaign.store`), never read back
 - ``S/task<k>``: the evaluations of base task k alone.
 
 θ has the domain's distributions (``m``: IntDistribution over M_RANGE, ``T`` and ``delta_opt``:
-FloatDistribution over T_RANGE and DELTA_RANGE, from :mod:`mjswarm.params`), the value is the
+FloatDistribution over T_RANGE and DELTA_RANGE, from :mod:`mjswarm.atomica.params`), the value is
 mission time (s, minimised, metric name :data:`METRIC`), and each trial carries the store's
 evaluation index (system attribute :data:`KEY`, user attribute ``evaluation``), its round, task,
 seed, status, failure reason, CPU and wall time (s, host), the host and the recording path.
@@ -70,7 +70,7 @@ def task_study(name: str, task: int) -> str:
 
 
 def distributions(tasks: Sequence[int] | None) -> dict[str, BaseDistribution]:
-    """θ's distributions (the domain of :mod:`mjswarm.params`), with ``task`` if ``tasks``."""
+    """θ's distributions (the domain of :mod:`mjswarm.atomica.params`), ``task`` if ``tasks``."""
     from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
 
     out: dict[str, BaseDistribution] = {
