@@ -13,8 +13,9 @@ import pytest
 
 from mjswarm.atomica.params import parse_param_set
 from mjswarm.errors import ConfigError
-from tuning.approaches.average import AverageApproach, best_complete, imputed_table, race_point
+from tuning.approaches.average import AverageApproach, imputed_table, race_point
 from tuning.approaches.base import Data
+from tuning.approaches.random import best_average
 from tuning.campaign.executor import InProcessExecutor
 from tuning.campaign.loop import Campaign, build_model
 from tuning.campaign.objective import log_rewards, penalty_from
@@ -125,7 +126,7 @@ def test_a_race_flies_evaluated_theta_on_missing_tasks_until_none_beats_the_incu
     assert complete.any()
     # no θ missing a task beats the best complete θ on its observed-or-imputed average
     assert table[~complete].mean(axis=1).max() <= table[complete].mean(axis=1).max()
-    best = best_complete(data, len(tasks))
+    best = best_average(data, len(tasks), complete=True)
     assert any(np.allclose(best, u) for u in unique[complete])
 
 

@@ -17,7 +17,7 @@ The paper's method is that (``--method paper``). The levers of the other methods
 (:class:`tuning.campaign.settings.Method`): the model fitted on −ln T_m (``log``), and racing
 (``race``): before a new θ, a flown θ whose imputed average beats the best θ flown on every task
 is flown on its missing tasks (:func:`race_point`), and the recommendation is the best θ flown
-on every task (:func:`best_complete`).
+on every task (:func:`tuning.approaches.random.best_average`).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import torch
 
 from mjswarm.atomica.params import ParamSet, PlannerParams
 from tuning.approaches.base import Data, Pending
+from tuning.approaches.random import best_average
 from tuning.campaign.settings import Settings
 from tuning.core.acquire import log_ei, maximise, recommend
 from tuning.core.model import DTYPE, GPModel
@@ -131,18 +132,6 @@ def race_point(model: GPModel, data: Data, believed: Pending) -> tuple[np.ndarra
     return None
 
 
-def best_complete(data: Data, n_tasks: int) -> np.ndarray | None:
-    """Encoded θ (3,) of best mean reward in seconds among θ flown on every task (None: none)."""
-    rewards: dict[tuple[float, ...], dict[int, list[float]]] = {}
-    for x, t, y in zip(data.x, data.task, data.seconds, strict=True):
-        rewards.setdefault(tuple(x), {}).setdefault(int(t), []).append(float(y))
-    scored = [(np.mean([np.mean(v) for v in per.values()]), key)
-              for key, per in rewards.items() if len(per) == n_tasks]  # fmt: skip
-    if not scored:
-        return None
-    return np.array(max(scored, key=lambda s: s[0])[1])
-
-
 class AverageApproach:
     """The average approach as a campaign :class:`~tuning.approaches.base.Approach`."""
 
@@ -200,7 +189,7 @@ class AverageApproach:
         """One θ for all tasks (see :func:`tuning.core.acquire.recommend`)."""
         assert model is not None
         if settings.levers.race:
-            complete = best_complete(data, model.n_tasks)
+            complete = best_average(data, model.n_tasks, complete=True)
             if complete is not None:
                 return ParamSet(shared=decode(complete))
         weights = np.full(model.n_tasks, 1.0 / model.n_tasks)

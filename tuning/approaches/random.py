@@ -25,17 +25,22 @@ def draw(settings: Settings, round_index: int, k: int = 0) -> PlannerParams:
     return random_params(np.random.default_rng([settings.seed, round_index, k, 4099]))
 
 
-def best_average(data: Data, n_tasks: int) -> np.ndarray:
-    """Encoded θ (3,) of best mean reward among θ observed on the most tasks (all, normally)."""
+def best_average(data: Data, n_tasks: int, complete: bool = False) -> np.ndarray | None:
+    """Encoded θ (3,) of best mean reward (s) among θ observed on the most tasks (all, normally).
+
+    ``complete``: only among θ observed on all ``n_tasks`` tasks (None if there is none).
+    """
     rewards: dict[tuple[float, ...], dict[int, list[float]]] = {}
-    for x, t, y in zip(data.x, data.task, data.y, strict=True):
+    for x, t, y in zip(data.x, data.task, data.seconds, strict=True):
         rewards.setdefault(tuple(x), {}).setdefault(int(t), []).append(float(y))
-    most = max(len(per) for per in rewards.values())
+    need = n_tasks if complete else max(len(per) for per in rewards.values())
     scored = [
         (np.mean([np.mean(v) for v in per.values()]), key)
         for key, per in rewards.items()
-        if len(per) == most
+        if len(per) == need
     ]
+    if not scored:
+        return None
     return np.array(max(scored, key=lambda s: s[0])[1])
 
 
