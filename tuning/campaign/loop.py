@@ -62,7 +62,7 @@ from tuning.campaign.objective import (
     EvalRecord,
     EvalSpec,
     log_rewards,
-    penalty_from,
+    pooled_penalty,
     reward,
     snap,
 )
@@ -96,11 +96,8 @@ def study_penalty(evals: Sequence[StoredEval], settings: Settings) -> float | No
     if settings.penalty is not None:
         return settings.penalty
     done = [e for e in evals if e.record is not None]
-    for pool in ([e for e in done if e.round == 0], done):
-        penalty = penalty_from([-e.record.mission_time for e in pool if e.record.success])
-        if penalty is not None:
-            return penalty
-    return None
+    rewards = [-e.record.mission_time if e.record.success else None for e in done]
+    return pooled_penalty(rewards, [e.round == 0 for e in done])
 
 
 def data_from(evals: Sequence[StoredEval], settings: Settings) -> Data:

@@ -300,16 +300,24 @@ def log_rewards(
     −s) becomes −ln(−P).
     """
     warped = [None if t is None else -math.log(t) for t in times]
-    value = 0.0
     if penalty is not None:
         value = -math.log(max(-penalty, 1e-3))
     else:
-        for pool in ([w for w, d in zip(warped, design, strict=True) if d], warped):
-            found = penalty_from([w for w in pool if w is not None])
-            if found is not None:
-                value = found
-                break
+        found = pooled_penalty(warped, design)
+        value = 0.0 if found is None else found
     return np.array([value if w is None else w for w in warped], dtype=float)
+
+
+def pooled_penalty(rewards: Sequence[float | None], design: Sequence[bool]) -> float | None:
+    """:func:`penalty_from` the successes (reward not None) of the initial design, else of all.
+
+    ``design``: whether each evaluation is of the initial design. None without any success.
+    """
+    for pool in ([r for r, d in zip(rewards, design, strict=True) if d], rewards):
+        found = penalty_from([r for r in pool if r is not None])
+        if found is not None:
+            return found
+    return None
 
 
 def reward(record: EvalRecord, penalty: float | None) -> float | None:
