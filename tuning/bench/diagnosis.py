@@ -25,7 +25,7 @@ SINGLE_ABLATED = ("single-paper", "single-design")  # the single-task approach's
 ABLATED = (*(f"average-{m.replace('+', '-')}" for m in ABLATION), *SINGLE_ABLATED)
 
 
-def _paired(a: Sequence[RunResult], b: Sequence[RunResult], what: str) -> Across:
+def paired(a: Sequence[RunResult], b: Sequence[RunResult], what: str) -> Across:
     """A − b per seed of the final regret ``what`` (inference or oracle), common seeds only."""
     va = {r.seed: r.inference if what == "inference" else r.oracle[-1] for r in a}
     vb = {r.seed: r.inference if what == "inference" else r.oracle[-1] for r in b}
@@ -103,9 +103,9 @@ def ablation_lines(groups: Groups) -> list[str]:
             oracle = Spread(tuple(r.oracle[-1] for r in rs if math.isfinite(r.oracle[-1])))
             paper = groups.get((f"{default}-paper", b))
             ours = groups.get((default, b))
-            vs_paper = (_diff(_paired(rs, paper, "inference"))
+            vs_paper = (_diff(paired(rs, paper, "inference"))
                         if paper and a != f"{default}-paper" else "—")  # fmt: skip
-            vs_default = _diff(_paired(rs, ours, "inference")) if ours and a != default else "—"
+            vs_default = _diff(paired(rs, ours, "inference")) if ours and a != default else "—"
             lines.append(f"| {a} | {len(rs)} | {inference.text()} | {oracle.text()} | "
                          f"{vs_paper} | {vs_default} |")  # fmt: skip
         lines.append("")
@@ -125,7 +125,7 @@ def verdict_lines(groups: Groups) -> list[str]:
                 continue
             lines += [f"**{default} (the default) against its peers, budget {b}**", ""]
             for peer in peers:
-                across = _paired(groups[(default, b)], groups[(peer, b)], "inference")
+                across = paired(groups[(default, b)], groups[(peer, b)], "inference")
                 lines.append(f"- − {peer}: {_diff(across)}")
             lines.append("")
     return lines

@@ -28,6 +28,7 @@ from tuning.bench.diagnosis import (
     DESIGN_SEEDS,
     ablation_lines,
     design_lines,
+    paired,
     recommendation_lines,
     verdict_lines,
 )
@@ -243,20 +244,10 @@ def _pairs(groups: dict[tuple[str, int], list[RunResult]]) -> list[str]:
             lines += [f"**{family}, budget {b}** (a − b regret per seed; negative: a better)", ""]
             for a, c in combinations(names, 2):
                 for what in ("inference", "oracle"):
-                    va = {r.seed: _value(r, what) for r in groups[(a, b)]}
-                    vc = {r.seed: _value(r, what) for r in groups[(c, b)]}
-                    diffs = {
-                        s: va[s] - vc[s]
-                        for s in sorted(va.keys() & vc.keys())
-                        if math.isfinite(va[s] - vc[s])
-                    }
+                    diffs = paired(groups[(a, b)], groups[(c, b)], what).diffs
                     lines.append(f"- {a} vs {c}, {what}: {Across(a, c, diffs).text()}")
             lines.append("")
     return lines
-
-
-def _value(run: RunResult, what: str) -> float:
-    return run.inference if what == "inference" else run.oracle[-1]
 
 
 def _head(truth: Truth, info: dict[str, Any], figure_link: str) -> list[str]:

@@ -94,7 +94,7 @@ class Settings:
     compute: str = "modelled"  # compute model of the missions (mjswarm.atomica.compute.ComputeMode)
     compute_profile: str | None = None  # profile name or file (None: the shipped default)
     confirm: int | None = None  # candidates flown to confirm the recommendation (0: none; None:
-    # CONFIRM_CANDIDATES, none for a racing average approach: its recommendation is flown already)
+    # CONFIRM_CANDIDATES, none under a racing method: its recommendation is flown already)
     method: str | None = None  # average, single: Method.named; None: the stored study's
 
     def __post_init__(self) -> None:
